@@ -1,0 +1,510 @@
+"""Ski-snow contact forces of Mössner et al. (Eq. 1-7), DESIGN.md section 4.
+
+Data flow: segment poses -> running surface (G1 Hermite centre line, straight cross lines)
+-> n_sub sub-segments per segment -> edge depth, frontal maximum -> pressure law integrated
+across the width -> normal, shear and friction forces -> force and torque per segment about
+its origin, all in the slope frame S (x across, y down the fall line, z out of the snow).
+
+Geometry of one sub-segment (length L, local width w, edging angle beta, edge depth e_bar):
+the base cross line dips at beta; a point at distance sigma from the lower edge along the
+base is at local depth u = e_bar - sigma sin(beta). The base is fully in the snow when
+e_bar > w sin(beta) (a trapezoidal cross-section). Pressure acts on the horizontal projection
+(Eq. 3: F = int p dx dy = H V), so the force per unit length is
+    F' = H cos(beta) int_0^sigma_max p~(u(sigma)) d sigma = (H / tan(beta)) [G(e_bar) - G(u_lo)]
+with G the antiderivative of the dimensionless pressure p~ = p / H in u (closed form below).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .ski import N_SEGMENTS, Ski, load_ski
+
+QUAT_NORM_TOL = 1e-2     # |q| may differ from 1 by this much and is normalised; more is an error
+SIN_BETA_FLAT = 1e-9     # below this the base is treated as flat (no division by sin(beta))
+
+LAWS = {"elastic": 1, "hypoplastic": 2}
+
+_ERR_QUANTITY = {1: "position (pos)", 2: "quaternion (quat)", 3: "quaternion (quat)",
+                 4: "velocity (vel)", 5: "angular velocity (omega)"}
+
+
+@dataclass(frozen=True)
+class Snow:
+    """Snow and contact parameters, SI units.
+
+    H        snow hardness, N/m^3 (paper: N/mm^3 = 1e9 N/m^3), Eq. 2
+    p_star   ultimate shear pressure, Pa (paper: kPa), Eq. 6
+    mu       Coulomb friction coefficient, Eq. 7 (paper: 0.07, Kaps et al. 1996)
+    v_star   lateral velocity of the smooth shear crossing, m/s (paper: 0.03)
+    e1_ratio, e2_ratio  hypoplastic unloading thresholds e1/e_max, e2/e_max (paper: 0.89, 0.90)
+    c_n      viscous normal pressure per penetration rate, Pa s/m (not in the paper; damps the
+             one-way frontal rule, see DESIGN 4.9; same for both laws; 0 switches it off)
+    v_mu     speed of the smooth friction crossing near zero sliding speed, m/s (not in the paper)
+    """
+
+    H: float
+    p_star: float
+    mu: float = 0.07
+    v_star: float = 0.03
+    e1_ratio: float = 0.89
+    e2_ratio: float = 0.90
+    c_n: float = 5.0e5
+    v_mu: float = 0.01
+
+    def __post_init__(self):
+        for name in ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n", "v_mu"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(v):
+                raise ValueError(f"Snow.{name} must be a finite number, got {v!r}")
+        if self.H <= 0:
+            raise ValueError(f"Snow.H (snow hardness) must be positive, got {self.H!r} N/m^3")
+        for name in ("p_star", "mu", "c_n"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"Snow.{name} must not be negative, got {getattr(self, name)!r}")
+        for name in ("v_star", "v_mu"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"Snow.{name} must be positive, got {getattr(self, name)!r} m/s")
+        if not 0.0 < self.e1_ratio < self.e2_ratio < 1.0:
+            raise ValueError(f"Snow needs 0 < e1_ratio < e2_ratio < 1, got e1_ratio={self.e1_ratio!r}, "
+                             f"e2_ratio={self.e2_ratio!r}")
+
+    @classmethod
+    def paper_units(cls, H_N_mm3: float, p_star_kPa: float, **kw) -> "Snow":
+        """Build from the paper's units: H in N/mm^3, p* in kPa."""
+        return cls(H=H_N_mm3 * 1e9, p_star=p_star_kPa * 1e3, **kw)
+
+
+class ContactResult:
+    """Forces on the segments (slope frame S) and per-sub-segment detail (views of the kernel's
+    output buffers).
+
+    Per segment, shape (n_skis, 19[, 3]): ``force`` N, ``torque`` N m about the segment origin,
+    ``depth`` m (deepest edge penetration of the segment).
+    Per ski, shape (n_skis,): ``Fn``, ``Fs``, ``Ff`` N (total normal force, magnitude of the summed
+    shear and of the summed friction force).
+    Per sub-segment, shape (n_skis, 19, n_sub[, 3]), front to tail within a segment:
+    ``edge_depth`` (m), ``e_max`` (m, deepest edge among the sub-segments in front, Eq. 4),
+    ``unloading`` (bool: the hypoplastic unloading branch), ``beta`` (rad, local edging angle),
+    ``normal`` (N, along +z), ``shear`` and ``friction`` (N, vectors), ``point`` (where the
+    normal force and friction act: the centre of pressure on the base, m), ``edge_point`` (the
+    lower edge point, where shear acts, m), ``v_lat`` (m/s, lateral velocity of the edge point).
+    """
+
+    def __init__(self, seg_out: np.ndarray, totals: np.ndarray, sub_out: np.ndarray):
+        self._seg, self._tot, self._sub = seg_out, totals, sub_out
+
+    force = property(lambda self: self._seg[..., 0:3])
+    torque = property(lambda self: self._seg[..., 3:6])
+    depth = property(lambda self: self._seg[..., 6])
+    Fn = property(lambda self: self._tot[:, 0])
+    Fs = property(lambda self: self._tot[:, 1])
+    Ff = property(lambda self: self._tot[:, 2])
+    edge_depth = property(lambda self: self._sub[..., F_EDGE_DEPTH])
+    e_max = property(lambda self: self._sub[..., F_E_MAX])
+    unloading = property(lambda self: self._sub[..., F_UNLOADING] > 0.5)
+    beta = property(lambda self: np.arcsin(self._sub[..., F_SIN_BETA]))
+    normal = property(lambda self: self._sub[..., F_NORMAL])
+    v_lat = property(lambda self: self._sub[..., F_V_LAT])
+    shear = property(lambda self: self._sub[..., F_SHEAR:F_SHEAR + 3])
+    friction = property(lambda self: self._sub[..., F_FRICTION:F_FRICTION + 3])
+    point = property(lambda self: self._sub[..., F_POINT:F_POINT + 3])
+    edge_point = property(lambda self: self._sub[..., F_EDGE_POINT:F_EDGE_POINT + 3])
+
+
+# ----------------------------------------------------------------------------- kernel helpers
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _smooth_sign(x):
+    """Odd, C1 crossing: 1.5 x - 0.5 x^3 on |x| < 1, sign(x) beyond (value 1, slope 0 at |x| = 1)."""
+    if x >= 1.0:
+        return 1.0
+    if x <= -1.0:
+        return -1.0
+    return x * (1.5 - 0.5 * x * x)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _G(u, u1, u2, k, r1, D):
+    """Antiderivative int_0^u p~(u') du' of the dimensionless hypoplastic pressure (Eq. 4,
+    continuous reading): p~ = u above u2, k((1-r1)u - r1 D) on (u1, u2], 0 below u1.
+    D = 0 (loading) gives u^2/2."""
+    if u <= u1:
+        return 0.0
+    b = u if u < u2 else u2
+    g = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1))
+    if u > u2:
+        g += 0.5 * (u * u - u2 * u2)
+    return g
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _M(u, u1, u2, k, r1, D):
+    """First moment int_0^u u' p~(u') du' (for the centre of pressure)."""
+    if u <= u1:
+        return 0.0
+    b = u if u < u2 else u2
+    m = k * ((1.0 - r1) / 3.0 * (b * b * b - u1 * u1 * u1) - 0.5 * r1 * D * (b * b - u1 * u1))
+    if u > u2:
+        m += (u * u * u - u2 * u2 * u2) / 3.0
+    return m
+
+
+# fields of the per-sub-segment detail rows (last axis of ``sub_out``)
+(F_EDGE_DEPTH, F_E_MAX, F_UNLOADING, F_SIN_BETA, F_NORMAL, F_V_LAT, F_SHEAR, F_FRICTION, F_POINT,
+ F_EDGE_POINT) = 0, 1, 2, 3, 4, 5, 6, 9, 12, 15
+N_FIELDS = 18
+# fields of the geometry constants (last axis of ``geo``)
+G_XS, G_T, G_LEN, G_WIDTH, G_DW = 0, 1, 2, 3, 4
+
+
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
+def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, totals, sub_out, err):
+    """All skis, segments and sub-segments; writes seg_out (n, 19, 7: force, torque, depth),
+    totals (n, 3: Fn, |sum Fs|, |sum Ff|) and sub_out (n, 19, n_sub, N_FIELDS)."""
+    H, p_star, mu, v_star, v_mu, r1, r2, c_n = par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7]
+    n_skis, n_seg, n_sub = piece.shape
+    R = np.empty((n_seg, 3, 3))       # columns: x_s, y_s, z_s of each segment in S
+    mag = np.empty(n_seg)             # Hermite tangent magnitude of piece f (P_f -> P_f+1)
+    k_ramp = r2 / (r2 - r1)
+    for s in range(n_skis):
+        # ---- segment frames, input checks
+        for i in range(n_seg):
+            for c in range(3):
+                if not math.isfinite(pos[s, i, c]):
+                    err[0], err[1], err[2] = 1, s, i
+                    return
+                if not math.isfinite(vel[s, i, c]):
+                    err[0], err[1], err[2] = 4, s, i
+                    return
+                if not math.isfinite(omega[s, i, c]):
+                    err[0], err[1], err[2] = 5, s, i
+                    return
+            qw, qx, qy, qz = quat[s, i, 0], quat[s, i, 1], quat[s, i, 2], quat[s, i, 3]
+            if not (math.isfinite(qw) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)):
+                err[0], err[1], err[2] = 2, s, i
+                return
+            nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            if abs(nq - 1.0) > QUAT_NORM_TOL:
+                err[0], err[1], err[2] = 3, s, i
+                return
+            qw /= nq
+            qx /= nq
+            qy /= nq
+            qz /= nq
+            R[i, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
+            R[i, 1, 0] = 2 * (qx * qy + qw * qz)
+            R[i, 2, 0] = 2 * (qx * qz - qw * qy)
+            R[i, 0, 1] = 2 * (qx * qy - qw * qz)
+            R[i, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
+            R[i, 2, 1] = 2 * (qy * qz + qw * qx)
+            R[i, 0, 2] = 2 * (qx * qz + qw * qy)
+            R[i, 1, 2] = 2 * (qy * qz - qw * qx)
+            R[i, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
+        # ---- Hermite tangent magnitudes: chord / cos^2(theta/4) reproduces circular arcs
+        for f in range(n_seg - 1):
+            dx = pos[s, f + 1, 0] - pos[s, f, 0]
+            dy = pos[s, f + 1, 1] - pos[s, f, 1]
+            dz = pos[s, f + 1, 2] - pos[s, f, 2]
+            chord = math.sqrt(dx * dx + dy * dy + dz * dz)
+            cth = R[f, 0, 0] * R[f + 1, 0, 0] + R[f, 1, 0] * R[f + 1, 1, 0] + R[f, 2, 0] * R[f + 1, 2, 0]
+            cth = min(1.0, max(-1.0, cth))
+            mag[f] = chord / (0.5 * (1.0 + math.sqrt(0.5 * (1.0 + cth))))
+        emax_run = 0.0                  # deepest edge among the sub-segments in front (Eq. 4)
+        Fn_tot = 0.0
+        sfx = 0.0
+        sfy = 0.0
+        ffx_tot = 0.0
+        ffy_tot = 0.0
+        for i in range(n_seg):
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            dmax = 0.0
+            px0, py0, pz0 = pos[s, i, 0], pos[s, i, 1], pos[s, i, 2]
+            vx0, vy0, vz0 = vel[s, i, 0], vel[s, i, 1], vel[s, i, 2]
+            wx, wy, wz = omega[s, i, 0], omega[s, i, 1], omega[s, i, 2]
+            for k in range(n_sub):
+                # ---- running surface point C, forward tangent T, cross direction Y (DESIGN 4.1)
+                f = piece[s, i, k]
+                if f < 0:                        # in front of seg[0] / behind the last segment
+                    x = geo[s, i, k, G_XS]
+                    cx = px0 + x * R[i, 0, 0]
+                    cy = py0 + x * R[i, 1, 0]
+                    cz = pz0 + x * R[i, 2, 0]
+                    Tx, Ty, Tz = R[i, 0, 0], R[i, 1, 0], R[i, 2, 0]
+                    Yx, Yy, Yz = R[i, 0, 1], R[i, 1, 1], R[i, 2, 1]
+                else:
+                    t = geo[s, i, k, G_T]
+                    t2 = t * t
+                    t3 = t2 * t
+                    m = mag[f]
+                    h00 = 2 * t3 - 3 * t2 + 1
+                    h10 = -(t3 - 2 * t2 + t) * m      # the curve runs rearward: end tangents -x_s
+                    h01 = -2 * t3 + 3 * t2
+                    h11 = -(t3 - t2) * m
+                    d00 = 6 * t2 - 6 * t
+                    d10 = -(3 * t2 - 4 * t + 1) * m
+                    d01 = -6 * t2 + 6 * t
+                    d11 = -(3 * t2 - 2 * t) * m
+                    ax, ay, az = pos[s, f, 0], pos[s, f, 1], pos[s, f, 2]
+                    bx, by, bz = pos[s, f + 1, 0], pos[s, f + 1, 1], pos[s, f + 1, 2]
+                    a0x, a0y, a0z = R[f, 0, 0], R[f, 1, 0], R[f, 2, 0]
+                    a1x, a1y, a1z = R[f + 1, 0, 0], R[f + 1, 1, 0], R[f + 1, 2, 0]
+                    cx = h00 * ax + h10 * a0x + h01 * bx + h11 * a1x
+                    cy = h00 * ay + h10 * a0y + h01 * by + h11 * a1y
+                    cz = h00 * az + h10 * a0z + h01 * bz + h11 * a1z
+                    Tx = -(d00 * ax + d10 * a0x + d01 * bx + d11 * a1x)
+                    Ty = -(d00 * ay + d10 * a0y + d01 * by + d11 * a1y)
+                    Tz = -(d00 * az + d10 * a0z + d01 * bz + d11 * a1z)
+                    inv = 1.0 / math.sqrt(Tx * Tx + Ty * Ty + Tz * Tz)
+                    Tx *= inv
+                    Ty *= inv
+                    Tz *= inv
+                    Yx = (1.0 - t) * R[f, 0, 1] + t * R[f + 1, 0, 1]
+                    Yy = (1.0 - t) * R[f, 1, 1] + t * R[f + 1, 1, 1]
+                    Yz = (1.0 - t) * R[f, 2, 1] + t * R[f + 1, 2, 1]
+                yt = Yx * Tx + Yy * Ty + Yz * Tz
+                Yx -= yt * Tx
+                Yy -= yt * Ty
+                Yz -= yt * Tz
+                inv = 1.0 / math.sqrt(Yx * Yx + Yy * Yy + Yz * Yz)
+                Yx *= inv
+                Yy *= inv
+                Yz *= inv
+                # ---- lower edge, edging angle, edge depth (DESIGN 4.2)
+                side = -1.0 if Yz > 0.0 else 1.0     # +1: the +y_s (left) edge is the lower one
+                sb = abs(Yz)
+                if sb > 1.0:
+                    sb = 1.0
+                cb = math.sqrt(1.0 - sb * sb)
+                w = geo[s, i, k, G_WIDTH]
+                L = geo[s, i, k, G_LEN]
+                hw = side * 0.5 * w
+                ex = cx + hw * Yx
+                ey = cy + hw * Yy
+                ez = cz + hw * Yz
+                eb = -ez if ez < 0.0 else 0.0
+                sub_out[s, i, k, F_EDGE_DEPTH] = eb
+                sub_out[s, i, k, F_E_MAX] = emax_run
+                sub_out[s, i, k, F_SIN_BETA] = sb
+                sub_out[s, i, k, F_EDGE_POINT] = ex
+                sub_out[s, i, k, F_EDGE_POINT + 1] = ey
+                sub_out[s, i, k, F_EDGE_POINT + 2] = ez
+                if eb > dmax:
+                    dmax = eb
+                D = 0.0
+                if hypo and emax_run > eb:
+                    D = emax_run - eb
+                if eb > emax_run:
+                    emax_run = eb
+                sub_out[s, i, k, F_UNLOADING] = 1.0 if D > 0.0 else 0.0
+                if eb <= 0.0:
+                    for c in range(F_NORMAL, F_POINT):
+                        sub_out[s, i, k, c] = 0.0
+                    sub_out[s, i, k, F_POINT] = ex
+                    sub_out[s, i, k, F_POINT + 1] = ey
+                    sub_out[s, i, k, F_POINT + 2] = ez
+                    continue
+                # ---- pressure law integrated across the width (Eq. 1-5)
+                u1 = r1 * D / (1.0 - r1)         # local depth below which p = 0
+                u2 = r2 * D / (1.0 - r2)         # local depth above which p = H e
+                if sb > SIN_BETA_FLAT:
+                    sig_max = min(w, eb / sb)
+                    u_lo = eb - sig_max * sb
+                    dG = _G(eb, u1, u2, k_ramp, r1, D) - _G(u_lo, u1, u2, k_ramp, r1, D)
+                    Fp = H * cb * L * dG / sb                                    # Eq. 3 / Eq. 5
+                    sig_bar = 0.0
+                    if dG > 0.0:
+                        dM = _M(eb, u1, u2, k_ramp, r1, D) - _M(u_lo, u1, u2, k_ramp, r1, D)
+                        sig_bar = (eb * dG - dM) / (sb * dG)
+                    sig_c = 0.0                      # loaded (p > 0) width along the base
+                    if eb > u1:
+                        sig_c = min(sig_max, (eb - u1) / sb)
+                else:                                # flat base: uniform depth across the width
+                    pt = 0.0
+                    if eb > u2:
+                        pt = eb
+                    elif eb > u1:
+                        pt = k_ramp * ((1.0 - r1) * eb - r1 * D)
+                    Fp = H * cb * L * w * pt
+                    sig_bar = 0.5 * w
+                    sig_c = w if pt > 0.0 else 0.0
+                qx = ex - side * sig_bar * Yx      # centre of pressure on the base
+                qy = ey - side * sig_bar * Yy
+                qz = ez - side * sig_bar * Yz
+                rqx = qx - px0
+                rqy = qy - py0
+                rqz = qz - pz0
+                vqx = vx0 + wy * rqz - wz * rqy
+                vqy = vy0 + wz * rqx - wx * rqz
+                vqz = vz0 + wx * rqy - wy * rqx
+                # viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9)
+                Fn = Fp - c_n * vqz * cb * sig_c * L
+                if Fn < 0.0:
+                    Fn = 0.0
+                # ---- edge tangent in the snow plane (with the sidecut slope) and shear (Eq. 6)
+                half_dw = side * 0.5 * geo[s, i, k, G_DW]
+                gx = Tx + half_dw * Yx
+                gy = Ty + half_dw * Yy
+                ng = math.sqrt(gx * gx + gy * gy)
+                if ng > 0.0:
+                    gx /= ng
+                    gy /= ng
+                else:
+                    gx, gy = 0.0, 1.0
+                nx, ny = -gy, gx                    # z x t: lateral direction in the snow plane
+                rex = ex - px0
+                rey = ey - py0
+                rez = ez - pz0
+                vex = vx0 + wy * rez - wz * rey
+                vey = vy0 + wz * rex - wx * rez
+                vl = vex * nx + vey * ny
+                Fs = -p_star * eb * L * _smooth_sign(vl / v_star)
+                sx, sy = Fs * nx, Fs * ny
+                # ---- friction (Eq. 7) along the edge tangent, at the centre of pressure
+                Ff = -mu * Fn * _smooth_sign((vqx * gx + vqy * gy) / v_mu)
+                ffx, ffy = Ff * gx, Ff * gy
+                sub_out[s, i, k, F_NORMAL] = Fn
+                sub_out[s, i, k, F_V_LAT] = vl
+                sub_out[s, i, k, F_SHEAR] = sx
+                sub_out[s, i, k, F_SHEAR + 1] = sy
+                sub_out[s, i, k, F_SHEAR + 2] = 0.0
+                sub_out[s, i, k, F_FRICTION] = ffx
+                sub_out[s, i, k, F_FRICTION + 1] = ffy
+                sub_out[s, i, k, F_FRICTION + 2] = 0.0
+                sub_out[s, i, k, F_POINT] = qx
+                sub_out[s, i, k, F_POINT + 1] = qy
+                sub_out[s, i, k, F_POINT + 2] = qz
+                # ---- sum per segment; torque about the segment origin (DESIGN 4.9)
+                fx += sx + ffx
+                fy += sy + ffy
+                fz += Fn
+                tx += rqy * Fn - rqz * ffy - rez * sy
+                ty += rqz * ffx - rqx * Fn + rez * sx
+                tz += rqx * ffy - rqy * ffx + rex * sy - rey * sx
+                Fn_tot += Fn
+                sfx += sx
+                sfy += sy
+                ffx_tot += ffx
+                ffy_tot += ffy
+            seg_out[s, i, 0] = fx
+            seg_out[s, i, 1] = fy
+            seg_out[s, i, 2] = fz
+            seg_out[s, i, 3] = tx
+            seg_out[s, i, 4] = ty
+            seg_out[s, i, 5] = tz
+            seg_out[s, i, 6] = dmax
+        totals[s, 0] = Fn_tot
+        totals[s, 1] = math.sqrt(sfx * sfx + sfy * sfy)
+        totals[s, 2] = math.sqrt(ffx_tot * ffx_tot + ffy_tot * ffy_tot)
+
+
+# ----------------------------------------------------------------------------- public model
+
+def _sub_segment_layout(ski: Ski, n_sub: int):
+    """Sub-segment constants in the ski's own frame (DESIGN 4.1-4.2): the curve piece of each
+    sub-segment centre (-1: straight extension of an end segment), shape (19, n_sub), and
+    ``geo`` (19, n_sub, 5) with fields G_XS (segment-local x), G_T (curve parameter), G_LEN
+    (length), G_WIDTH (base width), G_DW (d width / d forward distance)."""
+    l = ski.length
+    n = len(l)
+    piece = np.full((n, n_sub), -1, dtype=np.int64)
+    tpar = np.zeros((n, n_sub))
+    xs = np.empty((n, n_sub))
+    for i in range(n):
+        for k in range(n_sub):
+            x = 0.5 * l[i] - (k + 0.5) * l[i] / n_sub       # segment-local x of the centre
+            xs[i, k] = x
+            if x >= 0.0 and i > 0:                           # front half: piece from P_{i-1} to P_i
+                span = 0.5 * (l[i - 1] + l[i])
+                piece[i, k] = i - 1
+                tpar[i, k] = (0.5 * l[i - 1] + 0.5 * l[i] - x) / span
+            elif x < 0.0 and i < n - 1:                      # rear half: piece from P_i to P_{i+1}
+                span = 0.5 * (l[i] + l[i + 1])
+                piece[i, k] = i
+                tpar[i, k] = -x / span
+    frac = (0.5 * l[:, None] - xs) / l[:, None]             # 0 at the front end, 1 at the rear end
+    width = ski.width_front[:, None] + (ski.width_rear - ski.width_front)[:, None] * frac
+    dw_fwd = np.repeat(((ski.width_front - ski.width_rear) / l)[:, None], n_sub, axis=1)
+    sub_len = np.repeat((l / n_sub)[:, None], n_sub, axis=1)
+    geo = np.stack([xs, tpar, sub_len, width, dw_fwd], axis=-1)     # fields G_*
+    return piece, geo
+
+
+class ContactModel:
+    """The contact model for one or more skis on a flat snow surface z = 0.
+
+    >>> model = ContactModel([load_ski("WC"), load_ski("WC")], Snow(H=4.0e8, p_star=1.4e5))
+    >>> out = model.evaluate(pos, quat, vel, omega)        # doctest: +SKIP
+    """
+
+    def __init__(self, skis, snow: Snow, law: str = "hypoplastic", n_sub: int = 16):
+        if law not in LAWS:
+            raise ValueError(f"unknown contact law {law!r}: use one of {', '.join(LAWS)}")
+        if isinstance(n_sub, bool) or not isinstance(n_sub, (int, np.integer)) or n_sub < 1:
+            raise ValueError(f"n_sub must be a positive integer, got {n_sub!r}")
+        if not isinstance(snow, Snow):
+            raise TypeError("snow must be a Snow instance")
+        self.skis = [load_ski(s) for s in skis]
+        if not self.skis:
+            raise ValueError("ContactModel needs at least one ski")
+        self.snow = snow
+        self.law = law
+        self.n_sub = int(n_sub)
+        layouts = [_sub_segment_layout(s, self.n_sub) for s in self.skis]
+        self._piece = np.ascontiguousarray(np.stack([p for p, _ in layouts]))
+        self._geo = np.ascontiguousarray(np.stack([g for _, g in layouts]))
+        sn = snow
+        self._par = np.array([sn.H, sn.p_star, sn.mu, sn.v_star, sn.v_mu, sn.e1_ratio, sn.e2_ratio,
+                              sn.c_n])
+
+    @property
+    def n_skis(self) -> int:
+        return len(self.skis)
+
+    def _check(self, name, a, last):
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        shape = (self.n_skis, N_SEGMENTS, last)
+        if a.shape != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+        return a
+
+    def evaluate(self, pos, quat, vel, omega) -> ContactResult:
+        """Contact forces for segment poses and velocities in S.
+
+        pos (n_skis, 19, 3) m, origin of each segment (centre of its base rectangle);
+        quat (n_skis, 19, 4) unit quaternions (w, x, y, z), segment-to-S;
+        vel (n_skis, 19, 3) m/s of the segment origin; omega (n_skis, 19, 3) rad/s, in S.
+        """
+        pos = self._check("pos", pos, 3)
+        quat = self._check("quat", quat, 4)
+        vel = self._check("vel", vel, 3)
+        omega = self._check("omega", omega, 3)
+        n, ns = self.n_skis, self.n_sub
+        seg_out = np.empty((n, N_SEGMENTS, 7))
+        totals = np.empty((n, 3))
+        sub_out = np.empty((n, N_SEGMENTS, ns, N_FIELDS))
+        err = np.zeros(3, dtype=np.int64)
+        _contact_kernel(pos, quat, vel, omega, self._geo, self._piece, self._par,
+                        self.law == "hypoplastic", seg_out, totals, sub_out, err)
+        if err[0]:
+            self._raise(err, quat)
+        return ContactResult(seg_out, totals, sub_out)
+
+    def _raise(self, err, quat):
+        code, s, i = (int(e) for e in err)
+        what = _ERR_QUANTITY[code]
+        ski = f"ski[{s + 1}] ({self.skis[s].name})"
+        if code == 3:
+            norm = float(np.linalg.norm(quat[s, i]))
+            raise ValueError(f"{ski}.seg[{i}]: {what} has length {norm:.6g}, not 1 "
+                             f"(tolerance {QUAT_NORM_TOL:g})")
+        raise ValueError(f"{ski}.seg[{i}]: {what} is not finite (NaN or Inf)")
