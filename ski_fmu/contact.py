@@ -22,14 +22,12 @@ import numba
 import numpy as np
 
 from .ski import N_SEGMENTS, Ski, load_ski
+from .surface import ERR_QUANTITY, ERR_QUAT_NORM, QUAT_NORM_TOL, frames, point_layout, surface_point
 
-QUAT_NORM_TOL = 1e-2     # |q| may differ from 1 by this much and is normalised; more is an error
 SIN_BETA_FLAT = 1e-9     # below this the base is treated as flat (no division by sin(beta))
+DEPTH_TOL = 1e-12        # m; a frontal groove deeper by less than this is round-off, not unloading
 
 LAWS = {"elastic": 1, "hypoplastic": 2}
-
-_ERR_QUANTITY = {1: "position (pos)", 2: "quaternion (quat)", 3: "quaternion (quat)",
-                 4: "velocity (vel)", 5: "angular velocity (omega)"}
 
 
 @dataclass(frozen=True)
@@ -162,7 +160,7 @@ N_FIELDS = 18
 G_XS, G_T, G_LEN, G_WIDTH, G_DW = 0, 1, 2, 3, 4
 
 
-@numba.njit(cache=True, fastmath=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, totals, sub_out, err):
     """All skis, segments and sub-segments; writes seg_out (n, 19, 7: force, torque, depth),
     totals (n, 3: Fn, |sum Fs|, |sum Ff|) and sub_out (n, 19, n_sub, N_FIELDS)."""
@@ -172,48 +170,8 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
     mag = np.empty(n_seg)             # Hermite tangent magnitude of piece f (P_f -> P_f+1)
     k_ramp = r2 / (r2 - r1)
     for s in range(n_skis):
-        # ---- segment frames, input checks
-        for i in range(n_seg):
-            for c in range(3):
-                if not math.isfinite(pos[s, i, c]):
-                    err[0], err[1], err[2] = 1, s, i
-                    return
-                if not math.isfinite(vel[s, i, c]):
-                    err[0], err[1], err[2] = 4, s, i
-                    return
-                if not math.isfinite(omega[s, i, c]):
-                    err[0], err[1], err[2] = 5, s, i
-                    return
-            qw, qx, qy, qz = quat[s, i, 0], quat[s, i, 1], quat[s, i, 2], quat[s, i, 3]
-            if not (math.isfinite(qw) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)):
-                err[0], err[1], err[2] = 2, s, i
-                return
-            nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            if abs(nq - 1.0) > QUAT_NORM_TOL:
-                err[0], err[1], err[2] = 3, s, i
-                return
-            qw /= nq
-            qx /= nq
-            qy /= nq
-            qz /= nq
-            R[i, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
-            R[i, 1, 0] = 2 * (qx * qy + qw * qz)
-            R[i, 2, 0] = 2 * (qx * qz - qw * qy)
-            R[i, 0, 1] = 2 * (qx * qy - qw * qz)
-            R[i, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
-            R[i, 2, 1] = 2 * (qy * qz + qw * qx)
-            R[i, 0, 2] = 2 * (qx * qz + qw * qy)
-            R[i, 1, 2] = 2 * (qy * qz - qw * qx)
-            R[i, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
-        # ---- Hermite tangent magnitudes: chord / cos^2(theta/4) reproduces circular arcs
-        for f in range(n_seg - 1):
-            dx = pos[s, f + 1, 0] - pos[s, f, 0]
-            dy = pos[s, f + 1, 1] - pos[s, f, 1]
-            dz = pos[s, f + 1, 2] - pos[s, f, 2]
-            chord = math.sqrt(dx * dx + dy * dy + dz * dz)
-            cth = R[f, 0, 0] * R[f + 1, 0, 0] + R[f, 1, 0] * R[f + 1, 1, 0] + R[f, 2, 0] * R[f + 1, 2, 0]
-            cth = min(1.0, max(-1.0, cth))
-            mag[f] = chord / (0.5 * (1.0 + math.sqrt(0.5 * (1.0 + cth))))
+        if not frames(pos, quat, vel, omega, s, R, mag, err):
+            return
         emax_run = 0.0                  # deepest edge among the sub-segments in front (Eq. 4)
         Fn_tot = 0.0
         sfx = 0.0
@@ -233,52 +191,8 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
             wx, wy, wz = omega[s, i, 0], omega[s, i, 1], omega[s, i, 2]
             for k in range(n_sub):
                 # ---- running surface point C, forward tangent T, cross direction Y (DESIGN 4.1)
-                f = piece[s, i, k]
-                if f < 0:                        # in front of seg[0] / behind the last segment
-                    x = geo[s, i, k, G_XS]
-                    cx = px0 + x * R[i, 0, 0]
-                    cy = py0 + x * R[i, 1, 0]
-                    cz = pz0 + x * R[i, 2, 0]
-                    Tx, Ty, Tz = R[i, 0, 0], R[i, 1, 0], R[i, 2, 0]
-                    Yx, Yy, Yz = R[i, 0, 1], R[i, 1, 1], R[i, 2, 1]
-                else:
-                    t = geo[s, i, k, G_T]
-                    t2 = t * t
-                    t3 = t2 * t
-                    m = mag[f]
-                    h00 = 2 * t3 - 3 * t2 + 1
-                    h10 = -(t3 - 2 * t2 + t) * m      # the curve runs rearward: end tangents -x_s
-                    h01 = -2 * t3 + 3 * t2
-                    h11 = -(t3 - t2) * m
-                    d00 = 6 * t2 - 6 * t
-                    d10 = -(3 * t2 - 4 * t + 1) * m
-                    d01 = -6 * t2 + 6 * t
-                    d11 = -(3 * t2 - 2 * t) * m
-                    ax, ay, az = pos[s, f, 0], pos[s, f, 1], pos[s, f, 2]
-                    bx, by, bz = pos[s, f + 1, 0], pos[s, f + 1, 1], pos[s, f + 1, 2]
-                    a0x, a0y, a0z = R[f, 0, 0], R[f, 1, 0], R[f, 2, 0]
-                    a1x, a1y, a1z = R[f + 1, 0, 0], R[f + 1, 1, 0], R[f + 1, 2, 0]
-                    cx = h00 * ax + h10 * a0x + h01 * bx + h11 * a1x
-                    cy = h00 * ay + h10 * a0y + h01 * by + h11 * a1y
-                    cz = h00 * az + h10 * a0z + h01 * bz + h11 * a1z
-                    Tx = -(d00 * ax + d10 * a0x + d01 * bx + d11 * a1x)
-                    Ty = -(d00 * ay + d10 * a0y + d01 * by + d11 * a1y)
-                    Tz = -(d00 * az + d10 * a0z + d01 * bz + d11 * a1z)
-                    inv = 1.0 / math.sqrt(Tx * Tx + Ty * Ty + Tz * Tz)
-                    Tx *= inv
-                    Ty *= inv
-                    Tz *= inv
-                    Yx = (1.0 - t) * R[f, 0, 1] + t * R[f + 1, 0, 1]
-                    Yy = (1.0 - t) * R[f, 1, 1] + t * R[f + 1, 1, 1]
-                    Yz = (1.0 - t) * R[f, 2, 1] + t * R[f + 1, 2, 1]
-                yt = Yx * Tx + Yy * Ty + Yz * Tz
-                Yx -= yt * Tx
-                Yy -= yt * Ty
-                Yz -= yt * Tz
-                inv = 1.0 / math.sqrt(Yx * Yx + Yy * Yy + Yz * Yz)
-                Yx *= inv
-                Yy *= inv
-                Yz *= inv
+                cx, cy, cz, Tx, Ty, Tz, Yx, Yy, Yz = surface_point(
+                    pos, R, mag, s, i, piece[s, i, k], geo[s, i, k, G_T], geo[s, i, k, G_XS])
                 # ---- lower edge, edging angle, edge depth (DESIGN 4.2)
                 side = -1.0 if Yz > 0.0 else 1.0     # +1: the +y_s (left) edge is the lower one
                 sb = abs(Yz)
@@ -301,7 +215,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
                 if eb > dmax:
                     dmax = eb
                 D = 0.0
-                if hypo and emax_run > eb:
+                if hypo and emax_run - eb > DEPTH_TOL:
                     D = emax_run - eb
                 if eb > emax_run:
                     emax_run = eb
@@ -416,21 +330,8 @@ def _sub_segment_layout(ski: Ski, n_sub: int):
     (length), G_WIDTH (base width), G_DW (d width / d forward distance)."""
     l = ski.length
     n = len(l)
-    piece = np.full((n, n_sub), -1, dtype=np.int64)
-    tpar = np.zeros((n, n_sub))
-    xs = np.empty((n, n_sub))
-    for i in range(n):
-        for k in range(n_sub):
-            x = 0.5 * l[i] - (k + 0.5) * l[i] / n_sub       # segment-local x of the centre
-            xs[i, k] = x
-            if x >= 0.0 and i > 0:                           # front half: piece from P_{i-1} to P_i
-                span = 0.5 * (l[i - 1] + l[i])
-                piece[i, k] = i - 1
-                tpar[i, k] = (0.5 * l[i - 1] + 0.5 * l[i] - x) / span
-            elif x < 0.0 and i < n - 1:                      # rear half: piece from P_i to P_{i+1}
-                span = 0.5 * (l[i] + l[i + 1])
-                piece[i, k] = i
-                tpar[i, k] = -x / span
+    xs = 0.5 * l[:, None] - (np.arange(n_sub)[None, :] + 0.5) * l[:, None] / n_sub
+    piece, tpar = point_layout(l, np.repeat(np.arange(n)[:, None], n_sub, axis=1), xs)
     frac = (0.5 * l[:, None] - xs) / l[:, None]             # 0 at the front end, 1 at the rear end
     width = ski.width_front[:, None] + (ski.width_rear - ski.width_front)[:, None] * frac
     dw_fwd = np.repeat(((ski.width_front - ski.width_rear) / l)[:, None], n_sub, axis=1)
@@ -501,9 +402,9 @@ class ContactModel:
 
     def _raise(self, err, quat):
         code, s, i = (int(e) for e in err)
-        what = _ERR_QUANTITY[code]
+        what = ERR_QUANTITY[code]
         ski = f"ski[{s + 1}] ({self.skis[s].name})"
-        if code == 3:
+        if code == ERR_QUAT_NORM:
             norm = float(np.linalg.norm(quat[s, i]))
             raise ValueError(f"{ski}.seg[{i}]: {what} has length {norm:.6g}, not 1 "
                              f"(tolerance {QUAT_NORM_TOL:g})")
