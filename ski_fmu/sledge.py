@@ -1,0 +1,794 @@
+"""Multibody model of the paper's sledge on two segmented skis, in MuJoCo (DESIGN.md sections 3, 5).
+
+Frames
+------
+* MuJoCo's world frame is the slope frame S (x across the slope, y down the fall line, z out of
+  the snow; snow surface z = 0). Gravity g_S = 9.81 (0, sin a, -cos a), a = ``slope_deg``.
+* Segment body frame (``ski{k}_seg{i}``, k = 1 left, 2 right, i = 0 shovel .. 18 tail): origin at
+  the centre of the segment's BASE rectangle (bottom face), x_s forward, y_s to the ski's left,
+  z_s up out of the base -- exactly the pose :meth:`ContactModel.evaluate` takes. The segment is a
+  box l x w x t (w the mean base width) with its centre of mass t/2 above the origin.
+* Sledge body frame (``sledge``, the free body): origin at the base centre of the RIGHT ski's
+  seg[10] (the reference point of Eq. 8), x forward along the skis, y horizontal to the left
+  (in the snow plane), z normal to the snow when set up. The sledge inertia (roll / pitch / yaw)
+  is about these axes at its centre of mass. Both skis are rolled by the edge angle b about x onto
+  their LEFT edge (y_s = cos(b) left - sin(b) z): they stand parallel, the left ski's seg[10] base
+  centre 0.30 m (``stance_m``) horizontally to the left of the right one's, so both edges touch a
+  flat snow surface together.
+
+Joints
+------
+Joint j (0..17) sits between seg[j] and seg[j+1] at their common boundary on the base line
+(z_s = 0) and is two hinges: ``ski{k}_bend{j}`` (about y_s) and ``ski{k}_tors{j}`` (about x_s),
+with the ski file's k_bend / c_bend and k_torsion / c_torsion. The tree grows from the binding
+outwards, so the axes of the rear joints are flipped; with that, every angle has one meaning:
+q_bend[j] is the rotation of seg[j] relative to seg[j+1] about +y_s (positive: front end down,
+convex-up like camber), q_tors[j] about +x_s.
+Rest angles (``springref``): the camber is a constant rest curvature on the body joints 1..17
+(the rigid binding block a chord of that arc), scaled so that the unloaded base line rises
+``camber_m`` above the chord through the contact ends (front of seg[1], rear of seg[18]); joint 0
+lifts the shovel tip ``shovel_rise_m`` above that chord. Torsion rests at 0.
+
+Binding
+-------
+The binding segments (``ski.binding_segments``, 9..12) are bodies without joints, children of the
+sledge body: exactly rigid to it (no soft weld equality constraint, no extra DOF, no constraint
+solve; the plate stiffens the ski there anyway, DESIGN 3). The paper's spherical boot joint, toe
+bracket and sliding heel are not modelled. 2 x 15 flexible joints x 2 hinges + the free sledge =
+66 DOF; the ski file's binding mass stays on the binding segments.
+A joint spring stands for the beam between the centres of the segments it joins (k = EI /
+spacing). Next to the block the held segment's half of that cell is rigid, so the two joints
+bordering the block get k = EI / (l/2) (twice the file's value for equal segments; damping alike;
+``plate_cells=False`` keeps the file's values). Measured against Euler-Bernoulli beam theory with
+the ski's EI(x), clamped at the block's end, 10 N at the end (tests/test_sledge_mbs.py): the
+deflection line along the body within 2.1 % (WC, XT, shovel and tail loads); at the shovel tip
++3.4 % (WC) / +6.5 % (XT: the 0.20 m shovel is one rigid segment); without the correction the
+tip is +9 % / +12 % off and the line near the binding +96 %.
+
+Integrator and step (measured on this machine; ``python -m ski_fmu.sledge``)
+----------------------------------------------------------------------------
+MuJoCo's ``Euler`` (semi-implicit: velocity first, joint damping implicit) and ``implicitfast``
+(damping implicit, no Coriolis derivatives) treat the joint STIFFNESS explicitly, so the step is
+limited by the highest joint frequency; only ``discrete`` (metric M + hD + h^2 K) treats it
+implicitly. Linearised (M^-1 K, ``joint_omega_max``) the highest frequency is 1.71e4 rad/s (WC) /
+1.96e4 rad/s (XT), a forebody zig-zag bending mode of the light segments: Euler is stable for
+dt < 2/omega = 1.17e-4 s / 1.02e-4 s.
+Default: ``Euler``, dt = 5e-5 s. Cost: a whole mj_step of the 66-DOF model 15-17 us, pose export
+(``segment_state``) 1.0 us, force application 1.0 us (``visual=True`` box geoms add ~10 us a
+step); with the contact model (n_sub = 16) a coupled step was 65-85 us on this (shared) machine.
+Convergence, 2 s from the WC / XT starts (Howe-bent, paper's fitted snow, explicit coupling),
+against Euler 2.5e-5: Euler 5e-5 moves the reference track < 0.05 mm, mean normal force equal
+(597.9 / 586.1 N); Euler 1e-4 WC < 0.1 mm but XT 2.0 mm and +3.9 % normal force (omega dt = 1.96,
+at the limit); ``implicitfast`` gave the same numbers as Euler (nothing here for it to add);
+``discrete`` 2e-4 moved WC 3 mm / XT 56 mm with -35 % normal force (XT), 5e-4 84 / 207 mm, -23 %.
+Energy without damping and contact, 1 s, gravity on: total within 8e-5 (WC) / 2.8e-4 (XT) of the
+energy exchanged; the vibration energy decays numerically by 2 % / 6.5 % a second at 5e-5 (1 % /
+4.4 % at 2.5e-5, 7 % / 22 % at 1e-4; ``discrete`` at 5e-5: 35 %), far below the skis' physical
+2 % modal damping. Contact forces are explicit in any case (``step1`` -> contact -> ``step2``).
+
+Initial state (``SledgeModel.reset``)
+-------------------------------------
+Reference point at plan (0, 0), heading psi, speed v0 along it (optionally a yaw rate), skis at
+rest shape or carved (``bend="howe"``: bending curvature tan(b) / r_s, Howe's R = r_s cos b, lays
+every flexible segment's edge on the snow within 0.05 mm; the straight binding block, a chord,
+stays up to 0.3 mm (WC) / 0.6 mm (XT) above), pitched (< 0.1 deg) so that the right ski's lower
+edge is level at its contact ends (the sidecut's waist is not at the binding centre), then lowered
+so that the deepest edge point is at z = -depth.
+
+Estimates
+---------
+All sledge data are estimates (``data/sledges/default.json``, flagged ``estimated``): mass 55 kg
+without skis, stance 0.30 m, inertia 1.6 / 5.8 / 5.8 kg m^2, centre of mass 0.25 m above the snow
+and 0.09 m towards the turn centre. DESIGN 5's prototype tipped at 0.35 m: with a 0.30 m stance
+and XT's lateral demand (0.22 g inward early, 0.72 g outward late) the edges both stay loaded
+only below about 0.31 m; at 0.25 m the sideways window is 0.06..0.12 m, and 0.09 m is its middle
+(the file's ``source`` says so). The ski data are the ski files' estimates.
+
+Coupling loop (the engine's job; sketch)::
+
+    m = SledgeModel("WC", "WC"); m.reset(heading_deg=44, v0=0.8)
+    cm = ContactModel(m.skis, snow)
+    for _ in range(n):
+        m.step1()                                  # kinematics of the current state
+        out = cm.evaluate(*m.segment_state())      # (2, 19, ...) views, no copies
+        m.apply_forces(out.force, out.torque)      # about the segment origins, in S
+        m.step2()                                  # dynamics + integration
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numba
+import numpy as np
+
+from .geometry import edged_frame, heading_direction, matrix_to_quat
+from .ski import N_JOINTS, N_SEGMENTS, Ski, SkiFileError, _number, load_ski
+
+G = 9.81
+INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "discrete": mujoco.mjtIntegrator.mjINT_DISCRETE,
+               "RK4": mujoco.mjtIntegrator.mjINT_RK4}
+DEFAULT_DT = 5e-5
+DEFAULT_INTEGRATOR = "Euler"
+REFERENCE_SEGMENT = 10          # seg[10] of the right ski: the track reference point (Eq. 8)
+
+
+# ----------------------------------------------------------------------------- sledge file
+
+class SledgeFileError(ValueError):
+    """A sledge definition that cannot be used; the message names the file and the field."""
+
+
+SLEDGE_REQUIRED = ("mass_kg", "stance_m", "inertia_roll_kg_m2", "inertia_pitch_kg_m2",
+                   "inertia_yaw_kg_m2", "com_height_m", "com_lateral_m")
+
+
+@dataclass(frozen=True)
+class Sledge:
+    """A validated sledge definition, SI units.
+
+    mass        kg, the rigid sledge without skis (the bindings are on the ski segments)
+    stance      m, horizontal distance between the two skis' centre lines at seg[10]
+    inertia     (roll, pitch, yaw) kg m^2 about the centre of mass, sledge axes (x forward,
+                y left, z snow normal)
+    com_height  m, centre of mass above the snow surface when seg[10]'s edges touch it
+    com_lateral m, horizontal shift of the centre of mass towards the turn centre (the skis'
+                left) from the midpoint between the skis' centre lines
+    com_fore_aft m, forward shift of the centre of mass from seg[10]'s base centres
+    """
+
+    name: str
+    mass: float
+    stance: float
+    inertia: tuple
+    com_height: float
+    com_lateral: float
+    com_fore_aft: float = 0.0
+    estimated: bool = True
+    source: str = ""
+    path: str = ""
+
+
+def shipped_sledges() -> list[str]:
+    folder = resources.files("ski_fmu.data") / "sledges"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def sledge_from_dict(d: dict, where: str = "sledge") -> Sledge:
+    """Validate a sledge definition (the parsed JSON) and build a :class:`Sledge`."""
+    if not isinstance(d, dict):
+        raise SledgeFileError(f"{where}: the top level must be a JSON object")
+    for key in SLEDGE_REQUIRED:
+        if key not in d:
+            raise SledgeFileError(f"{where}: missing key '{key}'")
+
+    def num(key, default=None, **kw):
+        try:
+            return _number(d.get(key, default), f"{where}: {key}", **kw)
+        except SkiFileError as exc:
+            raise SledgeFileError(str(exc)) from None
+
+    inertia = tuple(num(k, positive=True) for k in SLEDGE_REQUIRED[2:5])
+    a, b, c = sorted(inertia)
+    if a + b < c:
+        raise SledgeFileError(f"{where}: inertia_roll/pitch/yaw_kg_m2 {inertia} violate the triangle "
+                              f"inequality (no rigid body has them: the two smaller must sum to at "
+                              f"least the largest)")
+    name = d.get("name", Path(where).stem)
+    if not isinstance(name, str) or not name:
+        raise SledgeFileError(f"{where}: 'name' must be a non-empty string")
+    return Sledge(name=name, mass=num("mass_kg", positive=True), stance=num("stance_m", positive=True),
+                  inertia=inertia, com_height=num("com_height_m", positive=True),
+                  com_lateral=num("com_lateral_m"), com_fore_aft=num("com_fore_aft_m", 0.0),
+                  estimated=bool(d.get("estimated", True)), source=str(d.get("source", "")), path=where)
+
+
+def load_sledge(name_or_path="default") -> Sledge:
+    """Load a shipped sledge by name (``"default"``) or a sledge JSON file by path.
+
+    Raises :class:`SledgeFileError` (a ``ValueError``) naming the file and the field."""
+    if isinstance(name_or_path, Sledge):
+        return name_or_path
+    text = str(name_or_path)
+    shipped = resources.files("ski_fmu.data") / "sledges" / f"{text}.json"
+    if "/" not in text and "\\" not in text and not text.endswith(".json") and shipped.is_file():
+        return sledge_from_dict(json.loads(shipped.read_text()), where=f"sledge '{text}'")
+    path = Path(text)
+    if not path.is_file():
+        raise SledgeFileError(f"unknown sledge '{text}': not a shipped sledge "
+                              f"({', '.join(shipped_sledges())}) and no such file")
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SledgeFileError(f"{path}: cannot read sledge file ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise SledgeFileError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    return sledge_from_dict(d, where=str(path))
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """Run set-up: slope and edge angle fix the model; heading and v0 are :meth:`reset` defaults."""
+
+    slope_deg: float = 13.0
+    edge_angle_deg: float = 35.0
+    heading_deg: float = 0.0
+    v0: float = 0.0
+
+    def __post_init__(self):
+        for k in ("slope_deg", "edge_angle_deg", "heading_deg", "v0"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"RunSetup.{k} must be a finite number, got {v!r}")
+        if not 0.0 <= self.slope_deg < 90.0:
+            raise ValueError(f"RunSetup.slope_deg must be in [0, 90), got {self.slope_deg!r}")
+        if not 0.0 <= self.edge_angle_deg < 90.0:
+            raise ValueError(f"RunSetup.edge_angle_deg must be in [0, 90), got {self.edge_angle_deg!r}")
+
+    @property
+    def gravity(self) -> np.ndarray:
+        a = math.radians(self.slope_deg)
+        return G * np.array([0.0, math.sin(a), -math.cos(a)])
+
+
+# ----------------------------------------------------------------------------- ski geometry
+
+def _rigid_block(ski: Ski, rigid_binding: bool) -> tuple[int, int, int]:
+    """(first, last, anchor) segment of the rigid block the tree grows from."""
+    if not rigid_binding:
+        return REFERENCE_SEGMENT, REFERENCE_SEGMENT, REFERENCE_SEGMENT
+    b = ski.binding_segments
+    anchor = REFERENCE_SEGMENT if REFERENCE_SEGMENT in b else b[0]
+    return b[0], b[-1], anchor
+
+
+def flexible_joints(ski: Ski, rigid_binding: bool = True) -> np.ndarray:
+    """Indices of the joints that exist (not inside the rigid binding block)."""
+    b0, b1, _ = _rigid_block(ski, rigid_binding)
+    return np.array([j for j in range(N_JOINTS) if not (b0 <= j and j + 1 <= b1)])
+
+
+def joint_scale(ski: Ski, rigid_binding: bool = True, plate_cells: bool = True) -> np.ndarray:
+    """(18,) factor on the ski file's joint stiffness and damping. A joint spring discretises the
+    beam between the centres of the two segments it joins (k = EI / spacing). Next to the rigid
+    binding block the held segment's half of that cell is rigid (the plate), so with
+    ``plate_cells`` the two joints bordering the block get k = EI / (l_free / 2), l_free the
+    length of the flexible neighbour (factor spacing / (l_free / 2), 2 for equal segments);
+    damping scales alike (same damping ratio)."""
+    f = np.ones(N_JOINTS)
+    b0, b1, _ = _rigid_block(ski, rigid_binding)
+    if plate_cells and rigid_binding:
+        sp = ski.joint_spacing
+        if b0 >= 1:
+            f[b0 - 1] = sp[b0 - 1] / (0.5 * ski.length[b0 - 1])
+        if b1 <= N_JOINTS - 1:
+            f[b1] = sp[b1] / (0.5 * ski.length[b1 + 1])
+    return f
+
+
+def arc_angles(ski: Ski, rigid_binding: bool = True) -> np.ndarray:
+    """(18,) bending angles (rad) of a unit-curvature arc through the body joints 1..17: the
+    distance between the centres of the two rigid pieces a joint joins (the rigid block counts as
+    one piece, so it is a chord of the arc). Zero for joint 0 (the shovel) and inside the block."""
+    b0, b1, _ = _rigid_block(ski, rigid_binding)
+    L = ski.length
+    piece = L.copy()                              # length of the rigid piece each segment is in
+    piece[b0:b1 + 1] = L[b0:b1 + 1].sum()
+    q = np.zeros(N_JOINTS)
+    for j in flexible_joints(ski, rigid_binding):
+        if j >= 1:
+            q[j] = 0.5 * (piece[j] + piece[j + 1])
+    return q
+
+
+def base_line_2d(ski: Ski, q_bend, rigid_binding: bool = True) -> np.ndarray:
+    """Side view of the base line for bending angles ``q_bend`` (18,): (20, 2) points (x forward,
+    z up) in the anchor segment's frame; point j is the front end of seg[j] (point 19: the tail).
+    Angles inside the rigid block are ignored."""
+    b0, b1, a = _rigid_block(ski, rigid_binding)
+    L = ski.length
+    ends = np.append(ski.segment_front_x, ski.total_length)      # from the tip, backwards
+    pts = np.zeros((N_SEGMENTS + 1, 2))
+    pts[b0:b1 + 2, 0] = ski.segment_front_x[a] + 0.5 * L[a] - ends[b0:b1 + 2]   # the straight block
+    th = 0.0                                  # segment pitch: x_s = (cos th, -sin th)
+    for j in range(b0 - 1, -1, -1):           # forward chain: seg[j] = seg[j+1] rotated by q_j
+        th += q_bend[j]
+        pts[j] = pts[j + 1] + L[j] * np.array([math.cos(th), -math.sin(th)])
+    th = 0.0
+    for j in range(b1 + 1, N_SEGMENTS):       # rear chain: seg[j] = seg[j-1] rotated by -q_{j-1}
+        th -= q_bend[j - 1]
+        pts[j + 1] = pts[j] - L[j] * np.array([math.cos(th), -math.sin(th)])
+    return pts
+
+
+def _sagitta(pts: np.ndarray) -> float:
+    """Largest height of the base points 1..18 above the chord from point 1 to point 19."""
+    p0, p1 = pts[N_SEGMENTS], pts[1]                  # chord pointing forward
+    d = (p1 - p0) / np.linalg.norm(p1 - p0)
+    rel = pts[1:N_SEGMENTS + 1] - p0
+    return float(np.max(d[0] * rel[:, 1] - d[1] * rel[:, 0]))
+
+
+def rest_bend_angles(ski: Ski, rigid_binding: bool = True) -> np.ndarray:
+    """(18,) rest angles of the bending joints (rad, sign convention of the module docstring):
+    the camber as a constant rest curvature on the flexible joints 1..17, scaled so that the base
+    line rises ``camber`` above the chord through the contact ends (front of seg[1], rear of
+    seg[18]); joint 0 lifts the shovel tip ``shovel_rise`` above that chord."""
+    q = np.zeros(N_JOINTS)
+    if ski.camber > 0.0:
+        q = arc_angles(ski, rigid_binding)        # unit curvature, then scaled: the sagitta is
+        for _ in range(3):                        # linear in kappa up to O((kappa L)^2)
+            q *= ski.camber / _sagitta(base_line_2d(ski, q, rigid_binding))
+    pts = base_line_2d(ski, q, rigid_binding)
+    chord = pts[1] - pts[N_SEGMENTS]
+    u = pts[1] - pts[2]                           # seg[1], forward
+    phi1 = math.atan2(chord[0] * u[1] - chord[1] * u[0], chord @ u)   # seg[1] above the chord
+    q[0] = phi1 - math.asin(min(1.0, ski.shovel_rise / ski.length[0]))
+    return q
+
+
+def carved_bend_angles(ski: Ski, radius: float, edge_angle: float,
+                       rigid_binding: bool = True) -> np.ndarray:
+    """(18,) bending angles that lay the edge of a ski edged by ``edge_angle`` (rad) on a circle
+    of ``radius`` (m) in the snow plane: bending curvature sin(b) / R (the edge's curvature
+    vector lies in the snow plane; with the sidecut 1/r_s this is Howe's R = r_s cos b). The
+    shovel joint keeps its rest angle."""
+    q = -math.sin(edge_angle) / radius * arc_angles(ski, rigid_binding)
+    q[0] = rest_bend_angles(ski, rigid_binding)[0]
+    return q
+
+
+def howe_radius(ski: Ski, edge_angle: float) -> float:
+    """Howe's carving radius r_s cos(b) (m)."""
+    if math.isinf(ski.sidecut_radius):
+        raise ValueError(f"ski {ski.name!r} has no sidecut: no Howe radius")
+    return ski.sidecut_radius * math.cos(edge_angle)
+
+
+# ----------------------------------------------------------------------------- MJCF
+
+def _f(v) -> str:
+    return " ".join(f"{float(x):.12g}" for x in np.atleast_1d(v))
+
+
+def _box(ski: Ski, i: int) -> tuple[float, float, float]:
+    """Segment box: length, mean base width, thickness (m)."""
+    return ski.length[i], 0.5 * (ski.width_front[i] + ski.width_rear[i]), ski.thickness[i]
+
+
+def _segment_inertial(ski: Ski, i: int) -> str:
+    (l, w, t), m = _box(ski, i), ski.mass[i]
+    I = m / 12.0 * np.array([w * w + t * t, l * l + t * t, l * l + w * w])
+    return f'<inertial pos="0 0 {_f(0.5 * t)}" mass="{_f(m)}" diaginertia="{_f(I)}"/>'
+
+
+def _segment_geom(ski: Ski, i: int, k: int) -> str:
+    l, w, t = _box(ski, i)
+    rgba = "0.2 0.3 0.8 1" if k == 1 else "0.8 0.2 0.2 1"
+    return (f'<geom type="box" size="{_f([0.5 * l, 0.5 * w, 0.5 * t])}" pos="0 0 {_f(0.5 * t)}" '
+            f'contype="0" conaffinity="0" group="1" rgba="{rgba}"/>')
+
+
+def ski_body_xml(ski: Ski, k: int, pos, quat, *, rigid_binding=True, root_joint="", visual=True,
+                 damping=True, plate_cells=True) -> str:
+    """MJCF of one ski as a body tree rooted at its anchor segment (seg[10]) placed at ``pos``,
+    ``quat`` in the parent; ``root_joint`` is inserted into the anchor (e.g. a freejoint)."""
+    b0, b1, a = _rigid_block(ski, rigid_binding)
+    L = ski.length
+    centre = ski.segment_front_x + 0.5 * L
+    qref = rest_bend_angles(ski, rigid_binding)
+    name = f"ski{k}"
+
+    scale = joint_scale(ski, rigid_binding, plate_cells)
+    dscale = scale if damping else np.zeros(N_JOINTS)
+
+    def joints(j: int, sign: float, x: float) -> str:
+        return (f'<joint name="{name}_bend{j}" type="hinge" pos="{_f(x)} 0 0" axis="0 {_f(sign)} 0" '
+                f'stiffness="{_f(scale[j] * ski.k_bend[j])}" damping="{_f(dscale[j] * ski.c_bend[j])}" '
+                f'springref="{_f(qref[j])}"/>'
+                f'<joint name="{name}_tors{j}" type="hinge" pos="{_f(x)} 0 0" axis="{_f(sign)} 0 0" '
+                f'stiffness="{_f(scale[j] * ski.k_torsion[j])}" damping="{_f(dscale[j] * ski.c_torsion[j])}"/>')
+
+    def body(i: int, inner: str, head: str, body_pos) -> str:
+        geom = _segment_geom(ski, i, k) if visual else ""
+        return (f'<body name="{name}_seg{i}" pos="{_f(body_pos)}">{head}{_segment_inertial(ski, i)}'
+                f'{geom}{inner}</body>')
+
+    front = ""                                   # seg[0] .. seg[b0-1], innermost first
+    for i in range(0, b0):
+        front = body(i, front, joints(i, 1.0, -0.5 * L[i]), [0.5 * (L[i] + L[i + 1]), 0, 0])
+    rear = ""                                    # seg[18] .. seg[b1+1]
+    for i in range(N_SEGMENTS - 1, b1, -1):
+        rear = body(i, rear, joints(i - 1, -1.0, 0.5 * L[i]), [-0.5 * (L[i - 1] + L[i]), 0, 0])
+
+    def chains(i: int) -> str:
+        return (front if i == b0 else "") + (rear if i == b1 else "")
+
+    inner = "".join(body(i, chains(i), "", [centre[a] - centre[i], 0, 0])
+                    for i in range(b0, b1 + 1) if i != a)
+    geom = _segment_geom(ski, a, k) if visual else ""
+    return (f'<body name="{name}_seg{a}" pos="{_f(pos)}" quat="{_f(quat)}">{root_joint}'
+            f'{_segment_inertial(ski, a)}{geom}{chains(a)}{inner}</body>')
+
+
+def _model_xml(body_xml: str, gravity, dt: float, integrator: str, title: str) -> str:
+    return (f'<mujoco model="{title}"><compiler angle="radian" inertiafromgeom="false"/>'
+            f'<option timestep="{_f(dt)}" integrator="{integrator}" gravity="{_f(gravity)}">'
+            f'<flag contact="disable" constraint="disable"/></option><worldbody>{body_xml}</worldbody></mujoco>')
+
+
+# ----------------------------------------------------------------------------- fast kernels
+
+@numba.njit(cache=True)
+def _export_kernel(xpos, xquat, cvel, subtree_com, body, root, pos, quat, vel, omega):
+    """Segment poses and velocities in S: cvel is (angular, linear) at the root's subtree CoM."""
+    for k in range(body.shape[0]):
+        b = body[k]
+        r = root[k]
+        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        rx = xpos[b, 0] - subtree_com[r, 0]
+        ry = xpos[b, 1] - subtree_com[r, 1]
+        rz = xpos[b, 2] - subtree_com[r, 2]
+        for c in range(3):
+            pos[k, c] = xpos[b, c]
+        for c in range(4):
+            quat[k, c] = xquat[b, c]
+        vel[k, 0] = cvel[b, 3] + wy * rz - wz * ry
+        vel[k, 1] = cvel[b, 4] + wz * rx - wx * rz
+        vel[k, 2] = cvel[b, 5] + wx * ry - wy * rx
+        omega[k, 0] = wx
+        omega[k, 1] = wy
+        omega[k, 2] = wz
+
+
+@numba.njit(cache=True)
+def _apply_kernel(force, torque, body, xpos, xipos, xfrc):
+    """xfrc_applied acts at the body CoM: tau_com = tau_o + (o - com) x F."""
+    for k in range(body.shape[0]):
+        b = body[k]
+        fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
+        dx = xpos[b, 0] - xipos[b, 0]
+        dy = xpos[b, 1] - xipos[b, 1]
+        dz = xpos[b, 2] - xipos[b, 2]
+        xfrc[b, 0] = fx
+        xfrc[b, 1] = fy
+        xfrc[b, 2] = fz
+        xfrc[b, 3] = torque[k, 0] + dy * fz - dz * fy
+        xfrc[b, 4] = torque[k, 1] + dz * fx - dx * fz
+        xfrc[b, 5] = torque[k, 2] + dx * fy - dy * fx
+
+
+# ----------------------------------------------------------------------------- models
+
+class _SegmentedModel:
+    """MuJoCo model + data of one or more segmented skis; fast segment I/O in S."""
+
+    def _setup(self, xml: str, skis: list, integrator: str, energy: bool):
+        self.xml = xml
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        if energy:
+            self.model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+        self.data = mujoco.MjData(self.model)
+        self.skis = skis
+        self.integrator = integrator
+        m, d = self.model, self.data
+        n = len(skis)
+        body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+        self.seg_body = np.array([[body(f"ski{s + 1}_seg{i}") for i in range(N_SEGMENTS)]
+                                  for s in range(n)], dtype=np.int64)
+        flat = np.ascontiguousarray(self.seg_body.reshape(-1))
+        self._body = flat
+        self._root = np.ascontiguousarray(m.body_rootid[flat].astype(np.int64))
+        # joint address tables: -1 where the joint does not exist (inside the rigid block)
+        self.bend_qpos = np.full((n, N_JOINTS), -1, dtype=np.int64)
+        self.tors_qpos = np.full((n, N_JOINTS), -1, dtype=np.int64)
+        self.bend_dof = np.full((n, N_JOINTS), -1, dtype=np.int64)
+        self.tors_dof = np.full((n, N_JOINTS), -1, dtype=np.int64)
+        for s in range(n):
+            for j in range(N_JOINTS):
+                for kind, qa, da in (("bend", self.bend_qpos, self.bend_dof),
+                                     ("tors", self.tors_qpos, self.tors_dof)):
+                    jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"ski{s + 1}_{kind}{j}")
+                    if jid >= 0:
+                        qa[s, j] = m.jnt_qposadr[jid]
+                        da[s, j] = m.jnt_dofadr[jid]
+        # cached views of MjData buffers (they never move while ``data`` lives)
+        self._xpos, self._xquat, self._xipos = d.xpos, d.xquat, d.xipos
+        self._cvel, self._subtree_com, self._xfrc = d.cvel, d.subtree_com, d.xfrc_applied
+        self._pos = np.zeros((n, N_SEGMENTS, 3))
+        self._quat = np.zeros((n, N_SEGMENTS, 4))
+        self._vel = np.zeros((n, N_SEGMENTS, 3))
+        self._omega = np.zeros((n, N_SEGMENTS, 3))
+        self._flat_out = tuple(a.reshape(n * N_SEGMENTS, -1) for a in
+                               (self._pos, self._quat, self._vel, self._omega))
+
+    # -- state I/O ------------------------------------------------------------------------
+    def segment_state(self):
+        """pos (n, 19, 3) base centres, quat (n, 19, 4) w,x,y,z segment-to-S, vel (n, 19, 3) of the
+        segment origins, omega (n, 19, 3), all in S, for the kinematics last computed (``step1``,
+        ``forward``, ``reset``). Returns internal buffers, overwritten by the next call."""
+        _export_kernel(self._xpos, self._xquat, self._cvel, self._subtree_com, self._body, self._root,
+                       *self._flat_out)
+        return self._pos, self._quat, self._vel, self._omega
+
+    def apply_forces(self, force, torque):
+        """Set the snow forces (n, 19, 3) N and torques (n, 19, 3) N m about the segment origins,
+        in S, as xfrc_applied (converted to the CoM) for the next ``step2``/``step``. Uses the
+        kinematics last computed."""
+        n = len(self.skis) * N_SEGMENTS
+        _apply_kernel(np.ascontiguousarray(force).reshape(n, 3), np.ascontiguousarray(torque).reshape(n, 3),
+                      self._body, self._xpos, self._xipos, self._xfrc)
+
+    def clear_forces(self):
+        self._xfrc[:] = 0.0
+
+    # -- stepping -------------------------------------------------------------------------
+    def forward(self):
+        mujoco.mj_forward(self.model, self.data)
+
+    def step1(self):
+        """Kinematics, passive forces, energy of the current state (MuJoCo mj_step1)."""
+        mujoco.mj_step1(self.model, self.data)
+
+    def step2(self):
+        """Dynamics with the applied forces and integration by one step (mj_step2)."""
+        mujoco.mj_step2(self.model, self.data)
+
+    def step(self, n: int = 1):
+        """``n`` whole steps with the current xfrc_applied (no contact update)."""
+        mujoco.mj_step(self.model, self.data, nstep=n)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def energy(self) -> tuple[float, float]:
+        """(potential incl. joint springs, kinetic) J of the current state (needs ``energy=True``)."""
+        mujoco.mj_energyPos(self.model, self.data)
+        mujoco.mj_energyVel(self.model, self.data)
+        return float(self.data.energy[0]), float(self.data.energy[1])
+
+    # -- joints ---------------------------------------------------------------------------
+    def set_bend(self, s: int, q_bend):
+        """Set the bending angles (18,) of ski index s (angles inside the rigid block ignored)."""
+        ok = self.bend_qpos[s] >= 0
+        self.data.qpos[self.bend_qpos[s, ok]] = np.asarray(q_bend, dtype=float)[ok]
+
+    def bend(self, s: int) -> np.ndarray:
+        """(18,) bending angles of ski index s (NaN for joints inside the rigid block)."""
+        out = np.full(N_JOINTS, np.nan)
+        ok = self.bend_qpos[s] >= 0
+        out[ok] = self.data.qpos[self.bend_qpos[s, ok]]
+        return out
+
+    def joint_omega_max(self) -> float:
+        """Highest undamped natural frequency (rad/s) of the joint springs, linearised about the
+        current configuration (eigenvalues of M^-1 K, K the joint stiffness, zero on free DOFs):
+        the explicit (Euler) step limit is 2 / omega_max."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        K = np.diag(m.jnt_stiffness[m.dof_jntid])
+        w2 = np.linalg.eigvals(np.linalg.solve(M, K)).real
+        return float(math.sqrt(max(w2.max(), 0.0)))
+
+
+class SledgeModel(_SegmentedModel):
+    """The sledge with two segmented skis (left = ski[1], right = ski[2]) in MuJoCo.
+
+    Skis and sledge are names of shipped files, paths, or loaded :class:`Ski` / :class:`Sledge`.
+    Arrays over skis are ordered [left, right] like ``ContactModel([left, right], ...)``.
+    """
+
+    def __init__(self, ski_left="WC", ski_right="WC", sledge="default", setup: RunSetup | None = None,
+                 *, integrator: str = DEFAULT_INTEGRATOR, dt: float = DEFAULT_DT, visual: bool = False,
+                 energy: bool = False, damping: bool = True):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {integrator!r}: use one of {', '.join(INTEGRATORS)}")
+        if not (isinstance(dt, (int, float)) and 0.0 < dt < 0.01):
+            raise ValueError(f"dt must be in (0, 0.01) s, got {dt!r}")
+        self.setup = setup or RunSetup()
+        self.sledge = load_sledge(sledge)
+        skis = [load_ski(ski_left), load_ski(ski_right)]
+        b = math.radians(self.setup.edge_angle_deg)
+        sl = self.sledge
+        q_roll = matrix_to_quat(edged_frame((1.0, 0.0, 0.0), b))   # skis in the sledge frame
+        right = skis[1]
+        w10 = 0.5 * (right.width_front[REFERENCE_SEGMENT] + right.width_rear[REFERENCE_SEGMENT])
+        z_centre = 0.5 * w10 * math.sin(b)       # base centre above the snow when its edge touches
+        com = np.array([sl.com_fore_aft, 0.5 * sl.stance + sl.com_lateral, sl.com_height - z_centre])
+        free = '<freejoint name="sledge"/>'
+        vis = (f'<geom type="sphere" size="0.04" pos="{_f(com)}" contype="0" conaffinity="0" group="1" '
+               f'rgba="0.5 0.5 0.5 1"/>') if visual else ""
+        body = (f'<body name="sledge" pos="0 0 0">{free}<inertial pos="{_f(com)}" mass="{_f(sl.mass)}" '
+                f'diaginertia="{_f(sl.inertia)}"/>{vis}'
+                + ski_body_xml(skis[0], 1, [0, sl.stance, 0], q_roll, visual=visual, damping=damping)
+                + ski_body_xml(skis[1], 2, [0, 0, 0], q_roll, visual=visual, damping=damping)
+                + '</body>')
+        xml = _model_xml(body, self.setup.gravity, dt, integrator, "sledge")
+        self._setup(xml, skis, integrator, energy)
+        self.sledge_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "sledge")
+        self.ref_body = int(self.seg_body[1, REFERENCE_SEGMENT])
+        self.reset()
+
+    def reset(self, heading_deg: float | None = None, v0: float | None = None, *, depth: float = 0.0,
+              bend=None, yaw_rate: float = 0.0):
+        """Initial state: the reference point (right seg[10] base centre) at plan position (0, 0),
+        heading psi (direction (sin psi, cos psi, 0)), the whole model moving at ``v0`` along it
+        and turning at ``yaw_rate`` (rad/s about +z, positive = towards the left), the skis in
+        their rest shape (``bend=None``), carved to Howe's radius (``bend="howe"``) or to a given
+        radius in m (``bend=R``), then lowered so that the deepest edge point is at z = -depth.
+        Forces are cleared and the kinematics computed (``segment_state`` is valid)."""
+        psi = math.radians(self.setup.heading_deg if heading_deg is None else heading_deg)
+        v0 = self.setup.v0 if v0 is None else v0
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        b = math.radians(self.setup.edge_angle_deg)
+        for s, ski in enumerate(self.skis):
+            if bend is None:
+                q = rest_bend_angles(ski)
+            else:
+                q = carved_bend_angles(ski, howe_radius(ski, b) if bend == "howe" else float(bend), b)
+            self.set_bend(s, q)
+        gam = 0.5 * math.pi - psi                    # sledge x axis -> (sin psi, cos psi, 0)
+        d.qpos[0:3] = 0.0
+        d.qpos[3:7] = (math.cos(gam / 2), 0.0, 0.0, math.sin(gam / 2))
+        mujoco.mj_kinematics(m, d)
+        # pitch about the sledge's lateral axis until the right ski's lower edge is level at its
+        # two contact ends (the sidecut's waist is not at the binding centre, so an unpitched
+        # carved ski would be up to ~3 mm (XT) off the snow at one end)
+        for _ in range(3):
+            c = self.corners(1)
+            zf, zr = c[1, 0, :, 2].min(), c[N_SEGMENTS - 1, 1, :, 2].min()
+            dist = np.linalg.norm(c[1, 0, 0, :2] - c[N_SEGMENTS - 1, 1, 0, :2])
+            rot, q = np.empty(4), np.empty(4)
+            mujoco.mju_axisAngle2Quat(rot, d.xmat[self.sledge_body].reshape(3, 3)[:, 1], math.atan2(zf - zr, dist))
+            mujoco.mju_mulQuat(q, rot, d.qpos[3:7])
+            d.qpos[3:7] = q
+            mujoco.mj_kinematics(m, d)
+        d.qpos[2] = -depth - self.lowest_edge()
+        d.qvel[0:3] = v0 * heading_direction(psi)
+        # angular velocity (body frame): yaw_rate about S's z
+        d.qvel[3:6] = d.xmat[self.sledge_body].reshape(3, 3).T @ np.array([0.0, 0.0, yaw_rate])
+        self.clear_forces()
+        mujoco.mj_forward(m, d)
+
+    def corners(self, s: int) -> np.ndarray:
+        """(19, 2, 2, 3) corners of ski index s's base rectangles in S: [segment, (front, rear),
+        (left, right) edge] (kinematics current)."""
+        ski, ids = self.skis[s], self.seg_body[s]
+        R = self.data.xmat[ids].reshape(-1, 3, 3)
+        out = np.empty((N_SEGMENTS, 2, 2, 3))
+        for e, (sx, w) in enumerate(((0.5, ski.width_front), (-0.5, ski.width_rear))):
+            for side, sy in enumerate((0.5, -0.5)):
+                out[:, e, side] = (self.data.xpos[ids] + (sx * ski.length)[:, None] * R[:, :, 0]
+                                   + (sy * w)[:, None] * R[:, :, 1])
+        return out
+
+    def lowest_edge(self) -> float:
+        """Lowest z of the base rectangles' corners of all segments (kinematics current)."""
+        return float(min(self.corners(s)[..., 2].min() for s in range(len(self.skis))))
+
+    @property
+    def reference_point(self) -> np.ndarray:
+        """Position (3,) of the right ski's seg[10] base centre in S (kinematics current)."""
+        return self.data.xpos[self.ref_body].copy()
+
+    @property
+    def total_mass(self) -> float:
+        return float(self.model.body_subtreemass[self.sledge_body])
+
+
+class SkiBeamModel(_SegmentedModel):
+    """One segmented ski on its own, for beam checks: ``support="clamped"`` fixes the binding
+    block (or seg[10] with ``rigid_binding=False``) to the world, ``support="free"`` gives it a
+    free joint. World frame = the anchor segment's frame (base horizontal, x forward); gravity off
+    unless given."""
+
+    def __init__(self, ski, support: str = "clamped", *, rigid_binding: bool = True, gravity=(0.0, 0.0, 0.0),
+                 integrator: str = DEFAULT_INTEGRATOR, dt: float = DEFAULT_DT, damping: bool = True,
+                 energy: bool = False, plate_cells: bool = True):
+        if support not in ("clamped", "free"):
+            raise ValueError(f"support must be 'clamped' or 'free', got {support!r}")
+        ski = load_ski(ski)
+        self.rigid_binding = rigid_binding
+        root = '<freejoint name="ski"/>' if support == "free" else ""
+        body = ski_body_xml(ski, 1, [0, 0, 0], [1, 0, 0, 0], rigid_binding=rigid_binding, root_joint=root,
+                            visual=False, damping=damping, plate_cells=plate_cells)
+        self._setup(_model_xml(body, gravity, dt, integrator, "ski"), [ski], integrator, energy)
+        self.reset()
+
+    def reset(self, q_bend=None):
+        mujoco.mj_resetData(self.model, self.data)
+        self.set_bend(0, rest_bend_angles(self.skis[0], self.rigid_binding) if q_bend is None else q_bend)
+        self.clear_forces()
+        mujoco.mj_forward(self.model, self.data)
+
+    def solve_static(self, seg: int, point, force, *, tol: float = 1e-12, max_iter: int = 200) -> int:
+        """Static equilibrium (no gravity assumed unless set) under a point ``force`` (3,) N in the
+        world frame at ``point`` (3,) m in seg[seg]'s frame: iterate q <- q + K^-1 (f_spring +
+        J^T F) with MuJoCo's spring forces and point Jacobian. Leaves the equilibrium in ``data``;
+        returns the number of iterations."""
+        m, d = self.model, self.data
+        if m.nq != m.nv:
+            raise ValueError("solve_static needs a clamped ski (no free joint)")
+        body = int(self.seg_body[0, seg])
+        k = m.jnt_stiffness[m.dof_jntid]
+        jacp = np.zeros((3, m.nv))
+        F = np.asarray(force, dtype=float)
+        d.qvel[:] = 0.0
+        for it in range(1, max_iter + 1):
+            mujoco.mj_forward(m, d)
+            p = d.xpos[body] + d.xmat[body].reshape(3, 3) @ np.asarray(point, dtype=float)
+            mujoco.mj_jac(m, d, jacp, None, p, body)
+            r = d.qfrc_passive + jacp.T @ F
+            d.qpos[:] += r / k
+            if np.max(np.abs(r / k)) < tol:
+                break
+        mujoco.mj_forward(m, d)
+        return it
+
+    def point(self, seg: int, point) -> np.ndarray:
+        """World position of ``point`` given in seg[seg]'s frame."""
+        b = int(self.seg_body[0, seg])
+        return self.data.xpos[b] + self.data.xmat[b].reshape(3, 3) @ np.asarray(point, dtype=float)
+
+
+# ----------------------------------------------------------------------------- benchmark
+
+def bench(ski="WC", integrator: str = DEFAULT_INTEGRATOR, dt: float = DEFAULT_DT, n: int = 5000,
+          repeats: int = 5, visual: bool = False) -> dict:
+    """Timings (us, best of ``repeats`` runs of ``n``) of a whole mj_step, step1 + step2, pose
+    export and force application on the sledge model (a free fall: no contact forces), plus the
+    highest joint frequency and the explicit step limit 2 / omega_max."""
+    import time
+
+    sm = SledgeModel(ski, ski, integrator=integrator, dt=dt, visual=visual)
+    F = np.zeros((2, N_SEGMENTS, 3))
+    sm.segment_state()
+    sm.apply_forces(F, F)                         # compile the kernels
+
+    def best(fn) -> float:
+        times = []
+        for _ in range(repeats):
+            sm.reset(heading_deg=45.0, v0=5.0, bend="howe")
+            t = time.perf_counter()
+            fn()
+            times.append((time.perf_counter() - t) / n * 1e6)
+        return min(times)
+
+    def split_steps():
+        for _ in range(n):
+            sm.step1()
+            sm.step2()
+
+    def exports():
+        for _ in range(n):
+            sm.segment_state()
+
+    def applies():
+        for _ in range(n):
+            sm.apply_forces(F, F)
+
+    w = sm.joint_omega_max()
+    return {"mj_step_us": best(lambda: sm.step(n)), "step1_step2_us": best(split_steps),
+            "segment_state_us": best(exports), "apply_forces_us": best(applies), "nv": sm.model.nv,
+            "omega_max_rad_s": w, "dt_limit_s": 2.0 / w}
+
+
+if __name__ == "__main__":
+    for name in ("WC", "XT"):
+        for integ in ("Euler", "implicitfast", "discrete"):
+            print(name, integ, ", ".join(f"{k} {v:.4g}" for k, v in bench(name, integ).items()))
