@@ -96,16 +96,15 @@ Coupling loop (the engine's job; sketch)::
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import mujoco
 import numba
 import numpy as np
 
+from .datafile import read_data_json, shipped_names
 from .geometry import edged_frame, heading_direction, matrix_to_quat
 from .ski import N_JOINTS, N_SEGMENTS, Ski, SkiFileError, _number, load_ski
 
@@ -157,8 +156,7 @@ class Sledge:
 
 
 def shipped_sledges() -> list[str]:
-    folder = resources.files("ski_fmu.data") / "sledges"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+    return shipped_names("sledges")
 
 
 def sledge_from_dict(d: dict, where: str = "sledge") -> Sledge:
@@ -196,21 +194,8 @@ def load_sledge(name_or_path="default") -> Sledge:
     Raises :class:`SledgeFileError` (a ``ValueError``) naming the file and the field."""
     if isinstance(name_or_path, Sledge):
         return name_or_path
-    text = str(name_or_path)
-    shipped = resources.files("ski_fmu.data") / "sledges" / f"{text}.json"
-    if "/" not in text and "\\" not in text and not text.endswith(".json") and shipped.is_file():
-        return sledge_from_dict(json.loads(shipped.read_text()), where=f"sledge '{text}'")
-    path = Path(text)
-    if not path.is_file():
-        raise SledgeFileError(f"unknown sledge '{text}': not a shipped sledge "
-                              f"({', '.join(shipped_sledges())}) and no such file")
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SledgeFileError(f"{path}: cannot read sledge file ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise SledgeFileError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    return sledge_from_dict(d, where=str(path))
+    d, where, _ = read_data_json("sledge", "sledges", name_or_path, SledgeFileError)
+    return sledge_from_dict(d, where=where)
 
 
 @dataclass(frozen=True)
