@@ -109,11 +109,7 @@ from .geometry import edged_frame, heading_direction, matrix_to_quat
 from .ski import N_JOINTS, N_SEGMENTS, Ski, SkiFileError, _number, load_ski
 
 G = 9.81
-INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER,
-               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-               "discrete": mujoco.mjtIntegrator.mjINT_DISCRETE,
-               "RK4": mujoco.mjtIntegrator.mjINT_RK4}
+INTEGRATORS = ("Euler", "implicitfast", "implicit", "discrete", "RK4")     # MJCF names
 DEFAULT_DT = 5e-5
 DEFAULT_INTEGRATOR = "Euler"
 REFERENCE_SEGMENT = 10          # seg[10] of the right ski: the track reference point (Eq. 8)
@@ -539,7 +535,9 @@ class _SegmentedModel:
         return float(self.model.opt.timestep)
 
     def energy(self) -> tuple[float, float]:
-        """(potential incl. joint springs, kinetic) J of the current state (needs ``energy=True``)."""
+        """(potential: gravity + joint springs, kinetic) J for the kinematics last computed
+        (``step1``/``forward``/``reset``). ``energy=True`` only makes MuJoCo fill data.energy in
+        every step as well."""
         mujoco.mj_energyPos(self.model, self.data)
         mujoco.mj_energyVel(self.model, self.data)
         return float(self.data.energy[0]), float(self.data.energy[1])
