@@ -700,10 +700,10 @@ class SkiBeamModel(_SegmentedModel):
         mujoco.mj_forward(self.model, self.data)
 
     def solve_static(self, seg: int, point, force, *, tol: float = 1e-12, max_iter: int = 200) -> int:
-        """Static equilibrium (no gravity assumed unless set) under a point ``force`` (3,) N in the
-        world frame at ``point`` (3,) m in seg[seg]'s frame: iterate q <- q + K^-1 (f_spring +
-        J^T F) with MuJoCo's spring forces and point Jacobian. Leaves the equilibrium in ``data``;
-        returns the number of iterations."""
+        """Static equilibrium under a point ``force`` (3,) N in the world frame at ``point`` (3,) m
+        in seg[seg]'s frame, gravity NOT included: iterate q <- q + K^-1 (f_spring + J^T F) with
+        MuJoCo's spring forces and point Jacobian (geometrically nonlinear). Leaves the
+        equilibrium in ``data``; returns the number of iterations."""
         m, d = self.model, self.data
         if m.nq != m.nv:
             raise ValueError("solve_static needs a clamped ski (no free joint)")
