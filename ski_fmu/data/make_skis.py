@@ -13,9 +13,15 @@ Construction
 * The base half-width along the contact length follows a circular arc of radius
   ``sidecut_radius_m`` through the tip and tail half-widths (plan view); the waist width
   and position follow from the radius (they agree with the public 65 / 66 mm waists).
-* EI(x), GJ(x): piecewise-linear profiles through a few control points (shovel, forebody,
-  binding plateau, afterbody, tail); joint stiffness k = EI / l with l the distance between
-  the two segment centres (Euler-Bernoulli beam discretised with rotational springs).
+* EI(x), GJ(x): piecewise-linear profiles through control points (fraction of the contact
+  length from the front contact point): the shovel value at the front, the forebody value as a
+  plateau over 12-30 %, a ramp to the centre value at the plate's front end (44 %), the centre
+  value under the plate (44-67 %, the binding segments), an afterbody plateau (78-92 %) and a
+  softer tail end. (DESIGN 3 gives shovel / forebody / centre values; a first profile that ramped
+  linearly from the forebody value at 15 % to the centre at 45 % made the forebody 3-5x stiffer
+  than "forebody 200 N m^2" and kept the waist of the edged ski off the snow under the sledge's
+  load.) Joint stiffness k = EI / l with l the distance between the two segment centres
+  (Euler-Bernoulli beam discretised with rotational springs).
 * Joint damping: stiffness-proportional, c = 2 zeta k / omega_ref with zeta = 2 % and
   omega_ref = 2 pi 30 Hz (modal damping 1-3 % near the first bending mode).
 * Thickness scales with EI^(1/3) (a sandwich of constant modulus); masses are distributed
@@ -42,16 +48,20 @@ SPECS = {
         tip_width_m=0.096, tail_width_m=0.082, ski_mass_kg=1.9, binding_mass_kg=1.8,
         shovel_rise_m=0.035, camber_m=0.004, centre_thickness_m=0.018,
         # (fraction of contact length from the front contact point, value)
-        EI=[(0.0, 50.0), (0.15, 200.0), (0.45, 1500.0), (0.65, 1500.0), (0.85, 400.0), (1.0, 150.0)],
-        GJ=[(0.0, 40.0), (0.15, 80.0), (0.45, 300.0), (0.65, 300.0), (0.85, 120.0), (1.0, 60.0)],
+        EI=[(0.0, 50.0), (0.12, 200.0), (0.30, 200.0), (0.44, 1500.0), (0.67, 1500.0), (0.78, 300.0),
+            (0.92, 300.0), (1.0, 150.0)],
+        GJ=[(0.0, 40.0), (0.12, 80.0), (0.30, 80.0), (0.44, 300.0), (0.67, 300.0), (0.78, 100.0),
+            (0.92, 100.0), (1.0, 60.0)],
     ),
     "XT": dict(
         description="Carving ski (the paper's XT run)",
         sidecut_radius_m=12.5, total_length_m=1.65, contact_length_m=1.45,
         tip_width_m=0.112, tail_width_m=0.104, ski_mass_kg=1.7, binding_mass_kg=1.5,
         shovel_rise_m=0.040, camber_m=0.004, centre_thickness_m=0.016,
-        EI=[(0.0, 40.0), (0.15, 150.0), (0.45, 900.0), (0.65, 900.0), (0.85, 300.0), (1.0, 120.0)],
-        GJ=[(0.0, 30.0), (0.15, 60.0), (0.45, 200.0), (0.65, 200.0), (0.85, 90.0), (1.0, 45.0)],
+        EI=[(0.0, 40.0), (0.12, 150.0), (0.30, 150.0), (0.44, 900.0), (0.67, 900.0), (0.78, 220.0),
+            (0.92, 220.0), (1.0, 120.0)],
+        GJ=[(0.0, 30.0), (0.12, 60.0), (0.30, 60.0), (0.44, 200.0), (0.67, 200.0), (0.78, 75.0),
+            (0.92, 75.0), (1.0, 45.0)],
     ),
 }
 BINDING_SEGMENTS = [9, 10, 11, 12]
