@@ -15,8 +15,8 @@ Construction
   and position follow from the radius (they agree with the public 65 / 66 mm waists).
 * EI(x), GJ(x): piecewise-linear profiles through control points (fraction of the contact
   length from the front contact point): the shovel value at the front, the forebody value as a
-  plateau over 12-30 %, a ramp to the centre value at the plate's front end (44 %), the centre
-  value under the plate (44-67 %, the binding segments), an afterbody plateau (78-92 %) and a
+  plateau over 12-22 %, a ramp to the centre value at the plate's front end (44 %), the centre
+  value under the plate (44-67 %, the binding segments), a ramp to an afterbody plateau (85-93 %) and a
   softer tail end. (DESIGN 3 gives shovel / forebody / centre values; a first profile that ramped
   linearly from the forebody value at 15 % to the centre at 45 % made the forebody 3-5x stiffer
   than "forebody 200 N m^2" and kept the waist of the edged ski off the snow under the sledge's
@@ -48,20 +48,20 @@ SPECS = {
         tip_width_m=0.096, tail_width_m=0.082, ski_mass_kg=1.9, binding_mass_kg=1.8,
         shovel_rise_m=0.035, camber_m=0.004, centre_thickness_m=0.018,
         # (fraction of contact length from the front contact point, value)
-        EI=[(0.0, 50.0), (0.12, 200.0), (0.30, 200.0), (0.44, 1500.0), (0.67, 1500.0), (0.78, 300.0),
-            (0.92, 300.0), (1.0, 150.0)],
-        GJ=[(0.0, 40.0), (0.12, 80.0), (0.30, 80.0), (0.44, 300.0), (0.67, 300.0), (0.78, 100.0),
-            (0.92, 100.0), (1.0, 60.0)],
+        EI=[(0.0, 50.0), (0.12, 200.0), (0.22, 200.0), (0.44, 1500.0), (0.67, 1500.0), (0.85, 300.0),
+            (0.93, 300.0), (1.0, 150.0)],
+        GJ=[(0.0, 40.0), (0.12, 80.0), (0.22, 80.0), (0.44, 300.0), (0.67, 300.0), (0.85, 100.0),
+            (0.93, 100.0), (1.0, 60.0)],
     ),
     "XT": dict(
         description="Carving ski (the paper's XT run)",
         sidecut_radius_m=12.5, total_length_m=1.65, contact_length_m=1.45,
         tip_width_m=0.112, tail_width_m=0.104, ski_mass_kg=1.7, binding_mass_kg=1.5,
         shovel_rise_m=0.040, camber_m=0.004, centre_thickness_m=0.016,
-        EI=[(0.0, 40.0), (0.12, 150.0), (0.30, 150.0), (0.44, 900.0), (0.67, 900.0), (0.78, 220.0),
-            (0.92, 220.0), (1.0, 120.0)],
-        GJ=[(0.0, 30.0), (0.12, 60.0), (0.30, 60.0), (0.44, 200.0), (0.67, 200.0), (0.78, 75.0),
-            (0.92, 75.0), (1.0, 45.0)],
+        EI=[(0.0, 40.0), (0.12, 150.0), (0.22, 150.0), (0.44, 900.0), (0.67, 900.0), (0.85, 220.0),
+            (0.93, 220.0), (1.0, 120.0)],
+        GJ=[(0.0, 30.0), (0.12, 60.0), (0.22, 60.0), (0.44, 200.0), (0.67, 200.0), (0.85, 75.0),
+            (0.93, 75.0), (1.0, 45.0)],
     ),
 }
 BINDING_SEGMENTS = [9, 10, 11, 12]
