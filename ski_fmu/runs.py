@@ -5,13 +5,12 @@ refuses bad files with a message naming the file and the field.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 from .contact import Snow
+from .datafile import read_data_json, shipped_names
 
 
 class RunFileError(ValueError):
@@ -51,8 +50,7 @@ class Run:
 
 
 def shipped_runs() -> list[str]:
-    folder = resources.files("ski_fmu.data") / "runs"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+    return shipped_names("runs")
 
 
 def _num(d: dict, key: str, where: str, *, lo=None, hi=None, lo_open=False, hi_open=False,
@@ -117,18 +115,5 @@ def load_run(name_or_path) -> Run:
     """Load a shipped run by name (``"WC"``, ``"XT"``) or a run JSON file by path."""
     if isinstance(name_or_path, Run):
         return name_or_path
-    text = str(name_or_path)
-    shipped = resources.files("ski_fmu.data") / "runs" / f"{text}.json"
-    if "/" not in text and not text.endswith(".json") and shipped.is_file():
-        return run_from_dict(json.loads(shipped.read_text()), where=f"run '{text}'")
-    path = Path(text)
-    if not path.is_file():
-        raise RunFileError(f"unknown run '{text}': not a shipped run ({', '.join(shipped_runs())}) "
-                           "and no such file")
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RunFileError(f"{path}: cannot read run file ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise RunFileError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    return run_from_dict(d, where=str(path), base=path.parent)
+    d, where, path = read_data_json("run", "runs", name_or_path, RunFileError)
+    return run_from_dict(d, where=where, base=None if path is None else path.parent)

@@ -6,13 +6,12 @@ A ski is ``seg[0]`` (the shovel) and ``seg[1]..seg[18]`` front to tail, joined b
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
+
+from .datafile import read_data_json, shipped_names
 
 N_SEGMENTS = 19
 N_JOINTS = N_SEGMENTS - 1
@@ -97,11 +96,10 @@ class Ski:
 
 def shipped_skis() -> list[str]:
     """Names of the ski files shipped as package data."""
-    folder = resources.files("ski_fmu.data") / "skis"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+    return shipped_names("skis")
 
 
-def _number(value, where: str, *, positive=False, nonneg=False) -> float:
+def check_number(value, where: str, *, positive=False, nonneg=False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SkiFileError(f"{where} must be a number, got {value!r}")
     v = float(value)
@@ -140,9 +138,9 @@ def ski_from_dict(d: dict, where: str = "ski") -> Ski:
         for k in SEGMENT_KEYS:
             if k not in s:
                 raise SkiFileError(f"{where}: segments[{i}] is missing '{k}'")
-            seg[k][i] = _number(s[k], f"{where}: segments[{i}].{k}", positive=True)
+            seg[k][i] = check_number(s[k], f"{where}: segments[{i}].{k}", positive=True)
         for k, default in SEGMENT_OPTIONAL.items():
-            seg[k][i] = _number(s.get(k, default), f"{where}: segments[{i}].{k}", positive=True)
+            seg[k][i] = check_number(s.get(k, default), f"{where}: segments[{i}].{k}", positive=True)
     jnt = {k: np.empty(N_JOINTS) for k in JOINT_KEYS}
     for j, jd in enumerate(joints):
         if not isinstance(jd, dict):
@@ -150,7 +148,7 @@ def ski_from_dict(d: dict, where: str = "ski") -> Ski:
         for k in JOINT_KEYS:
             if k not in jd:
                 raise SkiFileError(f"{where}: joints[{j}] is missing '{k}'")
-            jnt[k][j] = _number(jd[k], f"{where}: joints[{j}].{k}",
+            jnt[k][j] = check_number(jd[k], f"{where}: joints[{j}].{k}",
                                 positive="stiffness" in k, nonneg=True)
 
     bind = d["binding_segments"]
@@ -161,7 +159,7 @@ def ski_from_dict(d: dict, where: str = "ski") -> Ski:
         raise SkiFileError(f"{where}: 'binding_segments' must be consecutive indices in 1..18, got {bind}")
 
     rs = d.get("sidecut_radius_m")
-    rs = math.inf if rs is None else _number(rs, f"{where}: sidecut_radius_m", positive=True)
+    rs = math.inf if rs is None else check_number(rs, f"{where}: sidecut_radius_m", positive=True)
     known = {"name", "segments", "joints", "binding_segments", "sidecut_radius_m", "shovel_rise_m",
              "camber_m", "estimated", "source"}
     ro = lambda a: a.setflags(write=False) or a  # noqa: E731
@@ -171,8 +169,8 @@ def ski_from_dict(d: dict, where: str = "ski") -> Ski:
         k_bend=ro(jnt[JOINT_KEYS[0]]), k_torsion=ro(jnt[JOINT_KEYS[1]]),
         c_bend=ro(jnt[JOINT_KEYS[2]]), c_torsion=ro(jnt[JOINT_KEYS[3]]),
         binding_segments=tuple(bind), sidecut_radius=rs,
-        shovel_rise=_number(d.get("shovel_rise_m", 0.0), f"{where}: shovel_rise_m", nonneg=True),
-        camber=_number(d.get("camber_m", 0.0), f"{where}: camber_m", nonneg=True),
+        shovel_rise=check_number(d.get("shovel_rise_m", 0.0), f"{where}: shovel_rise_m", nonneg=True),
+        camber=check_number(d.get("camber_m", 0.0), f"{where}: camber_m", nonneg=True),
         estimated=bool(d.get("estimated", True)), source=str(d.get("source", "")), path=where,
         extra={k: v for k, v in d.items() if k not in known},
     )
@@ -185,18 +183,5 @@ def load_ski(name_or_path) -> Ski:
     """
     if isinstance(name_or_path, Ski):
         return name_or_path
-    text_name = str(name_or_path)
-    shipped = resources.files("ski_fmu.data") / "skis" / f"{text_name}.json"
-    if "/" not in text_name and "\\" not in text_name and not text_name.endswith(".json") and shipped.is_file():
-        return ski_from_dict(json.loads(shipped.read_text()), where=f"ski '{text_name}'")
-    path = Path(text_name)
-    if not path.is_file():
-        raise SkiFileError(f"unknown ski '{text_name}': not a shipped ski ({', '.join(shipped_skis())}) "
-                           f"and no such file")
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SkiFileError(f"{path}: cannot read ski file ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise SkiFileError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    return ski_from_dict(d, where=str(path))
+    d, where, _ = read_data_json("ski", "skis", name_or_path, SkiFileError)
+    return ski_from_dict(d, where=where)

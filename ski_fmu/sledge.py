@@ -106,7 +106,7 @@ import numpy as np
 
 from .datafile import read_data_json, shipped_names
 from .geometry import edged_frame, heading_direction, matrix_to_quat
-from .ski import N_JOINTS, N_SEGMENTS, Ski, SkiFileError, _number, load_ski
+from .ski import N_JOINTS, N_SEGMENTS, Ski, SkiFileError, check_number, load_ski
 
 G = 9.81
 INTEGRATORS = ("Euler", "implicitfast", "implicit", "discrete", "RK4")     # MJCF names
@@ -165,7 +165,7 @@ def sledge_from_dict(d: dict, where: str = "sledge") -> Sledge:
 
     def num(key, default=None, **kw):
         try:
-            return _number(d.get(key, default), f"{where}: {key}", **kw)
+            return check_number(d.get(key, default), f"{where}: {key}", **kw)
         except SkiFileError as exc:
             raise SledgeFileError(str(exc)) from None
 
