@@ -6,6 +6,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 COLD = """
 import time
 t0 = time.perf_counter()
@@ -49,3 +51,42 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
     print(f"  cold start: import + model set-up {t_import:.2f} s, first evaluation {t_first:.3f} s "
           "(numba compiles once, then loads its cache)")
     return figures
+
+
+def bench_run(run: str = "WC") -> dict:
+    """Wall time of a whole run (hypoplastic, the paper's snow, default step) in-process."""
+    from .engine import simulate
+    simulate(run, stop_time=0.01, progress=False)            # warm-up: compile / load caches
+    t = time.perf_counter()
+    res = simulate(run, progress=False)
+    wall = time.perf_counter() - t
+    steps = res.run_time / res.config.dt
+    print(f"{run} run (hypoplastic, paper snow, dt = {res.config.dt:g} s): {res.run_time:.2f} s simulated "
+          f"in {wall:.2f} s wall ({wall / steps * 1e6:.1f} µs per coupled step, {steps:.0f} steps)")
+    return {"wall_s": wall, "sim_s": res.run_time, "us_per_step": wall / steps * 1e6}
+
+
+def bench_convergence(run: str = "WC") -> dict:
+    """End point and running time at dt, dt/2 (and 2 dt): the step is chosen by convergence."""
+    from harness.metrics import max_deviation
+    from .engine import EngineConfig, simulate
+    from .sledge import DEFAULT_DT
+    res = {}
+    for dt in (2 * DEFAULT_DT, DEFAULT_DT, DEFAULT_DT / 2):
+        try:
+            res[dt] = simulate(run, config=EngineConfig(dt=dt), progress=False)
+        except RuntimeError as exc:
+            print(f"  dt = {dt:g}: {exc}")
+    ref = res[DEFAULT_DT / 2]
+    print(f"{run} hypoplastic, paper snow; reference dt = {DEFAULT_DT / 2:g} s: end point "
+          f"({ref.ref[-1, 0]:.3f}, {ref.ref[-1, 1]:.3f}) m at {ref.run_time:.4f} s")
+    out = {}
+    for dt, r in res.items():
+        if dt == DEFAULT_DT / 2:
+            continue
+        end = float(np.hypot(*(r.ref[-1] - ref.ref[-1])))
+        dev = max_deviation(r.ref, ref.ref)
+        out[dt] = {"end_point_m": end, "max_deviation_m": dev, "run_time_s": r.run_time}
+        print(f"  dt = {dt:g} s: end point moves {100 * end:.2f} cm, Eq. 8 against the reference "
+              f"{100 * dev:.2f} cm, running time {r.run_time:.4f} s")
+    return out

@@ -47,10 +47,59 @@ def _cmd_demo(args) -> int:
     return 0 if np.isfinite(hy.Fn).all() else 1
 
 
+def _snow_from_args(run, args):
+    """The run's paper snow, with --H (N/mm^3) and --p-star (kPa) overriding."""
+    base = run.paper_snow()
+    H = base.H if args.H is None else args.H * 1e9
+    p_star = base.p_star if args.p_star is None else args.p_star * 1e3
+    if not (H > 0):
+        raise UserError(f"--H must be a positive snow hardness in N/mm^3, got {args.H}")
+    if not (p_star >= 0):
+        raise UserError(f"--p-star must be >= 0 kPa, got {args.p_star}")
+    from dataclasses import replace
+    return replace(base, H=H, p_star=p_star)
+
+
+def _cmd_simulate(args) -> int:
+    from .engine import EngineConfig, simulate
+    from .plots import plot_track
+    from .runs import load_run
+
+    run = load_run(args.run)
+    if args.v0 is not None and not args.v0 >= 0:
+        raise UserError(f"--v0 must be >= 0 m/s, got {args.v0}")
+    snow = _snow_from_args(run, args)
+    if args.via == "fmu":
+        raise UserError("--via fmu needs the FMUs (ski-fmu build); not available yet")
+    cfg = EngineConfig(dt=args.dt) if args.dt else EngineConfig()
+    res = simulate(run, law=args.law, snow=snow, v0=args.v0, config=cfg, stop_time=args.stop_time,
+                   progress=not args.quiet and None)
+    out = res.to_json()
+    print(f"{run.name} {args.law}: H = {snow.H / 1e9:.3g} N/mm^3, p* = {snow.p_star / 1e3:.4g} kPa, "
+          f"v0 = {res.v0:.3g} m/s, heading {res.heading_deg:.0f} deg, dt = {cfg.dt:g} s")
+    reached = "reached" if res.reached_length else "NOT reached"
+    print(f"  track length {res.track_length:.2f} m ({reached}; run's s = {run.track_length:g} m) "
+          f"in {res.run_time:.3f} s (run's T = {run.run_time:g} s, "
+          f"{100 * (res.run_time / run.run_time - 1):+.1f} %)")
+    print(f"  final speed {res.final_speed:.2f} m/s; max |attack angle| {out['max_attack_angle_deg']:.2f} deg; "
+          f"end point ({res.ref[-1, 0]:.2f}, {res.ref[-1, 1]:.2f}) m; wall time {res.wall_time:.1f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out))
+    if args.out:
+        png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
+                         title=f"{run.name}, {args.law} (slope frame)")
+        print(f"  track plot: {png}")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
     if args.what == "contact":
         bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
+    elif args.what == "run":
+        bench.bench_run(args.run)
+    elif args.what == "convergence":
+        bench.bench_convergence(args.run)
     return 0
 
 
@@ -62,8 +111,24 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", help="write the forces as JSON to this file")
     d.add_argument("--out", default="out", help="folder for the plot (default: out)")
     d.set_defaults(func=_cmd_demo)
+    s = sub.add_parser("simulate", help="simulate a run with the in-process engine")
+    s.add_argument("run", help="shipped run name (WC, XT) or run JSON path")
+    s.add_argument("--law", choices=["elastic", "hypoplastic"], default="hypoplastic")
+    s.add_argument("--H", type=float, help="snow hardness, N/mm^3 (default: the paper's fit)")
+    s.add_argument("--p-star", type=float, help="ultimate shear pressure, kPa (default: the paper's fit)")
+    s.add_argument("--v0", type=float, help="start speed, m/s (default: Table 1)")
+    s.add_argument("--via", choices=["engine", "fmu"], default="engine")
+    s.add_argument("--dt", type=float, help="step, s (default 5e-5, the converged one)")
+    s.add_argument("--stop-time", type=float, help="stop at this time instead of at the track length s")
+    s.add_argument("--json", help="write the result JSON (DESIGN 9) to this file")
+    s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
+    s.add_argument("--quiet", action="store_true", help="no progress display")
+    s.set_defaults(func=_cmd_simulate)
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["contact"], help="contact: µs per contact evaluation")
+    b.add_argument("what", choices=["contact", "run", "convergence"],
+                   help="contact: µs per contact evaluation; run: wall time of a run; "
+                        "convergence: end-point change when the step is halved")
+    b.add_argument("--run", default="WC")
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
     b.set_defaults(func=_cmd_bench)
@@ -74,7 +139,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UserError, ValueError, FileNotFoundError) as exc:
+    except (UserError, ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"ski-fmu {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

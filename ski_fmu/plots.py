@@ -34,3 +34,30 @@ def plot_contact_detail(results: dict, path, ski_index: int = 1):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_track(results, path, title: str = "", survey=None):
+    """Track of the reference point (outside ski seg[10]) in the slope plane, fall line = y axis
+    pointing down the page (as in the paper's Fig. 3). ``results``: list of SimResult."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6, 7))
+    for r in results:
+        style = "-" if r.law == "hypoplastic" else "--"
+        ax.plot(r.ref[:, 0], r.ref[:, 1], style, label=f"{r.law} ({r.run_time:.2f} s to "
+                f"{r.track_length:.0f} m)")
+        ax.plot(r.ref[-1, 0], r.ref[-1, 1], "o", ms=4, color=ax.lines[-1].get_color())
+    if survey is not None:
+        ax.plot(survey[:, 0], survey[:, 1], "+", color="k", label="survey")
+    ax.plot([0], [0], "k^", ms=6)
+    ax.set_xlabel("x across the slope [m]")
+    ax.set_ylabel("y down the fall line [m]")
+    ax.invert_yaxis()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,287 @@
+"""The in-process engine: fixed-step coupling of the MuJoCo sledge and the contact model.
+
+One step (explicit coupling, DESIGN 5)::
+
+    mj_step1   kinematics of the current state
+    contact    ContactModel.evaluate(segment poses and velocities)   -> forces, torques in S
+    mj_step2   dynamics with the snow forces applied, integrate by dt
+
+Start (DESIGN 5): the skis are carved to Howe's shape, lowered onto the snow and *settled*
+under the snow-normal component of gravity with the sledge at rest (``settle_time``), so that
+the run starts at the static penetration without a start-up bounce; then the reference point
+(the right ski's seg[10]) is put at the origin and the whole sledge is given the speed v0 along
+the start heading psi = phi. The run ends at the track length s of the run file (the predicted
+running time is the time at which the reference point has travelled s) or at a time limit.
+
+A run that diverges (NaN, a segment deeper in the snow than the ski is thick, energy growth)
+raises :class:`SimulationError` with a one-line message.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact import ContactModel, Snow
+from .runs import Run, load_run
+from .sledge import DEFAULT_DT, DEFAULT_INTEGRATOR, REFERENCE_SEGMENT, RunSetup, SledgeModel
+from .ski import N_SEGMENTS
+
+RIGHT = 1                    # array index of the right (outside) ski, ski[2]
+
+
+class SimulationError(RuntimeError):
+    """A simulation that diverged or cannot run; the message is one line for the user."""
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """Numerical settings of a run. The defaults are the converged ones (see README, ``ski-fmu
+    bench convergence``); tests use coarser ones where they say so."""
+
+    dt: float = DEFAULT_DT                 # s, MuJoCo step = coupling step
+    integrator: str = DEFAULT_INTEGRATOR
+    n_sub: int = 16                        # sub-segments per segment (paper: 16)
+    record_interval: float = 0.01          # s between recorded samples
+    check_interval: float = 1e-3           # s between divergence / stop checks
+    settle_time: float = 0.3               # s of settling before t = 0
+    time_limit_factor: float = 2.0         # stop at this multiple of the run's T if s is not reached
+    energy_check: bool = True
+
+    def __post_init__(self):
+        if not (0 < self.dt < 0.01):
+            raise ValueError(f"dt must be in (0, 0.01) s, got {self.dt!r}")
+        if self.record_interval < self.dt or self.check_interval < self.dt:
+            raise ValueError("record_interval and check_interval must not be below dt")
+
+
+@dataclass
+class SimResult:
+    """Recorded time series of a run (slope frame S, SI units), sampled every record_interval.
+
+    t (n,); ref (n, 2) reference point x, y; sledge_pos (n, 3) sledge centre of mass;
+    speed (n,) of the reference point; heading (n,) deg of the reference segment's x_s;
+    attack (n,) deg, skid (attack) angle of the reference segment: angle from its x_s to its
+    velocity, in the snow plane; depth (n, 2, 19) m; force (n, 2, 19, 3) N; Fn, Fs, Ff (n, 2) N;
+    roll (n,) deg, sledge roll about its forward axis relative to the start; energy (n,) J.
+    """
+
+    run: str
+    law: str
+    snow: Snow
+    v0: float
+    heading_deg: float
+    config: EngineConfig
+    t: np.ndarray
+    ref: np.ndarray
+    sledge_pos: np.ndarray
+    speed: np.ndarray
+    heading: np.ndarray
+    attack: np.ndarray
+    depth: np.ndarray
+    force: np.ndarray
+    Fn: np.ndarray
+    Fs: np.ndarray
+    Ff: np.ndarray
+    roll: np.ndarray
+    energy: np.ndarray
+    track_length: float              # m travelled by the reference point
+    run_time: float                  # s, time at which the track length was reached (or stopped)
+    reached_length: bool
+    target_length: float
+    wall_time: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def final_speed(self) -> float:
+        return float(self.speed[-1])
+
+    def track(self) -> np.ndarray:
+        """(n, 3) rows [t, x, y] of the reference point."""
+        return np.column_stack([self.t, self.ref])
+
+    def to_json(self) -> dict:
+        """The ``simulate`` JSON of DESIGN 9 (and more)."""
+        sn = self.snow
+        return {
+            "run": self.run, "law": self.law, "v0_m_s": self.v0, "heading_deg": self.heading_deg,
+            "snow": {"H_N_mm3": sn.H / 1e9, "p_star_kPa": sn.p_star / 1e3, "mu": sn.mu,
+                     "v_star_m_s": sn.v_star, "c_n_Pa_s_m": sn.c_n},
+            "dt_s": self.config.dt, "integrator": self.config.integrator, "n_sub": self.config.n_sub,
+            "track_length_m": self.track_length, "run_time_s": self.run_time,
+            "reached_track_length": self.reached_length, "target_track_length_m": self.target_length,
+            "final_speed_m_s": self.final_speed,
+            "max_attack_angle_deg": float(np.max(np.abs(self.attack))),
+            "max_roll_deg": float(np.max(np.abs(self.roll))),
+            "min_inside_ski_Fn_N": float(self.Fn[len(self.Fn) // 20:, 0].min()),
+            "wall_time_s": self.wall_time,
+            "track": self.track().round(5).tolist(),
+            **self.extra,
+        }
+
+
+def _progress(total: float, enabled: bool | None, desc: str):
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=round(total, 2), desc=desc, unit="s sim", file=sys.stderr, leave=False,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]")
+
+
+def _attack_deg(vel_ref, x_axis) -> float:
+    """Angle (deg) from the segment's x_s (projected on the snow) to its velocity, in the plane."""
+    vx, vy = vel_ref[0], vel_ref[1]
+    ax, ay = x_axis[0], x_axis[1]
+    return math.degrees(math.atan2(ax * vy - ay * vx, ax * vx + ay * vy))
+
+
+def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: float | None = None,
+             heading_deg: float | None = None, *, config: EngineConfig | None = None,
+             stop_time: float | None = None, sledge: str | None = None, progress: bool | None = None,
+             ) -> SimResult:
+    """Simulate a run of the sledge in-process.
+
+    ``run``: a shipped run name or path, or a :class:`Run`. ``snow`` defaults to the paper's fitted
+    snow of the run, ``v0`` to Table 1's, ``heading_deg`` to phi. Without ``stop_time`` the run
+    ends when the reference point has travelled the run's track length s (at the latest after
+    ``time_limit_factor`` x T); with it, at that time.
+    """
+    wall0 = _time.perf_counter()
+    run = load_run(run)
+    config = config or EngineConfig()
+    snow = snow or run.paper_snow()
+    v0 = run.v0 if v0 is None else float(v0)
+    if not (math.isfinite(v0) and v0 >= 0):
+        raise ValueError(f"v0 must be a finite speed >= 0 m/s, got {v0!r}")
+    heading = run.phi_deg if heading_deg is None else float(heading_deg)
+    setup = RunSetup(slope_deg=run.slope_deg, edge_angle_deg=run.edge_angle_deg, heading_deg=heading,
+                     v0=v0)
+    mbs = SledgeModel(run.ski, run.ski, sledge or run.sledge, setup, integrator=config.integrator,
+                      dt=config.dt, energy=config.energy_check)
+    contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub)
+    thickness = np.stack([s.thickness for s in mbs.skis])
+    m, d = mbs.model, mbs.data
+
+    def coupled_step():
+        mbs.step1()
+        out = contact.evaluate(*mbs.segment_state())
+        mbs.apply_forces(out.force, out.torque)
+        mbs.step2()
+        return out
+
+    # ---- settle at rest under the snow-normal gravity (no start-up bounce)
+    mbs.reset(heading, 0.0, bend="howe")
+    g_full = m.opt.gravity.copy()
+    m.opt.gravity[:] = (0.0, 0.0, g_full[2])
+    for _ in range(int(round(config.settle_time / config.dt))):
+        coupled_step()
+    m.opt.gravity[:] = g_full
+    if not np.all(np.isfinite(d.qpos)):
+        raise SimulationError("the settling phase diverged (NaN); try a smaller dt")
+    # ---- start: reference point at the origin, speed v0 along the heading
+    import mujoco
+    mujoco.mj_kinematics(m, d)
+    d.qpos[0:2] -= d.xpos[mbs.ref_body, 0:2]
+    d.qvel[:] = 0.0
+    psi = math.radians(heading)
+    d.qvel[0:3] = v0 * np.array([math.sin(psi), math.cos(psi), 0.0])
+    d.time = 0.0
+    mujoco.mj_forward(m, d)
+    roll0 = math.asin(max(-1.0, min(1.0, d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1])))
+
+    t_end = stop_time if stop_time is not None else config.time_limit_factor * run.run_time
+    n_steps = int(math.ceil(t_end / config.dt - 1e-9))
+    rec_every = max(1, int(round(config.record_interval / config.dt)))
+    chk_every = max(1, int(round(config.check_interval / config.dt)))
+    n_rec = n_steps // rec_every + 2
+    buf = {k: np.zeros((n_rec, *shape)) for k, shape in dict(
+        t=(), ref=(2,), sledge_pos=(3,), speed=(), heading=(), attack=(), depth=(2, N_SEGMENTS),
+        force=(2, N_SEGMENTS, 3), Fn=(2,), Fs=(2,), Ff=(2,), roll=(), energy=()).items()}
+    n_done = 0
+    length = 0.0
+    last_xy = np.zeros(2)
+    reached = False
+    run_time = t_end
+    e0 = None
+    e_kin_max = 0.0
+    bar = _progress(t_end, progress, f"{run.name} {law}")
+
+    def record(out):
+        nonlocal n_done, e0, e_kin_max
+        r = n_done
+        pos, quat, vel, _ = mbs.segment_state()
+        R = d.xmat[mbs.ref_body].reshape(3, 3)
+        buf["t"][r] = d.time
+        buf["ref"][r] = pos[RIGHT, REFERENCE_SEGMENT, :2]
+        buf["sledge_pos"][r] = d.subtree_com[mbs.sledge_body]
+        v = vel[RIGHT, REFERENCE_SEGMENT]
+        buf["speed"][r] = math.hypot(v[0], v[1])
+        buf["heading"][r] = math.degrees(math.atan2(R[0, 0], R[1, 0]))
+        buf["attack"][r] = _attack_deg(v, R[:, 0]) if buf["speed"][r] > 1e-3 else 0.0
+        buf["depth"][r] = out.depth
+        buf["force"][r] = out.force
+        buf["Fn"][r], buf["Fs"][r], buf["Ff"][r] = out.Fn, out.Fs, out.Ff
+        # roll: change of the sledge's lateral axis elevation since the start (deg)
+        lat_z = d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1]
+        buf["roll"][r] = math.degrees(math.asin(max(-1.0, min(1.0, lat_z))) - roll0)
+        if config.energy_check:
+            pe, ke = mbs.energy()
+            buf["energy"][r] = pe + ke
+            e_kin_max = max(e_kin_max, ke)
+            if e0 is None:
+                e0 = pe + ke
+            elif pe + ke > e0 + 20.0 + 0.05 * e_kin_max:
+                raise SimulationError(
+                    f"simulation diverged at t = {d.time:.3f} s: the total energy grew by "
+                    f"{pe + ke - e0:.0f} J (no source in the model); try a smaller dt")
+        n_done += 1
+
+    mbs.step1()
+    out = contact.evaluate(*mbs.segment_state())
+    record(out)
+    last_xy[:] = buf["ref"][0]
+    try:
+        for k in range(1, n_steps + 1):
+            out = coupled_step()
+            if k % chk_every == 0 or k == n_steps:
+                xy = d.xpos[mbs.ref_body, 0:2]
+                if not np.all(np.isfinite(xy)):
+                    raise SimulationError(f"simulation diverged at t = {d.time:.3f} s (NaN in the "
+                                          "state); try a smaller dt")
+                step_len = math.hypot(xy[0] - last_xy[0], xy[1] - last_xy[1])
+                over = out.depth - thickness
+                if np.any(over > 0):
+                    s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
+                    raise SimulationError(
+                        f"simulation diverged at t = {d.time:.3f} s: ski[{s_ + 1}].seg[{i_}] is "
+                        f"{out.depth[s_, i_] * 1e3:.1f} mm deep in the snow, more than the ski is "
+                        f"thick ({thickness[s_, i_] * 1e3:.1f} mm); try a smaller dt or harder snow")
+                if stop_time is None and length + step_len >= run.track_length:
+                    frac = (run.track_length - length) / step_len if step_len > 0 else 1.0
+                    run_time = d.time - (1.0 - frac) * chk_every * config.dt
+                    length = run.track_length
+                    reached = True
+                    last_xy[:] = xy
+                    record(out)
+                    break
+                length += step_len
+                last_xy[:] = xy
+                if bar is not None and k % (chk_every * 50) == 0:
+                    bar.update(round(d.time - bar.n, 2))
+            if k % rec_every == 0:
+                record(out)
+    finally:
+        if bar is not None:
+            bar.close()
+    if not reached:
+        run_time = float(d.time)
+    res = SimResult(run=run.name, law=law, snow=snow, v0=v0, heading_deg=heading, config=config,
+                    **{k: v[:n_done].copy() for k, v in buf.items()},
+                    track_length=float(length), run_time=float(run_time), reached_length=reached,
+                    target_length=run.track_length, wall_time=_time.perf_counter() - wall0)
+    return res
