@@ -140,6 +140,37 @@ def _attack_deg(vel_ref, x_axis) -> float:
     return math.degrees(math.atan2(ax * vy - ay * vx, ax * vx + ay * vy))
 
 
+def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0: float,
+                settle_time: float) -> None:
+    """The start of a run (DESIGN 5): skis carved to Howe's shape, set on the snow and settled at
+    rest under the snow-normal component of gravity for ``settle_time`` (coupled with ``contact``),
+    then the reference point put at the origin and the whole sledge given ``v0`` along the heading.
+    Leaves ``mbs`` at t = 0 with its kinematics computed. Shared by the engine and the Sledge FMU."""
+    import mujoco
+    m, d = mbs.model, mbs.data
+    mbs.reset(heading_deg, 0.0, bend="howe")
+    g_full = m.opt.gravity.copy()
+    m.opt.gravity[:] = (0.0, 0.0, g_full[2])
+    try:
+        for _ in range(int(round(settle_time / m.opt.timestep))):
+            mbs.step1()
+            out = contact.evaluate(*mbs.segment_state())
+            mbs.apply_forces(out.force, out.torque)
+            mbs.step2()
+    finally:
+        m.opt.gravity[:] = g_full
+    if not np.all(np.isfinite(d.qpos)):
+        raise SimulationError("the settling phase diverged (NaN); try a smaller dt")
+    mujoco.mj_kinematics(m, d)
+    d.qpos[0:2] -= d.xpos[mbs.ref_body, 0:2]
+    d.qvel[:] = 0.0
+    psi = math.radians(heading_deg)
+    d.qvel[0:3] = v0 * np.array([math.sin(psi), math.cos(psi), 0.0])
+    d.time = 0.0
+    mbs.clear_forces()
+    mujoco.mj_forward(m, d)
+
+
 def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: float | None = None,
              heading_deg: float | None = None, *, config: EngineConfig | None = None,
              stop_time: float | None = None, sledge: str | None = None, progress: bool | None = None,
@@ -165,7 +196,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                       dt=config.dt, energy=config.energy_check)
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub)
     thickness = np.stack([s.thickness for s in mbs.skis])
-    m, d = mbs.model, mbs.data
+    d = mbs.data
 
     def coupled_step():
         mbs.step1()
@@ -174,26 +205,8 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         mbs.step2()
         return out
 
-    # ---- settle at rest under the snow-normal gravity (no start-up bounce)
-    mbs.reset(heading, 0.0, bend="howe")
-    g_full = m.opt.gravity.copy()
-    m.opt.gravity[:] = (0.0, 0.0, g_full[2])
-    for _ in range(int(round(config.settle_time / config.dt))):
-        coupled_step()
-    m.opt.gravity[:] = g_full
-    if not np.all(np.isfinite(d.qpos)):
-        raise SimulationError("the settling phase diverged (NaN); try a smaller dt")
-    # ---- start: reference point at the origin, speed v0 along the heading
-    import mujoco
-    mujoco.mj_kinematics(m, d)
-    d.qpos[0:2] -= d.xpos[mbs.ref_body, 0:2]
-    d.qvel[:] = 0.0
-    psi = math.radians(heading)
-    d.qvel[0:3] = v0 * np.array([math.sin(psi), math.cos(psi), 0.0])
-    d.time = 0.0
-    mujoco.mj_forward(m, d)
+    start_state(mbs, contact, heading, v0, config.settle_time)
     roll0 = math.asin(max(-1.0, min(1.0, d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1])))
-
     t_end = stop_time if stop_time is not None else config.time_limit_factor * run.run_time
     n_steps = int(math.ceil(t_end / config.dt - 1e-9))
     rec_every = max(1, int(round(config.record_interval / config.dt)))
