@@ -1,0 +1,59 @@
+"""``ski-fmu build``: SkiSnowContact.fmu, Sledge.fmu, the container SledgeOnSnow.fmu and the SSP.
+
+Every variable list comes from :mod:`fmu_src.variables`. The FMUs are built with pythonfmu, then
+the C guard (:mod:`fmu_src.guard`) is put in front of pythonfmu's library (linux64).
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from . import variables as V
+
+HERE = Path(__file__).resolve().parent
+SCRIPTS = HERE / "scripts"
+COMM_STEP = 5e-5          # s, the communication step of the system = the engine's converged dt
+
+
+def _project_dirs() -> list[Path]:
+    """Packages bundled into the FMU resources (used only if the host has no ski-fmu installed)."""
+    import ski_fmu
+    return [HERE, Path(ski_fmu.__file__).resolve().parent]
+
+
+def build_component(name: str, out: Path, guard: bool = True) -> Path:
+    """Build one component FMU (``SkiSnowContact`` or ``Sledge``) into ``out``."""
+    from pythonfmu.builder import FmuBuilder
+    out.mkdir(parents=True, exist_ok=True)
+    script = SCRIPTS / f"{name}.py"
+    with tempfile.TemporaryDirectory(prefix="skifmu_build_") as tmp:
+        # copy the packages without caches (pythonfmu skips __pycache__ itself; be explicit)
+        dirs = []
+        for d in _project_dirs():
+            dst = Path(tmp) / d.name
+            shutil.copytree(d, dst, ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.fmu"))
+            dirs.append(dst)
+        fmu = FmuBuilder.build_FMU(script, dest=out / f"{name}.fmu", project_files=dirs,
+                                   handle_state=True, serialize_state=True)
+    if guard:
+        from .guard.build import install_guard
+        variables = V.contact_variables() if name == "SkiSnowContact" else V.sledge_variables()
+        install_guard(fmu, variables, feedthrough_outputs=(name == "SkiSnowContact"))
+    return Path(fmu)
+
+
+def build_all(out="build", guard: bool = True, progress=print) -> dict[str, Path]:
+    out = Path(out)
+    paths = {}
+    for name in ("SkiSnowContact", "Sledge"):
+        progress(f"building {name}.fmu ...")
+        paths[name] = build_component(name, out, guard=guard)
+    from .system import build_container, build_ssp
+    progress("building SledgeOnSnow.fmu (FMPy container) ...")
+    paths["SledgeOnSnow"] = build_container(paths["SkiSnowContact"], paths["Sledge"],
+                                            out / "SledgeOnSnow.fmu", step=COMM_STEP)
+    progress("building SledgeOnSnow.ssp (SSP 1.0) ...")
+    paths["ssp"] = build_ssp(paths["SkiSnowContact"], paths["Sledge"], out / "SledgeOnSnow.ssp",
+                             step=COMM_STEP)
+    return paths

@@ -1,0 +1,120 @@
+"""Sledge: the paper's sledge on two segmented skis (ski_fmu.sledge, MuJoCo) as an FMI 2.0
+co-simulation slave. Snow forces in, segment poses and velocities out (slope frame S).
+
+The start state is settled on the snow exactly as the in-process engine does
+(``ski_fmu.engine.start_state``, with the snow parameters), so a co-simulation at the engine's
+step reproduces the engine. A doStep of h advances round(h / dt) multibody steps with the
+inputs held.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu import DefaultExperiment
+
+from .base import FmuInputError, SkiFmuSlave
+from .variables import sledge_variables
+
+VARIABLES = sledge_variables()
+_NAMES = {v.name: vr for vr, v in enumerate(VARIABLES)}
+LOAD0 = _NAMES["ski[1].seg[0].force.x"]
+POSE0 = _NAMES["ski[1].seg[0].pos.x"]
+OUT0 = _NAMES["sledge.pos.x"]                  # sledge.pos(3), sledge.vel(3), track.x, track.y, speed, length
+LAWS = {1: "elastic", 2: "hypoplastic"}
+
+
+class Sledge(SkiFmuSlave):
+    VARIABLES = VARIABLES
+    FEEDTHROUGH = False
+    description = ("Rigid sledge on two segmented skis (MuJoCo): snow forces in, segment poses and "
+                   "velocities out, slope frame S; the reference point is the right ski's seg[10]")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=9.6, step_size=5e-5)
+        self._load = self._buf[LOAD0:LOAD0 + 2 * 19 * 6].reshape(2, 19, 6)
+        self._pose = self._buf[POSE0:POSE0 + 2 * 19 * 13].reshape(2, 19, 13)
+        self._out = self._buf[OUT0:OUT0 + 10]
+        self.mbs = None
+        self._force = np.zeros((2, 19, 3))
+        self._torque = np.zeros((2, 19, 3))
+
+    def initialize(self):
+        from ski_fmu import ContactModel, Snow
+        from ski_fmu.engine import start_state
+        from ski_fmu.sledge import RunSetup, SledgeModel
+        p = self.param
+        law = p("law")
+        if law not in LAWS:
+            raise FmuInputError(f"law = {law} is not 1 (elastic) or 2 (hypoplastic)")
+        setup = RunSetup(slope_deg=p("slope_deg"), edge_angle_deg=p("edge_angle_deg"),
+                         heading_deg=p("heading_deg"), v0=p("v0"))
+        try:
+            self.mbs = SledgeModel(p("ski_left"), p("ski_right"), p("sledge"), setup, dt=p("dt"))
+        except ValueError as exc:
+            raise FmuInputError(f"ski_left/ski_right/sledge: {exc}") from None
+        try:
+            snow = Snow(**{k: p(k) for k in ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n")})
+        except ValueError as exc:
+            raise FmuInputError(str(exc).replace("Snow.", "")) from None
+        contact = ContactModel(self.mbs.skis, snow, law=LAWS[law], n_sub=int(p("n_sub")))
+        start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"))
+        self.mbs.step1()
+        self._length = 0.0
+        self._last_xy = self.mbs.data.xpos[self.mbs.ref_body, 0:2].copy()
+        self._export()
+
+    def _export(self):
+        mbs = self.mbs
+        pos, quat, vel, omega = mbs.segment_state()
+        P = self._pose
+        P[..., 0:3], P[..., 3:7], P[..., 7:10], P[..., 10:13] = pos, quat, vel, omega
+        d = mbs.data
+        xy = d.xpos[mbs.ref_body, 0:2]
+        self._length += math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
+        self._last_xy[:] = xy
+        v = vel[1, 10]
+        o = self._out
+        o[0:3] = d.subtree_com[mbs.sledge_body]
+        o[3:6] = d.qvel[0:3]
+        o[6:8] = xy
+        o[8] = math.hypot(v[0], v[1])
+        o[9] = self._length
+
+    def step(self, t, h):
+        mbs = self.mbs
+        n = max(1, int(round(h / mbs.dt)))
+        L = self._load
+        self._force[...] = L[..., 0:3]
+        self._torque[...] = L[..., 3:6]
+        if not np.all(np.isfinite(L)):
+            raise FmuInputError("snow forces/torques are not finite")
+        for _ in range(n):
+            mbs.apply_forces(self._force, self._torque)
+            mbs.step2()
+            mbs.step1()
+        if not np.all(np.isfinite(mbs.data.qpos)):
+            raise FmuInputError(f"the multibody state diverged (NaN) at t = {t + h:.6g} s; reduce dt")
+        self._export()
+
+    # FMU state: the MuJoCo state and the travelled length
+    def get_extra_state(self):
+        if self.mbs is None:
+            return None
+        d = self.mbs.data
+        return {"time": float(d.time), "qpos": d.qpos.tolist(), "qvel": d.qvel.tolist(),
+                "length": self._length, "last_xy": self._last_xy.tolist()}
+
+    def set_extra_state(self, extra):
+        if extra is None or self.mbs is None:
+            return
+        import mujoco
+        d = self.mbs.data
+        d.time = extra["time"]
+        d.qpos[:] = extra["qpos"]
+        d.qvel[:] = extra["qvel"]
+        mujoco.mj_forward(self.mbs.model, d)
+        self.mbs.step1()
+        self._length = extra["length"]
+        self._last_xy[:] = extra["last_xy"]
