@@ -15,6 +15,7 @@
 """
 from __future__ import annotations
 
+import gc
 import traceback
 import xml.etree.ElementTree as ET
 
@@ -65,6 +66,8 @@ class SkiFmuSlave(Fmi2Slave):
         self._dirty = True
         self._failed = None          # message of a problem that makes the instance unusable
         self._initialized = False
+        self._in_init_mode = False
+        self._init_key = None
         self._idx_cache = {}
         self.vr = {}
         for vr, v in enumerate(vars_):
@@ -116,9 +119,17 @@ class SkiFmuSlave(Fmi2Slave):
         return idx
 
     def get_real(self, vrs):
-        if self.FEEDTHROUGH and self._initialized and (self._dirty or self._block is not None):
+        if self._in_init_mode:
+            # initialisation mode: outputs follow from the parameters (and inputs) set so far; the
+            # container reads them before it calls exitInitializationMode (FMI 2.0 sec. 4.2.4)
+            self._ensure_initialized()
+        elif self.FEEDTHROUGH and self._initialized and (self._dirty or self._block is not None):
             # with the guard, a get_real reaching Python means "inputs changed: recompute"
-            self._safe(self.compute)
+            gc.disable()
+            try:
+                self._safe(self.compute, discard=True)
+            finally:
+                gc.enable()
         return self._buf[self._index(vrs)].tolist()
 
     def set_real(self, vrs, values):
@@ -128,10 +139,30 @@ class SkiFmuSlave(Fmi2Slave):
             self._dirty = True
 
     # ------------------------------------------------------------------ lifecycle
+    def enter_initialization_mode(self):
+        self._in_init_mode = True
+        # build the physics here, not lazily inside a getReal: heavy Python work inside pythonfmu's
+        # fmi2GetReal called from the FMPy container corrupted the heap (GC crash, seen here)
+        self._ensure_initialized()
+
     def exit_initialization_mode(self):
+        self._ensure_initialized()
+        self._in_init_mode = False
+        if self._initialized and self.FEEDTHROUGH:
+            self._safe(self.compute, discard=True)     # outputs valid after initialisation
+
+    def _parameter_values(self) -> tuple:
+        return tuple(self.param(v.name) for v in self.VARIABLES if v.causality == "parameter")
+
+    def _ensure_initialized(self):
+        """Build the physics from the parameters (again if they changed since): errors -> fmi2Error."""
+        key = self._parameter_values()
+        if self._initialized and key == self._init_key:
+            return
+        self._initialized = False
         if self._safe(self.initialize):
             self._initialized = True
-            self._dirty = False
+            self._init_key = key
 
     def do_step(self, current_time, step_size):
         if self._failed is not None:

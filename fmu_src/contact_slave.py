@@ -65,7 +65,10 @@ class SkiSnowContact(SkiFmuSlave):
         except ValueError as exc:
             raise FmuInputError(str(exc).replace("Snow.", "")) from None
         self.model = ContactModel(skis, snow, law=LAWS[law], n_sub=int(self.param("n_sub")))
-        self.compute()
+        try:
+            self.compute()
+        except ValueError:          # the inputs may not be valid yet; exitInitializationMode reports
+            self._dirty = True
 
     def compute(self):
         p = self._pose
