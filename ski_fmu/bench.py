@@ -21,8 +21,21 @@ print(t1 - t0, t2 - t1)
 """
 
 
+def _batches(call, repeat: int) -> list[float]:
+    """µs per call in 10 batches of repeat / 10 calls."""
+    batches = []
+    n = max(1, repeat // 10)
+    for _ in range(10):
+        t = time.perf_counter()
+        for _ in range(n):
+            call()
+        batches.append((time.perf_counter() - t) / n * 1e6)
+    return batches
+
+
 def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
-    """µs per ContactModel.evaluate for 2 skis x 19 segments x n_sub on the demo carving pose."""
+    """µs per ContactModel.evaluate for 2 skis x 19 segments x n_sub on the demo carving pose
+    (and per evaluate_into, which reuses the result buffers)."""
     from .demo import carving_pose, demo_model
 
     res = subprocess.run([sys.executable, "-c", COLD.format(n_sub=n_sub)], capture_output=True,
@@ -34,20 +47,19 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
         pose = carving_pose(skis)
         out = model.evaluate(*pose)                      # warm-up (compile or load the cache)
         in_snow = int((out.edge_depth > 0).sum())
-        batches = []
-        n = max(1, repeat // 10)
-        for _ in range(10):
-            t = time.perf_counter()
-            for _ in range(n):
-                model.evaluate(*pose)
-            batches.append((time.perf_counter() - t) / n * 1e6)
+        batches = _batches(lambda: model.evaluate(*pose), repeat)
+        result = model.new_result()
+        into = _batches(lambda: model.evaluate_into(*pose, result), repeat)
         figures[law] = {"median_us": statistics.median(batches), "min_us": min(batches),
+                        "into_median_us": statistics.median(into), "into_min_us": min(into),
                         "sub_segments": out.edge_depth.size, "in_snow": in_snow}
     print(f"contact evaluation, 2 skis x 19 segments x {n_sub} sub-segments (demo carving pose):")
     for law in ("hypoplastic", "elastic"):
         f = figures[law]
         print(f"  {law:>11}: {f['median_us']:7.1f} µs per evaluation (median of 10 batches, "
               f"best {f['min_us']:.1f}); {f['in_snow']} of {f['sub_segments']} sub-segments in the snow")
+        print(f"  {'':>11}  {f['into_median_us']:7.1f} µs per evaluate_into (reused result buffers; "
+              f"best {f['into_min_us']:.1f})")
     print(f"  cold start: import + model set-up {t_import:.2f} s, first evaluation {t_first:.3f} s "
           "(numba compiles once, then loads its cache)")
     return figures

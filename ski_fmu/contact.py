@@ -12,6 +12,11 @@ e_bar > w sin(beta) (a trapezoidal cross-section). Pressure acts on the horizont
 (Eq. 3: F = int p dx dy = H V), so the force per unit length is
     F' = H cos(beta) int_0^sigma_max p~(u(sigma)) d sigma = (H / tan(beta)) [G(e_bar) - G(u_lo)]
 with G the antiderivative of the dimensionless pressure p~ = p / H in u (closed form below).
+
+The kernel works ski by ski: ``frames`` (surface.py) checks the inputs and sets up the running
+surface; pass 1 (``_edges``, vectorised) finds the lower edge, edging angle and edge tangent of
+every sub-segment, independently of each other; pass 2 runs front to tail (the frontal maximum of
+Eq. 4 needs the sub-segments in front): edge depth, pressure law, forces and the sums per segment.
 """
 from __future__ import annotations
 
@@ -22,8 +27,10 @@ import numba
 import numpy as np
 
 from .ski import N_SEGMENTS, Ski, load_ski
-from .surface import ERR_QUANTITY, ERR_QUAT_NORM, QUAT_NORM_TOL, frames, point_layout, surface_point
+from .surface import (ERR_QUANTITY, ERR_QUAT_NORM, N_CURVE, QUAT_NORM_TOL, curve_piece, frames,
+                      point_layout, surface_point)
 
+THIRD = 1.0 / 3.0
 SIN_BETA_FLAT = 1e-9     # below this the base is treated as flat (no division by sin(beta))
 DEPTH_TOL = 1e-12        # m; a frontal groove deeper by less than this is round-off, not unloading
 
@@ -130,9 +137,11 @@ def _smooth_sign(x):
 def _G(u, u1, u2, k, r1, D):
     """Antiderivative int_0^u p~(u') du' of the dimensionless hypoplastic pressure (Eq. 4,
     continuous reading): p~ = u above u2, k((1-r1)u - r1 D) on (u1, u2], 0 below u1.
-    D = 0 (loading) gives u^2/2."""
+    D = 0 (loading) gives u^2/2 (taken directly: the common case)."""
     if u <= u1:
         return 0.0
+    if D == 0.0:
+        return 0.5 * (u * u)
     b = u if u < u2 else u2
     g = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1))
     if u > u2:
@@ -142,13 +151,15 @@ def _G(u, u1, u2, k, r1, D):
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _M(u, u1, u2, k, r1, D):
-    """First moment int_0^u u' p~(u') du' (for the centre of pressure)."""
+    """First moment int_0^u u' p~(u') du' (for the centre of pressure); u^3/3 for D = 0."""
     if u <= u1:
         return 0.0
+    if D == 0.0:
+        return (u * u * u) * THIRD
     b = u if u < u2 else u2
-    m = k * ((1.0 - r1) / 3.0 * (b * b * b - u1 * u1 * u1) - 0.5 * r1 * D * (b * b - u1 * u1))
+    m = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1) - 0.5 * r1 * D * (b * b - u1 * u1))
     if u > u2:
-        m += (u * u * u - u2 * u2 * u2) / 3.0
+        m += (u * u * u - u2 * u2 * u2) * THIRD
     return m
 
 
@@ -156,22 +167,76 @@ def _M(u, u1, u2, k, r1, D):
 (F_EDGE_DEPTH, F_E_MAX, F_UNLOADING, F_SIN_BETA, F_NORMAL, F_V_LAT, F_SHEAR, F_FRICTION, F_POINT,
  F_EDGE_POINT) = 0, 1, 2, 3, 4, 5, 6, 9, 12, 15
 N_FIELDS = 18
-# fields of the geometry constants (last axis of ``geo``)
-G_XS, G_T, G_LEN, G_WIDTH, G_DW = 0, 1, 2, 3, 4
+# fields of the sub-segment constants (``geo[s, G_*, j]``, j = i n_sub + k the sub-segment index
+# along ski s, front to tail)
+G_T, G_LEN, G_WIDTH, G_DW = 0, 1, 2, 3
+# fields of the kernel's work rows (``work[W_*, j]``): the geometry handed from pass 1 to pass 2 --
+# the lower edge point; the unit vector up the base from the lower edge, whose z is sin(beta);
+# the unit edge tangent g in the snow plane (x, y); cos(beta) and 1 / sin(beta)
+W_EX, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY, W_COS_BETA, W_INV_SIN_BETA = range(10)
+N_WORK = 10
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _edges(curve, runs, geo, work):
+    """Pass 1 (DESIGN 4.1-4.2), one ski: running surface, lower edge and edging angle of every
+    sub-segment, into work[W_*, j]. ``runs[r]`` = (curve row, first j, end j) of the sub-segments
+    on one piece.
+
+    The inner loop is written to be vectorised by LLVM (4 sub-segments per instruction): the
+    piece's coefficients are values (no curve memory is read in it), its arrays are indexed
+    [row, j] with j last, and j is unsigned (numba then emits no negative-index wrap-around,
+    which would hide the unit stride from LLVM). Vectorising does not change the results."""
+    for r in range(runs.shape[0]):
+        piece = curve_piece(curve, runs[r, 0])
+        for j in range(np.uint64(runs[r, 1]), np.uint64(runs[r, 2])):
+            # ---- running surface point C, forward tangent T, cross direction Y (DESIGN 4.1)
+            cx, cy, cz, Tx, Ty, Tz, Yx, Yy, Yz = surface_point(piece, geo[G_T, j])
+            # ---- lower edge, edging angle (DESIGN 4.2)
+            side = -1.0 if Yz > 0.0 else 1.0     # +1: the +y_s (left) edge is the lower one
+            hw = side * 0.5 * geo[G_WIDTH, j]
+            work[W_EX, j] = cx + hw * Yx
+            work[W_EY, j] = cy + hw * Yy
+            work[W_EZ, j] = cz + hw * Yz
+            work[W_UPX, j] = -side * Yx
+            work[W_UPY, j] = -side * Yy
+            sb = abs(Yz)                         # sin(beta) = -side Y_z, clipped (round-off)
+            sb = 1.0 if sb > 1.0 else sb
+            work[W_SIN_BETA, j] = sb
+            work[W_COS_BETA, j] = math.sqrt(1.0 - sb * sb)
+            work[W_INV_SIN_BETA, j] = 1.0 / sb   # used only if sb > SIN_BETA_FLAT
+            # ---- edge tangent g in the snow plane, with the sidecut slope (for Eq. 6 and 7)
+            half_dw = side * 0.5 * geo[G_DW, j]
+            gx = Tx + half_dw * Yx
+            gy = Ty + half_dw * Yy
+            ng = math.sqrt(gx * gx + gy * gy)
+            inv_ng = 1.0 / ng
+            work[W_GX, j] = gx * inv_ng if ng > 0.0 else 0.0
+            work[W_GY, j] = gy * inv_ng if ng > 0.0 else 1.0
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, totals, sub_out, err):
+def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_out):
     """All skis, segments and sub-segments; writes seg_out (n, 19, 7: force, torque, depth),
-    totals (n, 3: Fn, |sum Fs|, |sum Ff|) and sub_out (n, 19, n_sub, N_FIELDS)."""
+    totals (n, 3: Fn, |sum Fs|, |sum Ff|) and sub_out (n, 19, n_sub, N_FIELDS). Returns the input
+    check's (error code, ski, segment), code 0 if the inputs are valid."""
     H, p_star, mu, v_star, v_mu, r1, r2, c_n = par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7]
-    n_skis, n_seg, n_sub = piece.shape
-    R = np.empty((n_seg, 3, 3))       # columns: x_s, y_s, z_s of each segment in S
-    mag = np.empty(n_seg)             # Hermite tangent magnitude of piece f (P_f -> P_f+1)
+    hypo = par[8] != 0.0                     # the hypoplastic law (else elastic)
+    err = np.zeros(3, dtype=np.int64)
+    n_skis, n_seg, n_sub = sub_out.shape[0], sub_out.shape[1], sub_out.shape[2]
+    R = np.empty((n_seg, 3, 3))             # columns: x_s, y_s, z_s of each segment in S
+    curve = np.empty((n_seg + 1, N_CURVE))   # running-surface rows of one ski (surface.py)
+    work = np.empty((N_WORK, n_seg * n_sub))
     k_ramp = r2 / (r2 - r1)
+    u1_per_D = r1 / (1.0 - r1)               # Eq. 4: u1 = r1 D / (1 - r1), u2 = r2 D / (1 - r2)
+    u2_per_D = r2 / (1.0 - r2)
+    inv_v_star = 1.0 / v_star
+    inv_v_mu = 1.0 / v_mu
     for s in range(n_skis):
-        if not frames(pos, quat, vel, omega, s, R, mag, err):
-            return
+        if not frames(pos, quat, vel, omega, s, R, curve, err):
+            return err[0], err[1], err[2]
+        _edges(curve, runs[s], geo[s], work)
+        # ---- pass 2: edge depth, frontal maximum (Eq. 4), pressure law, forces, sums per segment
         emax_run = 0.0                  # deepest edge among the sub-segments in front (Eq. 4)
         Fn_tot = 0.0
         sfx = 0.0
@@ -190,21 +255,10 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
             vx0, vy0, vz0 = vel[s, i, 0], vel[s, i, 1], vel[s, i, 2]
             wx, wy, wz = omega[s, i, 0], omega[s, i, 1], omega[s, i, 2]
             for k in range(n_sub):
-                # ---- running surface point C, forward tangent T, cross direction Y (DESIGN 4.1)
-                cx, cy, cz, Tx, Ty, Tz, Yx, Yy, Yz = surface_point(
-                    pos, R, mag, s, i, piece[s, i, k], geo[s, i, k, G_T], geo[s, i, k, G_XS])
-                # ---- lower edge, edging angle, edge depth (DESIGN 4.2)
-                side = -1.0 if Yz > 0.0 else 1.0     # +1: the +y_s (left) edge is the lower one
-                sb = abs(Yz)
-                if sb > 1.0:
-                    sb = 1.0
-                cb = math.sqrt(1.0 - sb * sb)
-                w = geo[s, i, k, G_WIDTH]
-                L = geo[s, i, k, G_LEN]
-                hw = side * 0.5 * w
-                ex = cx + hw * Yx
-                ey = cy + hw * Yy
-                ez = cz + hw * Yz
+                j = i * n_sub + k
+                # ---- edge depth and edging angle (DESIGN 4.2), frontal maximum (Eq. 4)
+                ex, ey, ez = work[W_EX, j], work[W_EY, j], work[W_EZ, j]
+                upx, upy, sb = work[W_UPX, j], work[W_UPY, j], work[W_SIN_BETA, j]
                 eb = -ez if ez < 0.0 else 0.0
                 sub_out[s, i, k, F_EDGE_DEPTH] = eb
                 sub_out[s, i, k, F_E_MAX] = emax_run
@@ -227,21 +281,25 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
                     sub_out[s, i, k, F_POINT + 1] = ey
                     sub_out[s, i, k, F_POINT + 2] = ez
                     continue
+                cb = work[W_COS_BETA, j]
+                w = geo[s, G_WIDTH, j]
+                L = geo[s, G_LEN, j]
                 # ---- pressure law integrated across the width (Eq. 1-5)
-                u1 = r1 * D / (1.0 - r1)         # local depth below which p = 0
-                u2 = r2 * D / (1.0 - r2)         # local depth above which p = H e
+                u1 = u1_per_D * D                # local depth below which p = 0
+                u2 = u2_per_D * D                # local depth above which p = H e
                 if sb > SIN_BETA_FLAT:
-                    sig_max = min(w, eb / sb)
+                    inv_sb = work[W_INV_SIN_BETA, j]
+                    sig_max = min(w, eb * inv_sb)
                     u_lo = eb - sig_max * sb
                     dG = _G(eb, u1, u2, k_ramp, r1, D) - _G(u_lo, u1, u2, k_ramp, r1, D)
-                    Fp = H * cb * L * dG / sb                                    # Eq. 3 / Eq. 5
+                    Fp = H * cb * L * dG * inv_sb                                # Eq. 3 / Eq. 5
                     sig_bar = 0.0
                     if dG > 0.0:
                         dM = _M(eb, u1, u2, k_ramp, r1, D) - _M(u_lo, u1, u2, k_ramp, r1, D)
                         sig_bar = (eb * dG - dM) / (sb * dG)
                     sig_c = 0.0                      # loaded (p > 0) width along the base
                     if eb > u1:
-                        sig_c = min(sig_max, (eb - u1) / sb)
+                        sig_c = min(sig_max, (eb - u1) * inv_sb)
                 else:                                # flat base: uniform depth across the width
                     pt = 0.0
                     if eb > u2:
@@ -251,40 +309,34 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
                     Fp = H * cb * L * w * pt
                     sig_bar = 0.5 * w
                     sig_c = w if pt > 0.0 else 0.0
-                qx = ex - side * sig_bar * Yx      # centre of pressure on the base
-                qy = ey - side * sig_bar * Yy
-                qz = ez - side * sig_bar * Yz
+                qx = ex + sig_bar * upx             # centre of pressure on the base
+                qy = ey + sig_bar * upy
+                qz = ez + sig_bar * sb
+                rex = ex - px0                      # lower edge and centre of pressure relative
+                rey = ey - py0                      # to the segment origin
+                rez = ez - pz0
                 rqx = qx - px0
                 rqy = qy - py0
                 rqz = qz - pz0
-                vqx = vx0 + wy * rqz - wz * rqy
-                vqy = vy0 + wz * rqx - wx * rqz
-                vqz = vz0 + wx * rqy - wy * rqx
-                # viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9)
-                Fn = Fp - c_n * vqz * cb * sig_c * L
-                if Fn < 0.0:
-                    Fn = 0.0
-                # ---- edge tangent in the snow plane (with the sidecut slope) and shear (Eq. 6)
-                half_dw = side * 0.5 * geo[s, i, k, G_DW]
-                gx = Tx + half_dw * Yx
-                gy = Ty + half_dw * Yy
-                ng = math.sqrt(gx * gx + gy * gy)
-                if ng > 0.0:
-                    gx /= ng
-                    gy /= ng
-                else:
-                    gx, gy = 0.0, 1.0
-                nx, ny = -gy, gx                    # z x t: lateral direction in the snow plane
-                rex = ex - px0
-                rey = ey - py0
-                rez = ez - pz0
+                # velocities: v_e = v + omega x r_e at the edge, v_q = v_e + sig_bar omega x up
                 vex = vx0 + wy * rez - wz * rey
                 vey = vy0 + wz * rex - wx * rez
+                vez = vz0 + wx * rey - wy * rex
+                vqx = vex + sig_bar * (wy * sb - wz * upy)
+                vqy = vey + sig_bar * (wz * upx - wx * sb)
+                vqz = vez + sig_bar * (wx * upy - wy * upx)
+                # viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9)
+                Fn = Fp - (c_n * cb * sig_c * L) * vqz
+                if Fn < 0.0:
+                    Fn = 0.0
+                # ---- shear (Eq. 6) across the edge tangent g in the snow plane
+                gx, gy = work[W_GX, j], work[W_GY, j]
+                nx, ny = -gy, gx                    # z x g: lateral direction in the snow plane
                 vl = vex * nx + vey * ny
-                Fs = -p_star * eb * L * _smooth_sign(vl / v_star)
+                Fs = -p_star * eb * L * _smooth_sign(vl * inv_v_star)
                 sx, sy = Fs * nx, Fs * ny
                 # ---- friction (Eq. 7) along the edge tangent, at the centre of pressure
-                Ff = -mu * Fn * _smooth_sign((vqx * gx + vqy * gy) / v_mu)
+                Ff = -mu * Fn * _smooth_sign((vqx * gx + vqy * gy) * inv_v_mu)
                 ffx, ffy = Ff * gx, Ff * gy
                 sub_out[s, i, k, F_NORMAL] = Fn
                 sub_out[s, i, k, F_V_LAT] = vl
@@ -319,25 +371,30 @@ def _contact_kernel(pos, quat, vel, omega, geo, piece, par, hypo, seg_out, total
         totals[s, 0] = Fn_tot
         totals[s, 1] = math.sqrt(sfx * sfx + sfy * sfy)
         totals[s, 2] = math.sqrt(ffx_tot * ffx_tot + ffy_tot * ffy_tot)
+    return err[0], err[1], err[2]
 
 
 # ----------------------------------------------------------------------------- public model
 
 def _sub_segment_layout(ski: Ski, n_sub: int):
-    """Sub-segment constants in the ski's own frame (DESIGN 4.1-4.2): the curve piece of each
-    sub-segment centre (-1: straight extension of an end segment), shape (19, n_sub), and
-    ``geo`` (19, n_sub, 5) with fields G_XS (segment-local x), G_T (curve parameter), G_LEN
-    (length), G_WIDTH (base width), G_DW (d width / d forward distance)."""
+    """Sub-segment constants in the ski's own frame (DESIGN 4.1-4.2), sub-segments j = i n_sub + k
+    front to tail: ``geo`` (4, 19 n_sub) with fields G_T (curve parameter), G_LEN (length),
+    G_WIDTH (base width), G_DW (d width / d forward distance), and ``runs`` (n_runs, 3): per
+    running-surface row (surface.point_layout) the range of j on it (row, first j, end j)."""
     l = ski.length
     n = len(l)
     xs = 0.5 * l[:, None] - (np.arange(n_sub)[None, :] + 0.5) * l[:, None] / n_sub
-    piece, tpar = point_layout(l, np.repeat(np.arange(n)[:, None], n_sub, axis=1), xs)
+    row, tpar = point_layout(l, np.repeat(np.arange(n)[:, None], n_sub, axis=1), xs)
     frac = (0.5 * l[:, None] - xs) / l[:, None]             # 0 at the front end, 1 at the rear end
     width = ski.width_front[:, None] + (ski.width_rear - ski.width_front)[:, None] * frac
     dw_fwd = np.repeat(((ski.width_front - ski.width_rear) / l)[:, None], n_sub, axis=1)
     sub_len = np.repeat((l / n_sub)[:, None], n_sub, axis=1)
-    geo = np.stack([xs, tpar, sub_len, width, dw_fwd], axis=-1)     # fields G_*
-    return piece, geo
+    geo = np.stack([tpar, sub_len, width, dw_fwd]).reshape(4, n * n_sub)     # fields G_*
+    row = row.ravel()
+    first = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+    assert len(set(row[first])) == len(first), "the points of a curve row must be consecutive"
+    runs = np.column_stack([row[first], first, np.r_[first[1:], row.size]])
+    return geo, runs
 
 
 class ContactModel:
@@ -345,6 +402,9 @@ class ContactModel:
 
     >>> model = ContactModel([load_ski("WC"), load_ski("WC")], Snow(H=4.0e8, p_star=1.4e5))
     >>> out = model.evaluate(pos, quat, vel, omega)        # doctest: +SKIP
+
+    In a stepping loop, ``res = model.new_result()`` once and then
+    ``model.evaluate_into(pos, quat, vel, omega, res)`` each step reuses the buffers.
     """
 
     def __init__(self, skis, snow: Snow, law: str = "hypoplastic", n_sub: int = 16):
@@ -361,47 +421,62 @@ class ContactModel:
         self.law = law
         self.n_sub = int(n_sub)
         layouts = [_sub_segment_layout(s, self.n_sub) for s in self.skis]
-        self._piece = np.ascontiguousarray(np.stack([p for p, _ in layouts]))
-        self._geo = np.ascontiguousarray(np.stack([g for _, g in layouts]))
+        self._geo = np.ascontiguousarray(np.stack([g for g, _ in layouts]))
+        self._runs = np.ascontiguousarray(np.stack([r for _, r in layouts]))
         sn = snow
         self._par = np.array([sn.H, sn.p_star, sn.mu, sn.v_star, sn.v_mu, sn.e1_ratio, sn.e2_ratio,
-                              sn.c_n])
+                              sn.c_n, 1.0 if law == "hypoplastic" else 0.0])
+        n = self.n_skis
+        self._shapes = ((n, N_SEGMENTS, 3), (n, N_SEGMENTS, 4))
 
     @property
     def n_skis(self) -> int:
         return len(self.skis)
 
-    def _check(self, name, a, last):
-        a = np.ascontiguousarray(a, dtype=np.float64)
-        shape = (self.n_skis, N_SEGMENTS, last)
-        if a.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-        return a
+    def new_result(self) -> ContactResult:
+        """A ContactResult with fresh (uninitialised) buffers, to be filled by ``evaluate_into``."""
+        n, ns = self.n_skis, self.n_sub
+        return ContactResult(np.empty((n, N_SEGMENTS, 7)), np.empty((n, 3)),
+                             np.empty((n, N_SEGMENTS, ns, N_FIELDS)))
 
     def evaluate(self, pos, quat, vel, omega) -> ContactResult:
-        """Contact forces for segment poses and velocities in S.
+        """Contact forces for segment poses and velocities in S, in a new ContactResult.
 
         pos (n_skis, 19, 3) m, origin of each segment (centre of its base rectangle);
         quat (n_skis, 19, 4) unit quaternions (w, x, y, z), segment-to-S;
         vel (n_skis, 19, 3) m/s of the segment origin; omega (n_skis, 19, 3) rad/s, in S.
         """
-        pos = self._check("pos", pos, 3)
-        quat = self._check("quat", quat, 4)
-        vel = self._check("vel", vel, 3)
-        omega = self._check("omega", omega, 3)
-        n, ns = self.n_skis, self.n_sub
-        seg_out = np.empty((n, N_SEGMENTS, 7))
-        totals = np.empty((n, 3))
-        sub_out = np.empty((n, N_SEGMENTS, ns, N_FIELDS))
-        err = np.zeros(3, dtype=np.int64)
-        _contact_kernel(pos, quat, vel, omega, self._geo, self._piece, self._par,
-                        self.law == "hypoplastic", seg_out, totals, sub_out, err)
-        if err[0]:
-            self._raise(err, quat)
-        return ContactResult(seg_out, totals, sub_out)
+        return self.evaluate_into(pos, quat, vel, omega, self.new_result())
 
-    def _raise(self, err, quat):
-        code, s, i = (int(e) for e in err)
+    def evaluate_into(self, pos, quat, vel, omega, result: ContactResult) -> ContactResult:
+        """``evaluate`` writing into the buffers of ``result`` (from ``new_result``) and returning
+        it: no allocation, for loops that step the model. On a ValueError the contents of
+        ``result`` are unspecified."""
+        asc = np.ascontiguousarray
+        pos = asc(pos, dtype=np.float64)
+        quat = asc(quat, dtype=np.float64)
+        vel = asc(vel, dtype=np.float64)
+        omega = asc(omega, dtype=np.float64)
+        s3, s4 = self._shapes
+        if pos.shape != s3 or quat.shape != s4 or vel.shape != s3 or omega.shape != s3:
+            self._raise_shape(pos, quat, vel, omega)
+        seg, tot, sub = result._seg, result._tot, result._sub
+        if sub.shape != (s3[0], N_SEGMENTS, self.n_sub, N_FIELDS):
+            raise ValueError("result does not belong to this model: make it with new_result()")
+        code, s, i = _contact_kernel(pos, quat, vel, omega, self._geo, self._runs, self._par,
+                                     seg, tot, sub)
+        if code:
+            self._raise(code, s, i, quat)
+        return result
+
+    def _raise_shape(self, pos, quat, vel, omega):
+        for name, a, shape in (("pos", pos, self._shapes[0]), ("quat", quat, self._shapes[1]),
+                               ("vel", vel, self._shapes[0]), ("omega", omega, self._shapes[0])):
+            if a.shape != shape:
+                raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+
+    def _raise(self, code, s, i, quat):
+        code, s, i = int(code), int(s), int(i)
         what = ERR_QUANTITY[code]
         ski = f"ski[{s + 1}] ({self.skis[s].name})"
         if code == ERR_QUAT_NORM:

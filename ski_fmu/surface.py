@@ -11,6 +11,13 @@ interpolated linearly along the piece and made orthogonal to the tangent.
 A point of segment i at segment-local x (x_s, + forward) maps to piece i-1 for x >= 0 and piece i
 for x < 0, with the curve parameter proportional to the distance along the segments:
 t = (l_f/2 + l_{f+1}/2 - x) / span on the front half, t = -x / span on the rear half.
+
+Per pose, ``frames`` turns each piece f into the power-basis coefficients of its cubic, once (row
+``curve[f]``, fields K_*), so that a point costs a few multiply-adds and one division
+(``curve_piece``, then ``surface_point`` for each point on the piece):
+    C(t) = c0 + t (c1 + t (c2 + t c3)),   T ~ -dC/dt = d1 + t (d2 + t d3),   Y ~ y0 + t dy.
+Two further rows describe the straight extensions as degree-1 "pieces" in t = -x: row n-1 in
+front of seg[0] and row n behind the last segment (n the number of segments).
 """
 from __future__ import annotations
 
@@ -29,34 +36,42 @@ ERR_QUANTITY = {ERR_POS: "position (pos)", ERR_QUAT: "quaternion (quat)",
                 ERR_QUAT_NORM: "quaternion (quat)", ERR_VEL: "velocity (vel)",
                 ERR_OMEGA: "angular velocity (omega)"}
 
+# fields of a row of ``curve`` (3 coordinates in S each): the centre-line cubic C(t) = sum c_j t^j,
+# the coefficients d_j of T = -dC/dt (not normalised; the curve runs rearward, so -d/dt points
+# forward) and the cross direction before orthogonalisation, y0 + t dy (linear in t)
+K_C0, K_C1, K_C2, K_C3, K_D1, K_D2, K_D3, K_Y0, K_DY = 0, 3, 6, 9, 12, 15, 18, 21, 24
+N_CURVE = 27
+
 
 def point_layout(lengths, seg, x):
-    """Curve piece (-1: straight extension) and parameter t for points of segment ``seg`` at
-    segment-local x (arrays of equal shape); ``lengths`` the ski's segment lengths."""
+    """Row of ``curve`` (curve piece 0..n-2, or n-1 / n: the straight front / rear extension)
+    and parameter t for points of segment ``seg`` at segment-local x (arrays of equal shape);
+    ``lengths`` the ski's n segment lengths."""
     l = np.asarray(lengths, dtype=float)
     seg = np.asarray(seg, dtype=np.int64)
     x = np.asarray(x, dtype=float)
     n = len(l)
-    piece = np.full(seg.shape, -1, dtype=np.int64)
-    t = np.zeros(seg.shape)
+    row = np.where(seg == 0, n - 1, n)          # the straight extensions, parameter t = -x
+    t = -x
     front = (x >= 0.0) & (seg > 0)
     rear = (x < 0.0) & (seg < n - 1)
     sf = seg[front]
     span = 0.5 * (l[sf - 1] + l[sf])
-    piece[front] = sf - 1
+    row[front] = sf - 1
     t[front] = (span - x[front]) / span
     sr = seg[rear]
     span = 0.5 * (l[sr] + l[sr + 1])
-    piece[rear] = sr
+    row[rear] = sr
     t[rear] = -x[rear] / span
-    return piece, t
+    return row, t
 
 
 @numba.njit(cache=True, error_model="numpy")
-def frames(pos, quat, vel, omega, s, R, mag, err):
-    """Rotation matrices R[i] (columns x_s, y_s, z_s in S) of ski s and the Hermite tangent
-    magnitudes mag[f]; checks the inputs, sets err = (code, ski, segment) and returns False
-    on a non-finite value or a quaternion far from unit length (slightly off ones are normalised)."""
+def frames(pos, quat, vel, omega, s, R, curve, err):
+    """Rotation matrices R[i] (columns x_s, y_s, z_s in S) of ski s and its running-surface rows
+    curve[f] (fields K_*, see the module docstring); checks the inputs, sets err = (code, ski,
+    segment) and returns False on a non-finite value or a quaternion far from unit length
+    (slightly off ones are normalised)."""
     n_seg = pos.shape[1]
     for i in range(n_seg):
         for c in range(3):
@@ -97,63 +112,91 @@ def frames(pos, quat, vel, omega, s, R, mag, err):
         chord = math.sqrt(dx * dx + dy * dy + dz * dz)
         cth = R[f, 0, 0] * R[f + 1, 0, 0] + R[f, 1, 0] * R[f + 1, 1, 0] + R[f, 2, 0] * R[f + 1, 2, 0]
         cth = min(1.0, max(-1.0, cth))
-        mag[f] = chord / (0.5 * (1.0 + math.sqrt(0.5 * (1.0 + cth))))   # chord / cos^2(theta/4)
+        m = chord / (0.5 * (1.0 + math.sqrt(0.5 * (1.0 + cth))))     # chord / cos^2(theta/4)
+        for c in range(3):
+            # Hermite data: P0 = P_f, P1 = P_f+1, end tangents M0 = -m x_s[f], M1 = -m x_s[f+1]
+            # (the curve runs rearward); power basis: c0 = P0, c1 = M0,
+            # c2 = 3 (P1 - P0) - 2 M0 - M1, c3 = -2 (P1 - P0) + M0 + M1
+            d = pos[s, f + 1, c] - pos[s, f, c]
+            m0 = -m * R[f, c, 0]
+            m1 = -m * R[f + 1, c, 0]
+            c2 = 3.0 * d - 2.0 * m0 - m1
+            c3 = -2.0 * d + m0 + m1
+            curve[f, K_C0 + c] = pos[s, f, c]
+            curve[f, K_C1 + c] = m0
+            curve[f, K_C2 + c] = c2
+            curve[f, K_C3 + c] = c3
+            curve[f, K_D1 + c] = -m0
+            curve[f, K_D2 + c] = -2.0 * c2
+            curve[f, K_D3 + c] = -3.0 * c3
+            curve[f, K_Y0 + c] = R[f, c, 1]
+            curve[f, K_DY + c] = R[f + 1, c, 1] - R[f, c, 1]
+    for row, i in ((n_seg - 1, 0), (n_seg, n_seg - 1)):     # straight: C = P_i - t x_s, t = -x
+        for c in range(3):
+            curve[row, K_C0 + c] = pos[s, i, c]
+            curve[row, K_C1 + c] = -R[i, c, 0]
+            curve[row, K_D1 + c] = R[i, c, 0]
+            curve[row, K_Y0 + c] = R[i, c, 1]
+            for j in (K_C2, K_C3, K_D2, K_D3, K_DY):
+                curve[row, j + c] = 0.0
     return True
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def surface_point(pos, R, mag, s, i, f, t, x):
+def _xyz(curve, f, k):
+    """Fields k, k+1, k+2 (x, y, z) of row f."""
+    return curve[f, k], curve[f, k + 1], curve[f, k + 2]
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def curve_piece(curve, f):
+    """Row f of ``curve`` as values, (c0, c1, c2, c3, d1, d2, d3, y0, dy), each an (x, y, z) tuple:
+    loaded once for all points on the piece (the loop over them then reads no curve memory,
+    which lets LLVM vectorise it)."""
+    return (_xyz(curve, f, K_C0), _xyz(curve, f, K_C1), _xyz(curve, f, K_C2), _xyz(curve, f, K_C3),
+            _xyz(curve, f, K_D1), _xyz(curve, f, K_D2), _xyz(curve, f, K_D3),
+            _xyz(curve, f, K_Y0), _xyz(curve, f, K_DY))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def surface_point(piece, t):
     """Centre-line point C, unit forward tangent T and unit cross direction Y (orthogonal to T,
-    towards the segment's +y_s) of segment i's point at local x (piece f, parameter t)."""
-    if f < 0:
-        cx = pos[s, i, 0] + x * R[i, 0, 0]
-        cy = pos[s, i, 1] + x * R[i, 1, 0]
-        cz = pos[s, i, 2] + x * R[i, 2, 0]
-        Tx, Ty, Tz = R[i, 0, 0], R[i, 1, 0], R[i, 2, 0]
-        Yx, Yy, Yz = R[i, 0, 1], R[i, 1, 1], R[i, 2, 1]
-    else:
-        t2 = t * t
-        t3 = t2 * t
-        m = mag[f]
-        h00 = 2 * t3 - 3 * t2 + 1
-        h10 = -(t3 - 2 * t2 + t) * m          # the curve runs rearward: end tangents are -x_s
-        h01 = -2 * t3 + 3 * t2
-        h11 = -(t3 - t2) * m
-        d00 = 6 * t2 - 6 * t
-        d10 = -(3 * t2 - 4 * t + 1) * m
-        d01 = -6 * t2 + 6 * t
-        d11 = -(3 * t2 - 2 * t) * m
-        cx = h00 * pos[s, f, 0] + h10 * R[f, 0, 0] + h01 * pos[s, f + 1, 0] + h11 * R[f + 1, 0, 0]
-        cy = h00 * pos[s, f, 1] + h10 * R[f, 1, 0] + h01 * pos[s, f + 1, 1] + h11 * R[f + 1, 1, 0]
-        cz = h00 * pos[s, f, 2] + h10 * R[f, 2, 0] + h01 * pos[s, f + 1, 2] + h11 * R[f + 1, 2, 0]
-        Tx = -(d00 * pos[s, f, 0] + d10 * R[f, 0, 0] + d01 * pos[s, f + 1, 0] + d11 * R[f + 1, 0, 0])
-        Ty = -(d00 * pos[s, f, 1] + d10 * R[f, 1, 0] + d01 * pos[s, f + 1, 1] + d11 * R[f + 1, 1, 0])
-        Tz = -(d00 * pos[s, f, 2] + d10 * R[f, 2, 0] + d01 * pos[s, f + 1, 2] + d11 * R[f + 1, 2, 0])
-        inv = 1.0 / math.sqrt(Tx * Tx + Ty * Ty + Tz * Tz)
-        Tx *= inv
-        Ty *= inv
-        Tz *= inv
-        Yx = (1.0 - t) * R[f, 0, 1] + t * R[f + 1, 0, 1]
-        Yy = (1.0 - t) * R[f, 1, 1] + t * R[f + 1, 1, 1]
-        Yz = (1.0 - t) * R[f, 2, 1] + t * R[f + 1, 2, 1]
+    towards the segment's +y_s) at parameter t of a ``curve_piece``."""
+    c0, c1, c2, c3, d1, d2, d3, y0, dy = piece
+    cx = c0[0] + t * (c1[0] + t * (c2[0] + t * c3[0]))
+    cy = c0[1] + t * (c1[1] + t * (c2[1] + t * c3[1]))
+    cz = c0[2] + t * (c1[2] + t * (c2[2] + t * c3[2]))
+    Tx = d1[0] + t * (d2[0] + t * d3[0])
+    Ty = d1[1] + t * (d2[1] + t * d3[1])
+    Tz = d1[2] + t * (d2[2] + t * d3[2])
+    Yx = y0[0] + t * dy[0]
+    Yy = y0[1] + t * dy[1]
+    Yz = y0[2] + t * dy[2]
+    # orthonormalise with one division: |T|^2 Y - (Y.T) T is orthogonal to T (Gram-Schmidt
+    # without normalising T first, so that both square roots can be taken side by side)
+    a = Tx * Tx + Ty * Ty + Tz * Tz
     yt = Yx * Tx + Yy * Ty + Yz * Tz
-    Yx -= yt * Tx
-    Yy -= yt * Ty
-    Yz -= yt * Tz
-    inv = 1.0 / math.sqrt(Yx * Yx + Yy * Yy + Yz * Yz)
-    return cx, cy, cz, Tx, Ty, Tz, Yx * inv, Yy * inv, Yz * inv
+    Yx = a * Yx - yt * Tx
+    Yy = a * Yy - yt * Ty
+    Yz = a * Yz - yt * Tz
+    sa = math.sqrt(a)
+    sy = math.sqrt(Yx * Yx + Yy * Yy + Yz * Yz)
+    r = 1.0 / (sa * sy)
+    inv_T = sy * r
+    inv_Y = sa * r
+    return cx, cy, cz, Tx * inv_T, Ty * inv_T, Tz * inv_T, Yx * inv_Y, Yy * inv_Y, Yz * inv_Y
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _surface_kernel(pos, quat, seg, piece, t, x, out, err):
+def _surface_kernel(pos, quat, row, t, out, err):
     n_seg = pos.shape[1]
     R = np.empty((n_seg, 3, 3))
-    mag = np.empty(n_seg)
+    curve = np.empty((n_seg + 1, N_CURVE))
     zero = np.zeros_like(pos)
-    if not frames(pos, quat, zero, zero, 0, R, mag, err):
+    if not frames(pos, quat, zero, zero, 0, R, curve, err):
         return
-    for j in range(seg.shape[0]):
-        r = surface_point(pos, R, mag, 0, seg[j], piece[j], t[j], x[j])
+    for j in range(row.shape[0]):
+        r = surface_point(curve_piece(curve, row[j]), t[j])
         for c in range(9):
             out[j, c] = r[c]
 
@@ -168,12 +211,12 @@ def running_surface(ski, pos, quat, seg, x):
     x = np.atleast_1d(np.asarray(x, dtype=float))
     seg, x = np.broadcast_arrays(seg, x)
     seg, x = seg.ravel().copy(), x.ravel().copy()
-    piece, t = point_layout(ski.length, seg, x)
+    row, t = point_layout(ski.length, seg, x)
     out = np.empty((len(seg), 9))
     err = np.zeros(3, dtype=np.int64)
     p = np.ascontiguousarray(np.asarray(pos, dtype=float).reshape(1, N_SEGMENTS, 3))
     q = np.ascontiguousarray(np.asarray(quat, dtype=float).reshape(1, N_SEGMENTS, 4))
-    _surface_kernel(p, q, seg, piece, t, x, out, err)
+    _surface_kernel(p, q, row, t, out, err)
     if err[0]:
         raise ValueError(f"{ski.name}.seg[{err[2]}]: {ERR_QUANTITY[int(err[0])]} is not valid")
     return out[:, 0:3], out[:, 3:6], out[:, 6:9]
