@@ -65,6 +65,7 @@ class SkiSnowContact(SkiFmuSlave):
         except ValueError as exc:
             raise FmuInputError(str(exc).replace("Snow.", "")) from None
         self.model = ContactModel(skis, snow, law=LAWS[law], n_sub=int(self.param("n_sub")))
+        self._result = self.model.new_result()
         try:
             self.compute()
         except ValueError:          # the inputs may not be valid yet; exitInitializationMode reports
@@ -72,7 +73,7 @@ class SkiSnowContact(SkiFmuSlave):
 
     def compute(self):
         p = self._pose
-        out = self.model.evaluate(p[..., 0:3], p[..., 3:7], p[..., 7:10], p[..., 10:13])
+        out = self.model.evaluate_into(p[..., 0:3], p[..., 3:7], p[..., 7:10], p[..., 10:13], self._result)
         self._load[..., 0:3] = out.force
         self._load[..., 3:6] = out.torque
         self._depth[...] = out.depth

@@ -151,10 +151,11 @@ def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0:
     mbs.reset(heading_deg, 0.0, bend="howe")
     g_full = m.opt.gravity.copy()
     m.opt.gravity[:] = (0.0, 0.0, g_full[2])
+    result = contact.new_result()
     try:
         for _ in range(int(round(settle_time / m.opt.timestep))):
             mbs.step1()
-            out = contact.evaluate(*mbs.segment_state())
+            out = contact.evaluate_into(*mbs.segment_state(), result)
             mbs.apply_forces(out.force, out.torque)
             mbs.step2()
     finally:
@@ -198,9 +199,11 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     thickness = np.stack([s.thickness for s in mbs.skis])
     d = mbs.data
 
+    result = contact.new_result()
+
     def coupled_step():
         mbs.step1()
-        out = contact.evaluate(*mbs.segment_state())
+        out = contact.evaluate_into(*mbs.segment_state(), result)
         mbs.apply_forces(out.force, out.torque)
         mbs.step2()
         return out
@@ -255,7 +258,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         n_done += 1
 
     mbs.step1()
-    out = contact.evaluate(*mbs.segment_state())
+    out = contact.evaluate_into(*mbs.segment_state(), result)
     record(out)
     last_xy[:] = buf["ref"][0]
     try:

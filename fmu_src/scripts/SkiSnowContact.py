@@ -4,14 +4,21 @@ import os
 import sys
 
 _here = os.path.dirname(os.path.abspath(__file__))
-_path = [p for p in sys.path if os.path.abspath(p or ".") != _here]
-_saved, sys.path[:] = sys.path[:], _path
+_saved = sys.path[:]
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 try:
     import ski_fmu.contact  # noqa: F401
-    from fmu_src.contact_slave import SkiSnowContact  # noqa: F401
+    from fmu_src.contact_slave import SkiSnowContact as _Impl
 except ImportError:
     sys.path[:] = _saved
-    import ski_fmu.contact  # noqa: F401
-    from fmu_src.contact_slave import SkiSnowContact  # noqa: F401
-else:
+    from fmu_src.contact_slave import SkiSnowContact as _Impl
+finally:
     sys.path[:] = _saved
+
+# pythonfmu 0.7 finds the class of a new instance by matching "class <Name>(Fmi2Slave):" in this
+# file (a second instance fails otherwise), so the implementation is bound to that name here.
+Fmi2Slave = _Impl
+
+
+class SkiSnowContact(Fmi2Slave):
+    pass
