@@ -48,6 +48,7 @@ class SkiSnowContact(SkiFmuSlave):
         self._depth = self._buf[DEPTH0:DEPTH0 + 2 * 19].reshape(2, 19)
         self._tot = self._buf[TOT0:TOT0 + 6].reshape(2, 3)
         self._pose[...] = _default_pose()
+        self._computed_pose = np.full_like(self._pose, np.nan)
         self.model = None
 
     def initialize(self):
@@ -73,6 +74,7 @@ class SkiSnowContact(SkiFmuSlave):
 
     def compute(self):
         p = self._pose
+        self._computed_pose[...] = p
         out = self.model.evaluate_into(p[..., 0:3], p[..., 3:7], p[..., 7:10], p[..., 10:13], self._result)
         self._load[..., 0:3] = out.force
         self._load[..., 3:6] = out.torque
@@ -80,4 +82,7 @@ class SkiSnowContact(SkiFmuSlave):
         self._tot[:, 0], self._tot[:, 1], self._tot[:, 2] = out.Fn, out.Fs, out.Ff
 
     def step(self, t, h):
-        self.compute()
+        # outputs are computed whenever inputs change (feedthrough: on the next getReal); a step
+        # only has to make sure they match the current inputs
+        if not np.array_equal(self._pose, self._computed_pose):
+            self.compute()

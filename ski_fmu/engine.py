@@ -200,12 +200,14 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     d = mbs.data
 
     result = contact.new_result()
+    rec_result = contact.new_result()
 
     def coupled_step():
-        mbs.step1()
+        # kinematics of the current state were computed by the previous step1 (or below)
         out = contact.evaluate_into(*mbs.segment_state(), result)
         mbs.apply_forces(out.force, out.torque)
         mbs.step2()
+        mbs.step1()          # kinematics of the new state: recorded values belong to d.time
         return out
 
     start_state(mbs, contact, heading, v0, config.settle_time)
@@ -227,9 +229,10 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     e_kin_max = 0.0
     bar = _progress(t_end, progress, f"{run.name} {law}")
 
-    def record(out):
+    def record():
         nonlocal n_done, e0, e_kin_max
         r = n_done
+        out = contact.evaluate_into(*mbs.segment_state(), rec_result)   # contact at this state
         pos, quat, vel, _ = mbs.segment_state()
         R = d.xmat[mbs.ref_body].reshape(3, 3)
         buf["t"][r] = d.time
@@ -258,8 +261,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         n_done += 1
 
     mbs.step1()
-    out = contact.evaluate_into(*mbs.segment_state(), result)
-    record(out)
+    record()
     last_xy[:] = buf["ref"][0]
     try:
         for k in range(1, n_steps + 1):
@@ -283,14 +285,14 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                     length = run.track_length
                     reached = True
                     last_xy[:] = xy
-                    record(out)
+                    record()
                     break
                 length += step_len
                 last_xy[:] = xy
                 if bar is not None and k % (chk_every * 50) == 0:
                     bar.update(round(d.time - bar.n, 2))
             if k % rec_every == 0:
-                record(out)
+                record()
     finally:
         if bar is not None:
             bar.close()

@@ -7,10 +7,12 @@ _here = os.path.dirname(os.path.abspath(__file__))
 _saved = sys.path[:]
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
 try:
-    import ski_fmu.contact  # noqa: F401
-    from fmu_src.contact_slave import SkiSnowContact as _Impl
+    import fmu_src.preload
 except ImportError:
     sys.path[:] = _saved
+    import fmu_src.preload
+try:
+    fmu_src.preload.preload("contact")      # heavy imports in a helper thread: see fmu_src/preload.py
     from fmu_src.contact_slave import SkiSnowContact as _Impl
 finally:
     sys.path[:] = _saved
