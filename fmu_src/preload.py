@@ -4,12 +4,12 @@ Seen here (FMPy 0.3.32 container under ``fmpy simulate``, a host that has not im
 packages itself): importing ``mujoco`` inside a pythonfmu call corrupted the interpreter's heap
 and the process crashed later in a garbage collection. pythonfmu runs our code under
 ``PyGILState_Ensure`` on the host thread, whose thread state ctypes has released; doing the
-imports on an ordinary ``threading.Thread`` avoids it (10 of 10 runs clean, against 12 of 12 crashing before). The
-numba kernels are loaded from their cache (or compiled) in the same thread for the same reason.
+imports on an ordinary ``threading.Thread`` avoids it (10 of 10 runs clean, against 12 of 12
+crashing before). The numba kernels are loaded from their cache (or compiled) in the same thread: compiling one inside a
+pythonfmu call ended the process with 'corrupted double-linked list' at exit (seen here).
 """
 from __future__ import annotations
 
-import sys
 import threading
 
 
@@ -42,21 +42,22 @@ def _warm_contact():
 
 def _warm_sledge():
     import mujoco  # noqa: F401
+    import numpy as np
 
-    import ski_fmu.engine  # noqa: F401
-    import ski_fmu.sledge  # noqa: F401
+    from ski_fmu.sledge import RunSetup, SledgeModel
     _warm_contact()
+    mbs = SledgeModel("WC", "WC", "default", RunSetup())
+    mbs.segment_state()                                   # the export and force kernels
+    mbs.apply_forces(np.zeros((2, 19, 3)), np.zeros((2, 19, 3)))
 
 
 _done = set()
 
 
 def preload(kind: str) -> None:
-    """Import and warm up what the ``kind`` ('contact' or 'sledge') FMU needs, once per process."""
+    """Import and warm up (numba: load from the cache or compile) what the ``kind`` ('contact' or
+    'sledge') FMU needs, in a helper thread, once per process. Cheap when the host already did."""
     if kind in _done:
-        return
-    if kind == "sledge" and "mujoco" in sys.modules and "ski_fmu.engine" in sys.modules:
-        _done.add(kind)
         return
     _in_thread(_warm_sledge if kind == "sledge" else _warm_contact)
     _done.add(kind)

@@ -102,3 +102,20 @@ def bench_convergence(run: str = "WC") -> dict:
         print(f"  dt = {dt:g} s: end point moves {100 * end:.2f} cm, Eq. 8 against the reference "
               f"{100 * dev:.2f} cm, running time {r.run_time:.4f} s")
     return out
+
+
+def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu") -> dict:
+    """The WC run through the container FMU against the in-process engine: wall times, µs per
+    co-simulation step, and the largest track difference."""
+    from fmu_src.run import max_track_difference, simulate_via_fmu
+    from .engine import simulate
+    eng = simulate(run, progress=False)
+    res = simulate_via_fmu(run, fmu=fmu)
+    steps = res.run_time / eng.config.dt
+    diff = max_track_difference(eng.t, eng.ref, res.t, res.ref)
+    print(f"{run} hypoplastic: engine {eng.wall_time:.2f} s wall, container FMU {res.wall_time:.2f} s wall "
+          f"({res.wall_time / eng.wall_time:.2f}x; {res.wall_time / steps * 1e6:.0f} µs per co-simulation "
+          f"step incl. start-up); running time {eng.run_time:.4f} s vs {res.run_time:.4f} s; "
+          f"largest track difference {100 * diff:.3f} cm")
+    return {"engine_wall_s": eng.wall_time, "fmu_wall_s": res.wall_time, "ratio": res.wall_time / eng.wall_time,
+            "us_per_step": res.wall_time / steps * 1e6, "max_track_difference_m": diff}

@@ -69,11 +69,17 @@ def _cmd_simulate(args) -> int:
     if args.v0 is not None and not args.v0 >= 0:
         raise UserError(f"--v0 must be >= 0 m/s, got {args.v0}")
     snow = _snow_from_args(run, args)
-    if args.via == "fmu":
-        raise UserError("--via fmu needs the FMUs (ski-fmu build); not available yet")
     cfg = EngineConfig(dt=args.dt) if args.dt else EngineConfig()
-    res = simulate(run, law=args.law, snow=snow, v0=args.v0, config=cfg, stop_time=args.stop_time,
-                   progress=not args.quiet and None)
+    if args.via == "fmu":
+        from fmu_src.run import simulate_via_fmu
+        if args.dt:
+            raise UserError("--dt is fixed in the container FMU (its communication step); "
+                            "rebuild to change it")
+        res = simulate_via_fmu(run, law=args.law, snow=snow, v0=args.v0, fmu=args.fmu,
+                               stop_time=args.stop_time)
+    else:
+        res = simulate(run, law=args.law, snow=snow, v0=args.v0, config=cfg, stop_time=args.stop_time,
+                       progress=not args.quiet and None)
     out = res.to_json()
     print(f"{run.name} {args.law}: H = {snow.H / 1e9:.3g} N/mm^3, p* = {snow.p_star / 1e3:.4g} kPa, "
           f"v0 = {res.v0:.3g} m/s, heading {res.heading_deg:.0f} deg, dt = {cfg.dt:g} s")
@@ -81,8 +87,10 @@ def _cmd_simulate(args) -> int:
     print(f"  track length {res.track_length:.2f} m ({reached}; run's s = {run.track_length:g} m) "
           f"in {res.run_time:.3f} s (run's T = {run.run_time:g} s, "
           f"{100 * (res.run_time / run.run_time - 1):+.1f} %)")
-    print(f"  final speed {res.final_speed:.2f} m/s; max |attack angle| {out['max_attack_angle_deg']:.2f} deg; "
-          f"end point ({res.ref[-1, 0]:.2f}, {res.ref[-1, 1]:.2f}) m; wall time {res.wall_time:.1f} s")
+    attack = (f"max |attack angle| {out['max_attack_angle_deg']:.2f} deg; "
+              if "max_attack_angle_deg" in out else "")
+    print(f"  final speed {res.final_speed:.2f} m/s; {attack}end point ({res.ref[-1, 0]:.2f}, "
+          f"{res.ref[-1, 1]:.2f}) m; wall time {res.wall_time:.1f} s (via {args.via})")
     if args.json:
         Path(args.json).write_text(json.dumps(out))
     if args.out:
@@ -90,6 +98,30 @@ def _cmd_simulate(args) -> int:
                          title=f"{run.name}, {args.law} (slope frame)")
         print(f"  track plot: {png}")
     return 0
+
+
+def _cmd_build(args) -> int:
+    from fmu_src.build import build_all
+    paths = build_all(args.out, progress=print)
+    for name, p in paths.items():
+        print(f"  {p}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    import mujoco  # noqa: F401  (host-first imports: see fmu_src/preload.py)
+
+    import ski_fmu.engine  # noqa: F401
+    from fmu_src.check import check
+    failed = 0
+    for f in args.fmu:
+        print(f"{f}:")
+        problems = check(f)
+        for p in problems:
+            print(f"    {p}")
+        failed += bool(problems)
+    print(f"{len(args.fmu) - failed} of {len(args.fmu)} FMUs passed")
+    return 1 if failed else 0
 
 
 def _cmd_bench(args) -> int:
@@ -100,6 +132,8 @@ def _cmd_bench(args) -> int:
         bench.bench_run(args.run)
     elif args.what == "convergence":
         bench.bench_convergence(args.run)
+    elif args.what == "fmu":
+        bench.bench_fmu(args.run, args.fmu)
     return 0
 
 
@@ -123,12 +157,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", help="write the result JSON (DESIGN 9) to this file")
     s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
     s.add_argument("--quiet", action="store_true", help="no progress display")
+    s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu)")
     s.set_defaults(func=_cmd_simulate)
+    bu = sub.add_parser("build", help="build SkiSnowContact.fmu, Sledge.fmu, SledgeOnSnow.fmu and .ssp")
+    bu.add_argument("--out", default="build", help="output folder (default: build)")
+    bu.set_defaults(func=_cmd_build)
+    ch = sub.add_parser("check", help="FMU compliance: fmpy validate, fmutool -check, lifecycle")
+    ch.add_argument("fmu", nargs="+", help="FMU files")
+    ch.set_defaults(func=_cmd_check)
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["contact", "run", "convergence"],
+    b.add_argument("what", choices=["contact", "run", "convergence", "fmu"],
                    help="contact: µs per contact evaluation; run: wall time of a run; "
                         "convergence: end-point change when the step is halved")
     b.add_argument("--run", default="WC")
+    b.add_argument("--fmu", default="build/SledgeOnSnow.fmu", help="container FMU for 'bench fmu'")
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
     b.set_defaults(func=_cmd_bench)

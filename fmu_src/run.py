@@ -1,0 +1,98 @@
+"""Run the co-simulated experiment through the container FMU (``ski-fmu simulate --via fmu``)."""
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_FMU = Path("build") / "SledgeOnSnow.fmu"
+
+
+@dataclass
+class FmuRunResult:
+    run: str
+    law: str
+    v0: float
+    heading_deg: float
+    t: np.ndarray
+    ref: np.ndarray
+    speed: np.ndarray
+    track_length: float
+    run_time: float
+    reached_length: bool
+    target_length: float
+    wall_time: float
+    snow: dict = field(default_factory=dict)
+
+    @property
+    def final_speed(self) -> float:
+        return float(self.speed[-1])
+
+    def to_json(self) -> dict:
+        return {"run": self.run, "law": self.law, "via": "fmu", "v0_m_s": self.v0,
+                "heading_deg": self.heading_deg, "snow": self.snow,
+                "track_length_m": self.track_length, "run_time_s": self.run_time,
+                "reached_track_length": self.reached_length,
+                "target_track_length_m": self.target_length, "final_speed_m_s": self.final_speed,
+                "wall_time_s": self.wall_time,
+                "track": np.column_stack([self.t, self.ref]).round(5).tolist()}
+
+
+def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=None, *, fmu=None,
+                     stop_time=None, output_interval=0.01) -> FmuRunResult:
+    """Simulate ``run`` with FMPy's master on the container FMU; stops when the reference point
+    has travelled the run's track length (or at ``stop_time``)."""
+    import mujoco  # noqa: F401  (imported by the host first: see fmu_src/preload.py)
+    from fmpy import simulate_fmu
+
+    import ski_fmu.engine  # noqa: F401
+    from ski_fmu.runs import load_run
+    fmu = Path(fmu or DEFAULT_FMU)
+    if not fmu.is_file():
+        raise FileNotFoundError(f"{fmu} not found: run 'ski-fmu build' first")
+    run = load_run(run)
+    snow = snow or run.paper_snow()
+    v0 = run.v0 if v0 is None else float(v0)
+    heading = run.phi_deg if heading_deg is None else float(heading_deg)
+    start = {"law": 1 if law == "elastic" else 2, "H": snow.H, "p_star": snow.p_star, "mu": snow.mu,
+             "v_star": snow.v_star, "e1_ratio": snow.e1_ratio, "e2_ratio": snow.e2_ratio,
+             "c_n": snow.c_n, "ski_left": run.ski, "ski_right": run.ski, "sledge": run.sledge,
+             "slope_deg": run.slope_deg, "edge_angle_deg": run.edge_angle_deg,
+             "heading_deg": heading, "v0": v0}
+    t_end = stop_time if stop_time is not None else 2.0 * run.run_time
+
+    def step_finished(time, recorder):
+        if stop_time is None and recorder.rows and recorder.rows[-1][4] >= run.track_length:
+            return False
+        return True
+
+    wall0 = _time.perf_counter()
+    res = simulate_fmu(str(fmu), stop_time=t_end, output_interval=output_interval, start_values=start,
+                       output=["track.x", "track.y", "speed", "track.length"],
+                       step_finished=step_finished)
+    wall = _time.perf_counter() - wall0
+    t, x, y, sp, length = (res[k] for k in ("time", "track.x", "track.y", "speed", "track.length"))
+    reached = stop_time is None and length[-1] >= run.track_length
+    if reached:
+        k = int(np.argmax(length >= run.track_length))
+        frac = (run.track_length - length[k - 1]) / max(length[k] - length[k - 1], 1e-12)
+        run_time = float(t[k - 1] + frac * (t[k] - t[k - 1]))
+        track_length = run.track_length
+    else:
+        run_time, track_length = float(t[-1]), float(length[-1])
+    return FmuRunResult(run=run.name, law=law, v0=v0, heading_deg=heading, t=np.asarray(t, float),
+                        ref=np.column_stack([x, y]), speed=np.asarray(sp, float),
+                        track_length=track_length, run_time=run_time, reached_length=reached,
+                        target_length=run.track_length, wall_time=wall,
+                        snow={"H_N_mm3": snow.H / 1e9, "p_star_kPa": snow.p_star / 1e3})
+
+
+def max_track_difference(a_t, a_xy, b_t, b_xy) -> float:
+    """Largest distance between two tracks sampled at (nearly) the same times (m)."""
+    n = min(len(a_t), len(b_t))
+    if n == 0 or not np.allclose(a_t[:n], b_t[:n], atol=1e-6):
+        raise ValueError("the two tracks are not sampled at the same times")
+    return float(np.max(np.hypot(*(a_xy[:n] - b_xy[:n]).T)))
+
