@@ -44,10 +44,8 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
                      stop_time=None, output_interval=0.01) -> FmuRunResult:
     """Simulate ``run`` with FMPy's master on the container FMU; stops when the reference point
     has travelled the run's track length (or at ``stop_time``)."""
-    import mujoco  # noqa: F401  (imported by the host first: see fmu_src/preload.py)
     from fmpy import simulate_fmu
 
-    import ski_fmu.engine  # noqa: F401
     from ski_fmu.runs import load_run
     fmu = Path(fmu or DEFAULT_FMU)
     if not fmu.is_file():

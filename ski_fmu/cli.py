@@ -109,9 +109,6 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    import mujoco  # noqa: F401  (host-first imports: see fmu_src/preload.py)
-
-    import ski_fmu.engine  # noqa: F401
     from fmu_src.check import check
     failed = 0
     for f in args.fmu:
