@@ -75,6 +75,13 @@ class SkiSnowContact(SkiFmuSlave):
     def compute(self):
         p = self._pose
         self._computed_pose[...] = p
+        if not p.any():
+            # every pose input exactly 0: not connected yet (FMPy's SSP master starts all
+            # connectors at 0 and steps the contact before the first pose arrives): no snow forces
+            self._load[...] = 0.0
+            self._depth[...] = 0.0
+            self._tot[...] = 0.0
+            return
         out = self.model.evaluate_into(p[..., 0:3], p[..., 3:7], p[..., 7:10], p[..., 10:13], self._result)
         self._load[..., 0:3] = out.force
         self._load[..., 3:6] = out.torque

@@ -88,9 +88,12 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
 
 
 def max_track_difference(a_t, a_xy, b_t, b_xy) -> float:
-    """Largest distance between two tracks sampled at (nearly) the same times (m)."""
-    n = min(len(a_t), len(b_t))
-    if n == 0 or not np.allclose(a_t[:n], b_t[:n], atol=1e-6):
+    """Largest distance between two tracks at the times both have a sample of (the last sample of
+    a run that stops at its track length is at the interpolated stop time and is skipped)."""
+    a_t, b_t = np.asarray(a_t), np.asarray(b_t)
+    j = np.clip(np.searchsorted(b_t, a_t), 1, len(b_t) - 1)
+    j = np.where(np.abs(b_t[j - 1] - a_t) < np.abs(b_t[j] - a_t), j - 1, j)     # nearest sample
+    common = np.abs(b_t[j] - a_t) < 1e-6
+    if common.sum() < 0.9 * min(len(a_t), len(b_t)):
         raise ValueError("the two tracks are not sampled at the same times")
-    return float(np.max(np.hypot(*(a_xy[:n] - b_xy[:n]).T)))
-
+    return float(np.max(np.hypot(*(np.asarray(a_xy)[common] - np.asarray(b_xy)[j[common]]).T)))

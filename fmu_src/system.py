@@ -135,7 +135,8 @@ def build_ssp(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float, stop_
               parameters: dict | None = None) -> Path:
     """SledgeOnSnow.ssp (SSP 1.0): SystemStructure.ssd with both FMUs in resources/, inline
     parameter bindings (the variables' start values, overridden by ``parameters``) and the
-    fixed-step annotation libcosim needs."""
+    fixed-step annotation libcosim needs. Enumeration parameters (``law``) are left out: libcosim
+    0.0.6 rejects a parameter set naming one; the FMUs' start value (hypoplastic) applies."""
     parameters = parameters or {}
     comp_vars = {CONTACT: V.contact_variables(), SLEDGE: V.sledge_variables()}
     files = {CONTACT: Path(contact_fmu), SLEDGE: Path(sledge_fmu)}
@@ -145,6 +146,8 @@ def build_ssp(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float, stop_
     for comp, variables in comp_vars.items():
         rows, values = [], {}
         for v in variables:
+            if v.causality == "parameter" and v.type == "Enumeration":
+                continue        # libcosim does not see Enumeration variables; the start value applies
             if v.causality == "parameter":
                 rows.append(_connector(v.name, "parameter", v.type))
                 values[v.name] = (v.type, parameters.get(v.name, v.start))

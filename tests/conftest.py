@@ -1,3 +1,4 @@
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -21,3 +22,18 @@ def wc():
 @pytest.fixture(scope="session")
 def xt():
     return load_ski("XT")
+
+
+def _run(args):
+    from ski_fmu.engine import simulate
+    run, law = args
+    return simulate(run, law=law, progress=False)
+
+
+@pytest.fixture(scope="session")
+def paper_runs():
+    """The paper's four runs (WC, XT x hypoplastic, elastic) at the converged step, Table 1's v0
+    and the paper's fitted snow, simulated once per session two at a time."""
+    jobs = [(r, law) for r in ("WC", "XT") for law in ("hypoplastic", "elastic")]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        return dict(zip(jobs, pool.map(_run, jobs)))

@@ -3,7 +3,6 @@
 The paper's runs are simulated once per test session at the converged step (dt = 5e-5 s), the
 four runs two at a time in a process pool."""
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -16,18 +15,6 @@ from ski_fmu.runs import load_run
 from ski_fmu.sledge import load_sledge
 
 G = 9.81
-
-
-def _run(args):
-    run, law = args
-    return simulate(run, law=law, progress=False)
-
-
-@pytest.fixture(scope="session")
-def paper_runs():
-    jobs = [(r, law) for r in ("WC", "XT") for law in ("hypoplastic", "elastic")]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        return dict(zip(jobs, pool.map(_run, jobs)))
 
 
 def test_straight_glide_accelerates_at_g_sin_minus_mu_cos():

@@ -15,8 +15,9 @@ import pytest
 
 pytest.importorskip("pythonfmu")
 fmi2 = pytest.importorskip("fmpy.fmi2")
-from fmpy import calloc, extract, free, read_model_description  # noqa: E402
+from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmi_helpers import Log, status_of, to_step_mode  # noqa: E402
 
 from fmu_src.guard import attach, generate_header, install_guard  # noqa: E402
 from fmu_src.guard.build import GuardBuildError, compile_guard  # noqa: E402
@@ -150,29 +151,6 @@ def fmu(tmp_path_factory):
     return extract(path, unzipdir=d / "unzipped"), md, path
 
 
-class Log:
-    """FMI logger callback that records (status, category, message)."""
-
-    last = None
-
-    def __init__(self):
-        Log.last = self
-        self.records = []
-        self.callbacks = fmi2.fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(free)
-
-    def _log(self, env, instance, status, category, message):
-        self.records.append((status, category.decode() if category else None, message.decode()))
-
-    def messages(self, status=None):
-        return [m for s, _, m in self.records if status is None or s == status]
-
-    def clear(self):
-        self.records.clear()
-
-
 def open_slave(fmu, name="g", logging_on=False, plain=False):
     unzip, md, _ = fmu
     lib = None
@@ -183,20 +161,6 @@ def open_slave(fmu, name="g", logging_on=False, plain=False):
     s.log = Log()
     s.instantiate(callbacks=s.log.callbacks, loggingOn=logging_on)
     return s
-
-
-def status_of(call, *args):
-    try:
-        call(*args)
-    except FMICallException as e:
-        return e.status
-    return OK
-
-
-def to_step_mode(s):
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
 
 
 # ---- build helper ------------------------------------------------------------------------------
