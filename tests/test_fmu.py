@@ -164,3 +164,20 @@ def test_bad_input_errors_name_the_variable_and_the_host_survives(contact, tmp_p
     assert s.getReal(vrs(s, ["ski[2].Fn"]))[0] > 0.0
     s.terminate()
     s.freeInstance()
+
+
+def test_c_host_loads_the_contact_fmu(built):
+    """examples/c_host: a plain C host (dlopen, LD_PRELOAD of libpython) instantiates the contact
+    FMU, moves the right ski 1 mm deeper through its inputs and sees a larger normal force; a NaN
+    input is refused with fmi2Error (3) and a message naming the variable."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    script = Path(__file__).parent.parent / "examples" / "c_host" / "run.sh"
+    res = subprocess.run(["bash", str(script), str(built["SkiSnowContact"])], capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "1 mm deeper" in res.stdout and "fmi2SetReal(NaN) returned 3" in res.stdout
+    assert "ski[2].seg[0].pos.z = nan is not finite" in res.stdout
