@@ -29,3 +29,16 @@ def test_bad_input_is_one_line_not_a_traceback():
     assert res.returncode == 2
     assert "Traceback" not in res.stderr
     assert res.stderr.strip().count("\n") == 0 and "unknown ski 'NOPE'" in res.stderr
+
+
+def test_simulate_bad_input_is_one_line(tmp_path):
+    bad = tmp_path / "run.json"
+    bad.write_text('{"name": "X", "ski": "WC", "measured_snow": {}}')
+    for args, words in ((["simulate", "WC", "--v0", "-1"], "--v0"),
+                        (["simulate", "WC", "--H", "-0.1"], "--H"),
+                        (["simulate", str(bad)], "missing key 'phi_deg'"),
+                        (["simulate", "NOPE"], "unknown run 'NOPE'")):
+        res = run(*args)
+        assert res.returncode == 2, res.stderr
+        assert "Traceback" not in res.stderr and words in res.stderr
+        assert res.stderr.strip().count("\n") == 0

@@ -181,3 +181,35 @@ def test_c_host_loads_the_contact_fmu(built):
     assert res.returncode == 0, res.stdout + res.stderr
     assert "1 mm deeper" in res.stdout and "fmi2SetReal(NaN) returned 3" in res.stdout
     assert "ski[2].seg[0].pos.z = nan is not finite" in res.stdout
+
+
+def test_sledge_fmu_state_save_and_restore(built):
+    """fmi2GetFMUstate / SetFMUstate / (de)serialise: stepping on from a restored state repeats
+    the same outputs."""
+    path = str(built["Sledge"])
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = fmi2.FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Sledge", instanceName="s")
+    s.instantiate()
+    to_step_mode(s)
+    out = [vr[n] for n in ("track.x", "track.y", "speed", "ski[2].seg[14].pos.z")]
+    t, h = 0.0, 5e-5
+    for _ in range(20):
+        s.doStep(t, h)
+        t += h
+    state = s.getFMUstate()
+    blob = s.serializeFMUstate(state)
+    for _ in range(20):
+        s.doStep(t, h)
+        t += h
+    ref = s.getReal(out)
+    for restore in (state, s.deSerializeFMUstate(blob)):
+        s.setFMUstate(restore)
+        t2 = 20 * h
+        for _ in range(20):
+            s.doStep(t2, h)
+            t2 += h
+        assert s.getReal(out) == ref
+    s.freeFMUstate(state)
+    s.terminate()
+    s.freeInstance()
