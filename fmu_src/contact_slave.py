@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 from pythonfmu import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
 from .base import FmuInputError, SkiFmuSlave
 from .variables import contact_variables
@@ -49,6 +50,7 @@ class SkiSnowContact(SkiFmuSlave):
         self._tot = self._buf[TOT0:TOT0 + 6].reshape(2, 3)
         self._pose[...] = _default_pose()
         self._computed_pose = np.full_like(self._pose, np.nan)
+        self._warned_unconnected = False
         self.model = None
 
     def initialize(self):
@@ -81,6 +83,10 @@ class SkiSnowContact(SkiFmuSlave):
             self._load[...] = 0.0
             self._depth[...] = 0.0
             self._tot[...] = 0.0
+            if not self._warned_unconnected:
+                self._warned_unconnected = True
+                self.log("all pose inputs are 0 (not connected yet?): snow forces set to 0",
+                         Fmi2Status.warning)
             return
         out = self.model.evaluate_into(p[..., 0:3], p[..., 3:7], p[..., 7:10], p[..., 10:13], self._result)
         self._load[..., 0:3] = out.force

@@ -66,15 +66,21 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
             return False
         return True
 
+    import zipfile
     wall0 = _time.perf_counter()
-    res = simulate_fmu(str(fmu), stop_time=t_end, output_interval=output_interval, start_values=start,
-                       output=["track.x", "track.y", "speed", "track.length"],
-                       step_finished=step_finished)
+    try:
+        res = simulate_fmu(str(fmu), stop_time=t_end, output_interval=output_interval, start_values=start,
+                           output=["track.x", "track.y", "speed", "track.length"],
+                           step_finished=step_finished)
+    except zipfile.BadZipFile:
+        raise RuntimeError(f"{fmu} is not an FMU (not a zip file)") from None
+    except Exception as exc:          # FMPy's FMICallException and friends: one line for the user
+        raise RuntimeError(f"co-simulation of {fmu} failed: {exc}") from None
     wall = _time.perf_counter() - wall0
     t, x, y, sp, length = (res[k] for k in ("time", "track.x", "track.y", "speed", "track.length"))
     reached = stop_time is None and length[-1] >= run.track_length
     if reached:
-        k = int(np.argmax(length >= run.track_length))
+        k = max(1, int(np.argmax(length >= run.track_length)))
         frac = (run.track_length - length[k - 1]) / max(length[k] - length[k - 1], 1e-12)
         run_time = float(t[k - 1] + frac * (t[k] - t[k - 1]))
         track_length = run.track_length

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 from pythonfmu import DefaultExperiment
 
@@ -60,6 +61,8 @@ class Sledge(SkiFmuSlave):
             raise FmuInputError(str(exc).replace("Snow.", "")) from None
         contact = ContactModel(self.mbs.skis, snow, law=LAWS[law], n_sub=int(p("n_sub")))
         start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"))
+        self._depth_limit = np.stack([s.thickness + 0.25 * (s.width_front + s.width_rear)
+                                      for s in self.mbs.skis])
         self.mbs.step1()
         self._length = 0.0
         self._last_xy = self.mbs.data.xpos[self.mbs.ref_body, 0:2].copy()
@@ -77,7 +80,8 @@ class Sledge(SkiFmuSlave):
         v = vel[1, 10]
         o = self._out
         o[0:3] = d.subtree_com[mbs.sledge_body]
-        o[3:6] = d.qvel[0:3]
+        mujoco.mj_subtreeVel(mbs.model, d)
+        o[3:6] = d.subtree_linvel[mbs.sledge_body]
         o[6:8] = xy
         o[8] = math.hypot(v[0], v[1])
         o[9] = self._length
@@ -97,6 +101,14 @@ class Sledge(SkiFmuSlave):
         if not np.all(np.isfinite(mbs.data.qpos)):
             raise FmuInputError(f"the multibody state diverged (NaN) at t = {t + h:.6g} s; reduce dt")
         self._export()
+        # a segment whose base centre is deeper than the ski is thick plus half its width: the run
+        # has diverged (the engine checks the edge depth against the thickness, DESIGN 5)
+        over = -self._pose[..., 2] - self._depth_limit
+        if np.any(over > 0):
+            s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
+            raise FmuInputError(f"the simulation diverged at t = {t + h:.6g} s: ski[{s_ + 1}].seg[{i_}] "
+                                f"is {-self._pose[s_, i_, 2] * 1e3:.1f} mm below the snow; reduce dt or "
+                                "use harder snow")
 
     # FMU state: the MuJoCo state and the travelled length
     def get_extra_state(self):

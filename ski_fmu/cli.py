@@ -69,10 +69,14 @@ def _cmd_simulate(args) -> int:
     if args.v0 is not None and not args.v0 >= 0:
         raise UserError(f"--v0 must be >= 0 m/s, got {args.v0}")
     snow = _snow_from_args(run, args)
-    cfg = EngineConfig(dt=args.dt) if args.dt else EngineConfig()
+    if args.dt is not None and not 0 < args.dt < 0.01:
+        raise UserError(f"--dt must be in (0, 0.01) s, got {args.dt}")
+    if args.stop_time is not None and not args.stop_time > 0:
+        raise UserError(f"--stop-time must be a positive time in s, got {args.stop_time}")
+    cfg = EngineConfig(dt=args.dt) if args.dt is not None else EngineConfig()
     if args.via == "fmu":
         from fmu_src.run import simulate_via_fmu
-        if args.dt:
+        if args.dt is not None:
             raise UserError("--dt is fixed in the container FMU (its communication step); "
                             "rebuild to change it")
         res = simulate_via_fmu(run, law=args.law, snow=snow, v0=args.v0, fmu=args.fmu,
@@ -178,7 +182,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (UserError, ValueError, FileNotFoundError, RuntimeError) as exc:
+    except (UserError, ValueError, OSError, RuntimeError) as exc:
         print(f"ski-fmu {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -81,27 +81,40 @@ def test_ssp_through_libcosim_and_fmpy_agree_with_the_engine(built):
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
     ssp = str(built["ssp"])
-    eng = simulate("WC", stop_time=0.2, progress=False)
-    # libcosim: its fixed-step master from the SSD's annotation and parameter bindings
+    eng = simulate("WC", stop_time=0.5, progress=False)
+
+    def engine_at(t):
+        k = int(np.argmin(np.abs(eng.t - t)))
+        assert abs(eng.t[k] - t) < 1e-6
+        return eng.ref[k]
+
+    # libcosim: its fixed-step master from the SSD's annotation and parameter bindings; compared
+    # every 0.1 s over 0.5 s (the sledge travels about 0.5 m) with a 1 mm tolerance
     log_output_level(CosimLogLevel.ERROR)
     ex = CosimExecution.from_ssp_file(ssp)
     i = ex.slave_index_from_instance_name("sledge")
     v = {x.name.decode(): x.reference for x in ex.slave_variables(i)}
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
-    assert ex.simulate_until(200_000_000)
-    xy = np.array(obs.last_real_values(i, [v["track.x"], v["track.y"]]))
-    assert np.hypot(*(xy - eng.ref[-1])) < 0.02
-    # FMPy's SSP master (about 20 ms a step here): the first 0.01 s. It ignores the SSD's bindings
-    # (passed as a parameter set; no String support) and starts every connector at 0.
+    worst = 0.0
+    for k in range(1, 6):
+        assert ex.simulate_until(k * 100_000_000)
+        xy = np.array(obs.last_real_values(i, [v["track.x"], v["track.y"]]))
+        worst = max(worst, float(np.hypot(*(xy - engine_at(0.1 * k)))))
+    print(f"libcosim vs engine over 0.5 s: {1e3 * worst:.4f} mm")
+    assert worst < 1e-3
+    # FMPy's SSP master (about 20 ms a step here): the first 0.01 s (8 mm of travel), 1 mm
+    # tolerance. It ignores the SSD's bindings (passed as a parameter set; no String support),
+    # starts every connector at 0 and stamps a row with the start time of its step.
     ssd = read_ssd(ssp)
     params = [Parameter(name=f"{c.name}.{p.name}", type=p.type, value=p.value)
               for c in ssd.system.elements for b in c.parameterBindings for ps in b.parameterValues
               for p in ps.parameters if p.type != "String"]
     r = simulate_ssp(ssp, start_time=0.0, stop_time=0.01, step_size=5e-5,
                      parameter_set=ParameterSet(parameters=params))
-    k = np.searchsorted(eng.t, 0.01 - 1e-9)
-    assert math.hypot(r["sledge.track.x"][-1] - eng.ref[k, 0], r["sledge.track.y"][-1] - eng.ref[k, 1]) < 0.02
+    ref = engine_at(0.01)
+    d = math.hypot(r["sledge.track.x"][-1] - ref[0], r["sledge.track.y"][-1] - ref[1])
+    assert np.hypot(*ref) > 0.005 and d < 1e-3
 
 
 def test_contact_outputs_at_t0_and_parameters_before_initialisation(contact):

@@ -6,7 +6,7 @@ fmu=$(realpath "${1:-build/SkiSnowContact.fmu}")
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 gcc -std=c11 -Wall -O1 -o "$work/host" "$here/host.c" -ldl
-unzip -q "$fmu" -d "$work/fmu"
+python3 -m zipfile -e "$fmu" "$work/fmu"
 read -r guid vr_fn vr_z < <(python3 - "$work/fmu/modelDescription.xml" <<'PY'
 import sys, xml.etree.ElementTree as ET
 root = ET.parse(sys.argv[1]).getroot()
