@@ -194,7 +194,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     setup = RunSetup(slope_deg=run.slope_deg, edge_angle_deg=run.edge_angle_deg, heading_deg=heading,
                      v0=v0)
     mbs = SledgeModel(run.ski, run.ski, sledge or run.sledge, setup, integrator=config.integrator,
-                      dt=config.dt, energy=config.energy_check)
+                      dt=config.dt)   # energy() computes it on demand: no per-step cost
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub)
     thickness = np.stack([s.thickness for s in mbs.skis])
     d = mbs.data
