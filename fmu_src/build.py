@@ -12,7 +12,30 @@ from pathlib import Path
 from . import variables as V
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = HERE / "scripts"
+ADAPTERS = {"SkiSnowContact": "contact_slave", "Sledge": "sledge_slave"}
+
+# The pythonfmu entry script of each FMU, written at build time. pythonfmu 0.7 runs it again at
+# every fmi2Instantiate and takes the deepest Fmi2Slave subclass it defines or imports, so it stays
+# thin. It prefers the installed ski-fmu (its numba cache works) over the copy in the resources.
+SCRIPT = """\
+# pythonfmu entry script of {name}.fmu, written by fmu_src/build.py.
+import os
+import sys
+
+_here = os.path.dirname(os.path.abspath(__file__))
+_saved = sys.path[:]
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _here]
+try:
+    import fmu_src.pythonfmu_fix
+except ImportError:
+    sys.path[:] = _saved
+    import fmu_src.pythonfmu_fix
+fmu_src.pythonfmu_fix.pin(globals())     # pythonfmu 0.7 drops a reference to this dict per instance
+try:
+    from fmu_src.{module} import {name}  # noqa: F401
+finally:
+    sys.path[:] = _saved
+"""
 COMM_STEP = 5e-5          # s, the communication step of the system = the engine's converged dt
 
 
@@ -24,10 +47,14 @@ def _project_dirs() -> list[Path]:
 
 def build_component(name: str, out: Path, guard: bool = True) -> Path:
     """Build one component FMU (``SkiSnowContact`` or ``Sledge``) into ``out``."""
+    if name not in ADAPTERS:
+        raise ValueError(f"unknown FMU {name!r}: use one of {', '.join(ADAPTERS)}")
     from pythonfmu.builder import FmuBuilder
     out.mkdir(parents=True, exist_ok=True)
-    script = SCRIPTS / f"{name}.py"
     with tempfile.TemporaryDirectory(prefix="skifmu_build_") as tmp:
+        script = Path(tmp) / "script" / f"{name}.py"
+        script.parent.mkdir()
+        script.write_text(SCRIPT.format(name=name, module=ADAPTERS[name]))
         # copy the packages without caches (pythonfmu skips __pycache__ itself; be explicit)
         dirs = []
         for d in _project_dirs():
