@@ -12,7 +12,7 @@ from pathlib import Path
 from . import variables as V
 
 HERE = Path(__file__).resolve().parent
-ADAPTERS = {"SkiSnowContact": "contact_slave", "Sledge": "sledge_slave"}
+ADAPTERS = {"SkiSnowContact": ("contact_slave", "contact"), "Sledge": ("sledge_slave", "sledge")}
 
 # The pythonfmu entry script of each FMU, written at build time. pythonfmu 0.7 runs it again at
 # every fmi2Instantiate and takes the deepest Fmi2Slave subclass it defines or imports, so it stays
@@ -32,6 +32,7 @@ except ImportError:
     import fmu_src.pythonfmu_fix
 fmu_src.pythonfmu_fix.pin(globals())     # pythonfmu 0.7 drops a reference to this dict per instance
 try:
+    fmu_src.pythonfmu_fix.warm_up("{kind}")   # numba kernels loaded outside the pythonfmu call
     from fmu_src.{module} import {name}  # noqa: F401
 finally:
     sys.path[:] = _saved
@@ -54,7 +55,8 @@ def build_component(name: str, out: Path, guard: bool = True) -> Path:
     with tempfile.TemporaryDirectory(prefix="skifmu_build_") as tmp:
         script = Path(tmp) / "script" / f"{name}.py"
         script.parent.mkdir()
-        script.write_text(SCRIPT.format(name=name, module=ADAPTERS[name]))
+        module, kind = ADAPTERS[name]
+        script.write_text(SCRIPT.format(name=name, module=module, kind=kind))
         # copy the packages without caches (pythonfmu skips __pycache__ itself; be explicit)
         dirs = []
         for d in _project_dirs():

@@ -112,6 +112,8 @@ CHECKS = {"validate": check_validate, "fmutool": check_fmutool, "lifecycle": che
 
 def check(fmu, checks=tuple(CHECKS), progress=print) -> list[str]:
     """All problems of one FMU (empty list: compliant)."""
+    from .pythonfmu_fix import warm_up
+    warm_up("sledge")                 # the host loads the numba kernels itself, before any FMU
     fmu = Path(fmu)
     if not fmu.is_file():
         return [f"{fmu}: no such file"]

@@ -46,6 +46,9 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
     has travelled the run's track length (or at ``stop_time``)."""
     from fmpy import simulate_fmu
 
+    from .pythonfmu_fix import warm_up
+    warm_up("sledge")                 # the host loads the numba kernels itself, before any FMU
+
     from ski_fmu.runs import load_run
     fmu = Path(fmu or DEFAULT_FMU)
     if not fmu.is_file():
