@@ -194,6 +194,22 @@ class SkiFmuSlave(Fmi2Slave):
             self.log(msg, Fmi2Status.error)
         return False
 
+    SNOW_PARAMETERS = ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n")
+
+    def contact_model(self, skis):
+        """The ContactModel of the snow parameters (``law``, ``H`` ... ``c_n``, ``n_sub``); bad
+        values raise FmuInputError naming the parameter."""
+        from ski_fmu.contact import LAWS, ContactModel, Snow
+        law = self.param("law")
+        names = {code: name for name, code in LAWS.items()}
+        if law not in names:
+            raise FmuInputError(f"law = {law} is not 1 (elastic) or 2 (hypoplastic)")
+        try:
+            snow = Snow(**{k: self.param(k) for k in self.SNOW_PARAMETERS})
+        except ValueError as exc:
+            raise FmuInputError(str(exc).replace("Snow.", "")) from None
+        return ContactModel(skis, snow, law=names[law], n_sub=int(self.param("n_sub")))
+
     # ------------------------------------------------------------------ subclass hooks
     def initialize(self):
         raise NotImplementedError

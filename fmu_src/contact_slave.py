@@ -18,7 +18,6 @@ POSE0 = _NAMES["ski[1].seg[0].pos.x"]          # 2 x 19 x 13 pose inputs from he
 LOAD0 = _NAMES["ski[1].seg[0].force.x"]        # 2 x 19 x 6 force/torque outputs from here
 DEPTH0 = _NAMES["ski[1].seg[0].depth"]         # 2 x 19 depths, then Fn, Fs, Ff per ski
 TOT0 = _NAMES["ski[1].Fn"]
-LAWS = {1: "elastic", 2: "hypoplastic"}
 
 
 def _default_pose():
@@ -54,20 +53,12 @@ class SkiSnowContact(SkiFmuSlave):
         self.model = None
 
     def initialize(self):
-        from ski_fmu import ContactModel, Snow, load_ski
-        law = self.param("law")
-        if law not in LAWS:
-            raise FmuInputError(f"law = {law} is not 1 (elastic) or 2 (hypoplastic)")
+        from ski_fmu import load_ski
         try:
             skis = [load_ski(self.param("ski_left")), load_ski(self.param("ski_right"))]
         except ValueError as exc:
             raise FmuInputError(f"ski_left/ski_right: {exc}") from None
-        try:
-            snow = Snow(**{k: self.param(k) for k in ("H", "p_star", "mu", "v_star", "e1_ratio",
-                                                      "e2_ratio", "c_n")})
-        except ValueError as exc:
-            raise FmuInputError(str(exc).replace("Snow.", "")) from None
-        self.model = ContactModel(skis, snow, law=LAWS[law], n_sub=int(self.param("n_sub")))
+        self.model = self.contact_model(skis)
         self._result = self.model.new_result()
         try:
             self.compute()

@@ -22,7 +22,6 @@ _NAMES = {v.name: vr for vr, v in enumerate(VARIABLES)}
 LOAD0 = _NAMES["ski[1].seg[0].force.x"]
 POSE0 = _NAMES["ski[1].seg[0].pos.x"]
 OUT0 = _NAMES["sledge.pos.x"]                  # sledge.pos(3), sledge.vel(3), track.x, track.y, speed, length
-LAWS = {1: "elastic", 2: "hypoplastic"}
 
 
 class Sledge(SkiFmuSlave):
@@ -42,24 +41,16 @@ class Sledge(SkiFmuSlave):
         self._torque = np.zeros((2, 19, 3))
 
     def initialize(self):
-        from ski_fmu import ContactModel, Snow
         from ski_fmu.engine import start_state
         from ski_fmu.sledge import RunSetup, SledgeModel
         p = self.param
-        law = p("law")
-        if law not in LAWS:
-            raise FmuInputError(f"law = {law} is not 1 (elastic) or 2 (hypoplastic)")
         setup = RunSetup(slope_deg=p("slope_deg"), edge_angle_deg=p("edge_angle_deg"),
                          heading_deg=p("heading_deg"), v0=p("v0"))
         try:
             self.mbs = SledgeModel(p("ski_left"), p("ski_right"), p("sledge"), setup, dt=p("dt"))
         except ValueError as exc:
             raise FmuInputError(f"ski_left/ski_right/sledge: {exc}") from None
-        try:
-            snow = Snow(**{k: p(k) for k in ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n")})
-        except ValueError as exc:
-            raise FmuInputError(str(exc).replace("Snow.", "")) from None
-        contact = ContactModel(self.mbs.skis, snow, law=LAWS[law], n_sub=int(p("n_sub")))
+        contact = self.contact_model(self.mbs.skis)
         start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"))
         self._depth_limit = np.stack([s.thickness + 0.25 * (s.width_front + s.width_rear)
                                       for s in self.mbs.skis])
