@@ -140,6 +140,17 @@ def _attack_deg(vel_ref, x_axis) -> float:
     return math.degrees(math.atan2(ax * vy - ay * vx, ax * vx + ay * vy))
 
 
+def coupled_step(mbs: SledgeModel, contact: ContactModel, result):
+    """One explicit coupling step from the kinematics last computed: contact forces of the current
+    state, mj_step2 with them applied, then mj_step1 so that the kinematics (and what is recorded)
+    belong to the new time. Returns the contact result of the state the step started from."""
+    out = contact.evaluate_into(*mbs.segment_state(), result)
+    mbs.apply_forces(out.force, out.torque)
+    mbs.step2()
+    mbs.step1()
+    return out
+
+
 def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0: float,
                 settle_time: float) -> None:
     """The start of a run (DESIGN 5): skis carved to Howe's shape, set on the snow and settled at
@@ -153,11 +164,9 @@ def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0:
     m.opt.gravity[:] = (0.0, 0.0, g_full[2])
     result = contact.new_result()
     try:
+        mbs.step1()
         for _ in range(int(round(settle_time / m.opt.timestep))):
-            mbs.step1()
-            out = contact.evaluate_into(*mbs.segment_state(), result)
-            mbs.apply_forces(out.force, out.torque)
-            mbs.step2()
+            coupled_step(mbs, contact, result)
     finally:
         m.opt.gravity[:] = g_full
     if not np.all(np.isfinite(d.qpos)):
@@ -201,14 +210,6 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
 
     result = contact.new_result()
     rec_result = contact.new_result()
-
-    def coupled_step():
-        # kinematics of the current state were computed by the previous step1 (or below)
-        out = contact.evaluate_into(*mbs.segment_state(), result)
-        mbs.apply_forces(out.force, out.torque)
-        mbs.step2()
-        mbs.step1()          # kinematics of the new state: recorded values belong to d.time
-        return out
 
     start_state(mbs, contact, heading, v0, config.settle_time)
     roll0 = math.asin(max(-1.0, min(1.0, d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1])))
@@ -265,7 +266,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     last_xy[:] = buf["ref"][0]
     try:
         for k in range(1, n_steps + 1):
-            out = coupled_step()
+            out = coupled_step(mbs, contact, result)
             if k % chk_every == 0 or k == n_steps:
                 xy = d.xpos[mbs.ref_body, 0:2]
                 if not np.all(np.isfinite(xy)):
