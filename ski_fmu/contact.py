@@ -163,6 +163,32 @@ def _M(u, u1, u2, k, r1, D):
     return m
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _snow_factor(y, grad, y0, step_rel, step_y, inv_step_w):
+    """Factor on H and p* at a point y (m, down the fall line in S): the linear gradient
+    max(0.1, 1 + grad (y - y0)) (grad per metre) times the smooth hardness step
+    1 + step_rel S((y - step_y) / width + 1/2), S the C1 smoothstep 3 s^2 - 2 s^3 on [0, 1]
+    (0 below, 1 above: the step is centred on step_y and takes ``width``)."""
+    f = 1.0 + grad * (y - y0)
+    if f < 0.1:
+        f = 0.1
+    if step_rel != 0.0:
+        u = (y - step_y) * inv_step_w + 0.5
+        if u >= 1.0:
+            f *= 1.0 + step_rel
+        elif u > 0.0:
+            f *= 1.0 + step_rel * (u * u * (3.0 - 2.0 * u))
+    return f
+
+
+# fields of the parameter vector ``par`` of the kernel (ContactModel._par): the snow (Snow's
+# fields), the law flag, and the snow varying along the slope (ContactModel's snow_gradient,
+# hardness_step); P_VARY is nonzero when either of those is on (else the kernel skips them)
+(P_H, P_P_STAR, P_MU, P_V_STAR, P_V_MU, P_E1, P_E2, P_C_N, P_LAW, P_VARY, P_GRAD, P_Y0, P_STEP_REL,
+ P_STEP_Y, P_STEP_INV_W) = range(15)
+N_PAR = 15
+STEP_WIDTH = 0.5         # m, width of the smooth hardness step (ski_fmu.effects hardness_step)
+
 # fields of the per-sub-segment detail rows (last axis of ``sub_out``)
 (F_EDGE_DEPTH, F_E_MAX, F_UNLOADING, F_SIN_BETA, F_NORMAL, F_V_LAT, F_SHEAR, F_FRICTION, F_POINT,
  F_EDGE_POINT) = 0, 1, 2, 3, 4, 5, 6, 9, 12, 15
@@ -221,7 +247,11 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
     totals (n, 3: Fn, |sum Fs|, |sum Ff|) and sub_out (n, 19, n_sub, N_FIELDS). Returns the input
     check's (error code, ski, segment), code 0 if the inputs are valid."""
     H, p_star, mu, v_star, v_mu, r1, r2, c_n = par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7]
-    hypo = par[8] != 0.0                     # the hypoplastic law (else elastic)
+    hypo = par[P_LAW] != 0.0                 # the hypoplastic law (else elastic)
+    # snow varying along the slope (ski_fmu.effects): a factor on H and p* from the edge point's y
+    vary = par[P_VARY] != 0.0
+    grad, y0 = par[P_GRAD], par[P_Y0]
+    step_rel, step_y, inv_step_w = par[P_STEP_REL], par[P_STEP_Y], par[P_STEP_INV_W]
     err = np.zeros(3, dtype=np.int64)
     n_skis, n_seg, n_sub = sub_out.shape[0], sub_out.shape[1], sub_out.shape[2]
     R = np.empty((n_seg, 3, 3))             # columns: x_s, y_s, z_s of each segment in S
@@ -284,6 +314,12 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                 cb = work[W_COS_BETA, j]
                 w = geo[s, G_WIDTH, j]
                 L = geo[s, G_LEN, j]
+                Hl = H                               # local H and p* (snow varying along y)
+                pl = p_star
+                if vary:
+                    f = _snow_factor(ey, grad, y0, step_rel, step_y, inv_step_w)
+                    Hl = H * f
+                    pl = p_star * f
                 # ---- pressure law integrated across the width (Eq. 1-5)
                 u1 = u1_per_D * D                # local depth below which p = 0
                 u2 = u2_per_D * D                # local depth above which p = H e
@@ -292,7 +328,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                     sig_max = min(w, eb * inv_sb)
                     u_lo = eb - sig_max * sb
                     dG = _G(eb, u1, u2, k_ramp, r1, D) - _G(u_lo, u1, u2, k_ramp, r1, D)
-                    Fp = H * cb * L * dG * inv_sb                                # Eq. 3 / Eq. 5
+                    Fp = Hl * cb * L * dG * inv_sb                               # Eq. 3 / Eq. 5
                     sig_bar = 0.0
                     if dG > 0.0:
                         dM = _M(eb, u1, u2, k_ramp, r1, D) - _M(u_lo, u1, u2, k_ramp, r1, D)
@@ -306,7 +342,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                         pt = eb
                     elif eb > u1:
                         pt = k_ramp * ((1.0 - r1) * eb - r1 * D)
-                    Fp = H * cb * L * w * pt
+                    Fp = Hl * cb * L * w * pt
                     sig_bar = 0.5 * w
                     sig_c = w if pt > 0.0 else 0.0
                 qx = ex + sig_bar * upx             # centre of pressure on the base
@@ -333,7 +369,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                 gx, gy = work[W_GX, j], work[W_GY, j]
                 nx, ny = -gy, gx                    # z x g: lateral direction in the snow plane
                 vl = vex * nx + vey * ny
-                Fs = -p_star * eb * L * _smooth_sign(vl * inv_v_star)
+                Fs = -pl * eb * L * _smooth_sign(vl * inv_v_star)
                 sx, sy = Fs * nx, Fs * ny
                 # ---- friction (Eq. 7) along the edge tangent, at the centre of pressure
                 Ff = -mu * Fn * _smooth_sign((vqx * gx + vqy * gy) * inv_v_mu)
@@ -405,9 +441,18 @@ class ContactModel:
 
     In a stepping loop, ``res = model.new_result()`` once and then
     ``model.evaluate_into(pos, quat, vel, omega, res)`` each step reuses the buffers.
+
+    Snow varying along the slope (model extensions of ``ski_fmu.effects``; off by default, and
+    then the results are bit-identical to a model without them): H and p* of a sub-segment are
+    multiplied by a factor of its lower edge point's y in S,
+    ``max(0.1, 1 + snow_gradient (y - snow_y0) / 10 m)`` (``snow_gradient``: relative change per
+    10 m down the fall line), times ``1 + rel S(y)`` for ``hardness_step=(rel, y_m)``, S a smooth
+    (C1) step from 0 to 1 over STEP_WIDTH = 0.5 m centred on y_m. ``set_mu`` changes the
+    friction coefficient between evaluations (no allocation).
     """
 
-    def __init__(self, skis, snow: Snow, law: str = "hypoplastic", n_sub: int = 16):
+    def __init__(self, skis, snow: Snow, law: str = "hypoplastic", n_sub: int = 16, *,
+                 snow_gradient: float = 0.0, snow_y0: float = 0.0, hardness_step=None):
         if law not in LAWS:
             raise ValueError(f"unknown contact law {law!r}: use one of {', '.join(LAWS)}")
         if isinstance(n_sub, bool) or not isinstance(n_sub, (int, np.integer)) or n_sub < 1:
@@ -423,15 +468,55 @@ class ContactModel:
         layouts = [_sub_segment_layout(s, self.n_sub) for s in self.skis]
         self._geo = np.ascontiguousarray(np.stack([g for g, _ in layouts]))
         self._runs = np.ascontiguousarray(np.stack([r for _, r in layouts]))
+        for name, v in (("snow_gradient", snow_gradient), ("snow_y0", snow_y0)):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        step_rel, step_y = 0.0, 0.0
+        if hardness_step is not None:
+            try:
+                step_rel, step_y = (float(v) for v in hardness_step)
+            except (TypeError, ValueError):
+                raise ValueError(f"hardness_step must be (rel, y_m), got {hardness_step!r}") from None
+            if not (math.isfinite(step_rel) and math.isfinite(step_y) and step_rel > -1.0):
+                raise ValueError(f"hardness_step (rel, y_m) needs finite values and rel > -1, "
+                                 f"got {hardness_step!r}")
+        self.snow_gradient = float(snow_gradient)
+        self.snow_y0 = float(snow_y0)
+        self.hardness_step = None if hardness_step is None else (step_rel, step_y)
+        vary = self.snow_gradient != 0.0 or step_rel != 0.0
         sn = snow
-        self._par = np.array([sn.H, sn.p_star, sn.mu, sn.v_star, sn.v_mu, sn.e1_ratio, sn.e2_ratio,
-                              sn.c_n, 1.0 if law == "hypoplastic" else 0.0])
+        self._par = np.zeros(N_PAR)
+        self._par[:P_VARY] = [sn.H, sn.p_star, sn.mu, sn.v_star, sn.v_mu, sn.e1_ratio, sn.e2_ratio,
+                              sn.c_n, 1.0 if law == "hypoplastic" else 0.0]
+        self._par[P_VARY:] = [1.0 if vary else 0.0, self.snow_gradient / 10.0, self.snow_y0,
+                              step_rel, step_y, 1.0 / STEP_WIDTH]
         n = self.n_skis
         self._shapes = ((n, N_SEGMENTS, 3), (n, N_SEGMENTS, 4))
 
     @property
     def n_skis(self) -> int:
         return len(self.skis)
+
+    @property
+    def mu(self) -> float:
+        """The friction coefficient the next evaluation uses (``snow.mu`` unless ``set_mu``)."""
+        return float(self._par[P_MU])
+
+    def set_mu(self, mu: float) -> None:
+        """Set the friction coefficient of the next evaluations (e.g. speed-dependent friction,
+        updated every step; writes one entry of the parameter vector, no checks beyond Snow's)."""
+        self._par[P_MU] = mu
+
+    def snow_factor(self, y) -> np.ndarray:
+        """The factor on H and p* at points y (m, in S) of the snow varying along the slope."""
+        y = np.asarray(y, dtype=float)
+        p = self._par
+        if p[P_VARY] == 0.0:
+            return np.ones_like(y)
+        f = np.vectorize(lambda v: _snow_factor.py_func(v, p[P_GRAD], p[P_Y0], p[P_STEP_REL],
+                                                        p[P_STEP_Y], p[P_STEP_INV_W]))
+        return f(y).astype(float)
 
     def new_result(self) -> ContactResult:
         """A ContactResult with fresh (uninitialised) buffers, to be filled by ``evaluate_into``."""
