@@ -21,16 +21,22 @@ from __future__ import annotations
 import math
 import sys
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+import numba
 import numpy as np
 
 from .contact import ContactModel, Snow
+from .effects import AIR_DENSITY, Effects
 from .runs import Run, load_run
-from .sledge import DEFAULT_DT, DEFAULT_INTEGRATOR, REFERENCE_SEGMENT, RunSetup, SledgeModel
+from .sledge import DEFAULT_DT, DEFAULT_INTEGRATOR, REFERENCE_SEGMENT, RunSetup, SledgeModel, load_sledge
 from .ski import N_SEGMENTS
 
 RIGHT = 1                    # array index of the right (outside) ski, ski[2]
+# s, settling time with the extra_mass effect: the default 0.3 s suits the shipped sledge (WC:
+# normal force at t = 0 within 1.1 % of the weight) but not another mass (WC + 20 kg: -5.0 %;
+# the bounce's phase, not its decay); at 0.8 s WC with -20 .. +50 kg was within 0.1 %
+EXTRA_MASS_SETTLE_TIME = 0.8
 
 
 class SimulationError(RuntimeError):
@@ -109,7 +115,8 @@ class SimResult:
         return {
             "run": self.run, "law": self.law, "v0_m_s": self.v0, "heading_deg": self.heading_deg,
             "snow": {"H_N_mm3": sn.H / 1e9, "p_star_kPa": sn.p_star / 1e3, "mu": sn.mu,
-                     "v_star_m_s": sn.v_star, "c_n_Pa_s_m": sn.c_n},
+                     "v_star_m_s": sn.v_star, "c_n_Pa_s_m": sn.c_n, "e1_ratio": sn.e1_ratio,
+                     "e2_ratio": sn.e2_ratio},
             "dt_s": self.config.dt, "integrator": self.config.integrator, "n_sub": self.config.n_sub,
             "track_length_m": self.track_length, "run_time_s": self.run_time,
             "reached_track_length": self.reached_length, "target_track_length_m": self.target_length,
@@ -140,15 +147,83 @@ def _attack_deg(vel_ref, x_axis) -> float:
     return math.degrees(math.atan2(ax * vy - ay * vx, ax * vx + ay * vy))
 
 
-def coupled_step(mbs: SledgeModel, contact: ContactModel, result):
+def coupled_step(mbs: SledgeModel, contact: ContactModel, result, hook=None):
     """One explicit coupling step from the kinematics last computed: contact forces of the current
     state, mj_step2 with them applied, then mj_step1 so that the kinematics (and what is recorded)
-    belong to the new time. Returns the contact result of the state the step started from."""
-    out = contact.evaluate_into(*mbs.segment_state(), result)
+    belong to the new time. Returns the contact result of the state the step started from.
+
+    ``hook`` (optional, e.g. :class:`EffectHook`): ``hook.before_contact(state)`` gets the segment
+    state before the contact evaluation, ``hook.after_forces()`` runs after the snow forces are
+    applied and before mj_step2 (to add forces of its own). Without it the step is unchanged."""
+    state = mbs.segment_state()
+    if hook is not None:
+        hook.before_contact(state)
+    out = contact.evaluate_into(*state, result)
     mbs.apply_forces(out.force, out.torque)
+    if hook is not None:
+        hook.after_forces()
     mbs.step2()
     mbs.step1()
     return out
+
+
+@numba.njit(cache=True)
+def _drag_kernel(cvel, subtree_com, xipos, xfrc, body, root, k_drag, add):
+    """Air drag -k |v| v (k = rho CdA / 2) at the centre of mass of ``body``, v its velocity
+    (cvel: angular, linear at the root's subtree CoM); added to (``add``) or set as its
+    xfrc_applied force (torque about the CoM: none)."""
+    wx, wy, wz = cvel[body, 0], cvel[body, 1], cvel[body, 2]
+    rx = xipos[body, 0] - subtree_com[root, 0]
+    ry = xipos[body, 1] - subtree_com[root, 1]
+    rz = xipos[body, 2] - subtree_com[root, 2]
+    vx = cvel[body, 3] + wy * rz - wz * ry
+    vy = cvel[body, 4] + wz * rx - wx * rz
+    vz = cvel[body, 5] + wx * ry - wy * rx
+    c = -k_drag * math.sqrt(vx * vx + vy * vy + vz * vz)
+    if add:
+        xfrc[body, 0] += c * vx
+        xfrc[body, 1] += c * vy
+        xfrc[body, 2] += c * vz
+    else:
+        for i in range(6):
+            xfrc[body, i] = 0.0
+        xfrc[body, 0] = c * vx
+        xfrc[body, 1] = c * vy
+        xfrc[body, 2] = c * vz
+
+
+class EffectHook:
+    """The per-step part of the effects (ski_fmu.effects) for :func:`coupled_step`: speed
+    friction (mu = mu0 + dmu_dv v of the reference point, written into the contact model's
+    parameters before each evaluation) and air drag (on the sledge body's centre of mass, after
+    the snow forces are applied). The other effects change the model set-up (``build_models``)."""
+
+    def __init__(self, mbs: SledgeModel, contact: ContactModel, effects: Effects):
+        self.mbs, self.contact = mbs, contact
+        self.mu0 = contact.snow.mu
+        self.k_mu = float(effects.speed_friction)
+        self.k_drag = 0.5 * AIR_DENSITY * float(effects.air_drag)
+        b = mbs.sledge_body
+        # apply_forces writes xfrc_applied of the segment bodies only: if the sledge body is not
+        # among them nobody else writes its row, and the drag is set (adding would accumulate)
+        self._add = bool(np.any(mbs._body == b))
+        d = mbs.data
+        self._args = (d.cvel, d.subtree_com, d.xipos, d.xfrc_applied, b,
+                      int(mbs.model.body_rootid[b]), self.k_drag, self._add)
+
+    @property
+    def active(self) -> bool:
+        return self.k_mu != 0.0 or self.k_drag != 0.0
+
+    def before_contact(self, state):
+        if self.k_mu != 0.0:
+            v = state[2][RIGHT, REFERENCE_SEGMENT]
+            mu = self.mu0 + self.k_mu * math.hypot(v[0], v[1])
+            self.contact.set_mu(mu if mu > 0.0 else 0.0)
+
+    def after_forces(self):
+        if self.k_drag != 0.0:
+            _drag_kernel(*self._args)
 
 
 def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0: float,
@@ -181,16 +256,53 @@ def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0:
     mujoco.mj_forward(m, d)
 
 
+def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, config: EngineConfig,
+                 sledge=None, effects: Effects | None = None):
+    """The models of a run with the set-up part of the effects: ``(law, snow, mbs, contact,
+    hook)``. slope_offset / edge_angle_offset go into the RunSetup, extra_mass into the sledge
+    body, plastic_snow switches the law to hypoplastic with its e-ratios, snow_gradient and
+    hardness_step into the contact model; ``hook`` (an :class:`EffectHook`, or None when no
+    per-step effect is on) does speed friction and air drag in :func:`coupled_step`."""
+    from .contact import LAWS
+    effects = Effects() if effects is None else effects
+    if not isinstance(effects, Effects):
+        raise TypeError("effects must be an ski_fmu.effects.Effects instance")
+    if law not in LAWS:
+        raise ValueError(f"unknown contact law {law!r}: use one of {', '.join(LAWS)}")
+    if effects.plastic_snow is not None:
+        law = "hypoplastic"
+        snow = replace(snow, e1_ratio=effects.plastic_snow - 0.01, e2_ratio=effects.plastic_snow)
+    setup = RunSetup(slope_deg=run.slope_deg + effects.slope_offset,
+                     edge_angle_deg=run.edge_angle_deg + effects.edge_angle_offset,
+                     heading_deg=heading_deg, v0=v0)
+    sledge = sledge or run.sledge
+    if effects.extra_mass != 0.0:
+        sl = load_sledge(sledge)
+        if sl.mass + effects.extra_mass <= 0.0:
+            raise ValueError(f"extra_mass {effects.extra_mass:g} kg leaves the sledge "
+                             f"({sl.mass:g} kg) without mass")
+        sledge = replace(sl, mass=sl.mass + effects.extra_mass)
+    mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.integrator,
+                      dt=config.dt)   # energy() computes it on demand: no per-step cost
+    contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub,
+                           snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step)
+    hook = EffectHook(mbs, contact, effects)
+    return law, snow, mbs, contact, (hook if hook.active else None)
+
+
 def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: float | None = None,
              heading_deg: float | None = None, *, config: EngineConfig | None = None,
              stop_time: float | None = None, sledge: str | None = None, progress: bool | None = None,
-             ) -> SimResult:
+             effects: Effects | None = None) -> SimResult:
     """Simulate a run of the sledge in-process.
 
     ``run``: a shipped run name or path, or a :class:`Run`. ``snow`` defaults to the paper's fitted
     snow of the run, ``v0`` to Table 1's, ``heading_deg`` to phi. Without ``stop_time`` the run
     ends when the reference point has travelled the run's track length s (at the latest after
-    ``time_limit_factor`` x T); with it, at that time.
+    ``time_limit_factor`` x T); with it, at that time. ``effects`` (:class:`ski_fmu.effects.Effects`)
+    adds model extensions (none by default; survey_bias does not act on a simulation); they are
+    recorded in ``extra["effects"]``, and ``law``/``snow`` of the result are the ones simulated
+    (plastic_snow: hypoplastic with its ratios).
     """
     wall0 = _time.perf_counter()
     run = load_run(run)
@@ -200,18 +312,18 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     if not (math.isfinite(v0) and v0 >= 0):
         raise ValueError(f"v0 must be a finite speed >= 0 m/s, got {v0!r}")
     heading = run.phi_deg if heading_deg is None else float(heading_deg)
-    setup = RunSetup(slope_deg=run.slope_deg, edge_angle_deg=run.edge_angle_deg, heading_deg=heading,
-                     v0=v0)
-    mbs = SledgeModel(run.ski, run.ski, sledge or run.sledge, setup, integrator=config.integrator,
-                      dt=config.dt)   # energy() computes it on demand: no per-step cost
-    contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub)
+    effects = Effects() if effects is None else effects
+    law, snow, mbs, contact, hook = build_models(run, law, snow, heading, v0, config, sledge, effects)
     thickness = np.stack([s.thickness for s in mbs.skis])
     d = mbs.data
 
     result = contact.new_result()
     rec_result = contact.new_result()
 
-    start_state(mbs, contact, heading, v0, config.settle_time)
+    settle = config.settle_time
+    if effects.extra_mass != 0.0:
+        settle = max(settle, EXTRA_MASS_SETTLE_TIME)
+    start_state(mbs, contact, heading, v0, settle)
     roll0 = math.asin(max(-1.0, min(1.0, d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1])))
     t_end = stop_time if stop_time is not None else config.time_limit_factor * run.run_time
     n_steps = int(math.ceil(t_end / config.dt - 1e-9))
@@ -233,7 +345,10 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     def record():
         nonlocal n_done, e0, e_kin_max
         r = n_done
-        out = contact.evaluate_into(*mbs.segment_state(), rec_result)   # contact at this state
+        state = mbs.segment_state()
+        if hook is not None:
+            hook.before_contact(state)                               # speed friction at this state
+        out = contact.evaluate_into(*state, rec_result)             # contact at this state
         pos, quat, vel, _ = mbs.segment_state()
         R = d.xmat[mbs.ref_body].reshape(3, 3)
         buf["t"][r] = d.time
@@ -266,7 +381,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     last_xy[:] = buf["ref"][0]
     try:
         for k in range(1, n_steps + 1):
-            out = coupled_step(mbs, contact, result)
+            out = coupled_step(mbs, contact, result, hook)
             if k % chk_every == 0 or k == n_steps:
                 xy = d.xpos[mbs.ref_body, 0:2]
                 if not np.all(np.isfinite(xy)):
@@ -302,5 +417,6 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     res = SimResult(run=run.name, law=law, snow=snow, v0=v0, heading_deg=heading, config=config,
                     **{k: v[:n_done].copy() for k, v in buf.items()},
                     track_length=float(length), run_time=float(run_time), reached_length=reached,
-                    target_length=run.track_length, wall_time=_time.perf_counter() - wall0)
+                    target_length=run.track_length, wall_time=_time.perf_counter() - wall0,
+                    extra={"effects": effects.to_json()})
     return res
