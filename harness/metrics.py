@@ -1,6 +1,8 @@
 """Track comparison metrics (paper Eq. 8, DESIGN 7)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -42,3 +44,67 @@ def track_length(polyline) -> np.ndarray:
     """Cumulative arc length (m,) along a polyline (m, 2)."""
     L = np.asarray(polyline, dtype=float)
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(L, axis=0).T))])
+
+
+def signed_offsets(points, polyline) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cross-track offset of each point from the polyline, signed positive to the left of the
+    direction of travel (counter-clockwise side seen from +z: the inside of both paper runs'
+    turns), the arc length of the nearest polyline point, and the nearest segment index."""
+    P = np.asarray(points, dtype=float).reshape(-1, 2)
+    L = np.asarray(polyline, dtype=float).reshape(-1, 2)
+    dist, s_near = point_to_polyline(P, L)
+    cum = track_length(L)
+    seg = np.clip(np.searchsorted(cum, s_near, side="right") - 1, 0, len(L) - 2)
+    tang = L[seg + 1] - L[seg]
+    rel = P - L[seg]
+    cross = tang[:, 0] * rel[:, 1] - tang[:, 1] * rel[:, 0]
+    return np.where(cross < 0, -dist, dist), s_near, seg
+
+
+@dataclass
+class Comparison:
+    """A simulated track against a survey (DESIGN 7): per survey point its distance to the
+    simulated polyline (Eq. 8 is their maximum), signed cross-track offset, the arc length of the
+    nearest simulated point; the run-time error; point-time residuals where the survey has times."""
+
+    dist: np.ndarray                 # (n,) m
+    offset: np.ndarray               # (n,) m, + to the left of travel
+    s_sim: np.ndarray                # (n,) m along the simulated track
+    max_deviation: float             # Eq. 8, m
+    rms: float                       # m
+    i_max: int                       # index of the survey point with the largest distance
+    s_at_max: float                  # m along the simulated track
+    xy_at_max: tuple
+    run_time_error: float | None     # simulated minus measured running time, s
+    time_residual: np.ndarray | None  # (n,) s, simulated time at the nearest point minus t_s
+    time_rms: float | None
+
+    def to_json(self) -> dict:
+        return {"max_deviation_m": self.max_deviation, "rms_m": self.rms,
+                "max_deviation_at": {"point_index": self.i_max, "s_m": self.s_at_max,
+                                     "x_m": self.xy_at_max[0], "y_m": self.xy_at_max[1]},
+                "run_time_error_s": self.run_time_error, "time_rms_s": self.time_rms}
+
+
+def compare(sim_xy, survey_xy, *, sim_t=None, sim_run_time=None, survey_run_time=None,
+            survey_t=None) -> Comparison:
+    """Compare a simulated track (polyline ``sim_xy`` (m, 2), sample times ``sim_t``) with survey
+    points ``survey_xy`` (n, 2) (and their times ``survey_t``)."""
+    sim_xy = np.asarray(sim_xy, dtype=float)
+    P = np.asarray(survey_xy, dtype=float).reshape(-1, 2)
+    offset, s_near, _ = signed_offsets(P, sim_xy)
+    dist = np.abs(offset)
+    i = int(np.argmax(dist))
+    rte = None
+    if sim_run_time is not None and survey_run_time is not None:
+        rte = float(sim_run_time) - float(survey_run_time)
+    tres = trms = None
+    if survey_t is not None and sim_t is not None:
+        cum = track_length(sim_xy)
+        t_near = np.interp(s_near, cum, np.asarray(sim_t, dtype=float))
+        tres = t_near - np.asarray(survey_t, dtype=float)
+        trms = float(np.sqrt(np.mean(tres ** 2)))
+    return Comparison(dist=dist, offset=offset, s_sim=s_near, max_deviation=float(dist[i]),
+                      rms=float(np.sqrt(np.mean(dist ** 2))), i_max=i, s_at_max=float(s_near[i]),
+                      xy_at_max=(float(P[i, 0]), float(P[i, 1])), run_time_error=rte,
+                      time_residual=tres, time_rms=trms)

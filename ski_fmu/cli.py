@@ -104,6 +104,41 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from harness.reproduce import DEFAULT_OUT, reproduce
+    from harness.tracks import load_track
+
+    surveys = {}
+    for spec in args.survey or []:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise UserError(f"--survey must be RUN=FILE.csv, got {spec!r}")
+        surveys[name] = load_track(path)
+    runs = args.runs or ["WC", "XT"]
+    for name in surveys:
+        if name not in runs:
+            raise UserError(f"--survey {name}=...: {name} is not among the runs ({', '.join(runs)})")
+    if args.max_sims < 3:
+        raise UserError(f"--max-sims must be at least 3 (a fit needs a point and its two "
+                        f"differences), got {args.max_sims}")
+    if args.via == "fmu":
+        from fmu_src.run import DEFAULT_FMU
+        fmu = Path(args.fmu or DEFAULT_FMU)
+        if not fmu.is_file():
+            raise UserError(f"{fmu} not found: run 'ski-fmu build' first (needed by --via fmu)")
+    out = Path(args.out or DEFAULT_OUT)
+    doc = reproduce(runs=runs, out=out, json_path=args.json, surveys=surveys, workers=args.workers,
+                    max_sims=args.max_sims, via=args.via, fmu=args.fmu,
+                    progress=False if args.quiet else None)
+    from harness.report import table
+    print()
+    print(table(doc))
+    print()
+    print(f"report: {doc['report']}  (figures and reproduce.json in {out}/; "
+          f"{doc['wall_time_s']:.0f} s wall)")
+    return 0
+
+
 def _cmd_build(args) -> int:
     from fmu_src.build import build_all
     paths = build_all(args.out, progress=print)
@@ -160,6 +195,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress display")
     s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu)")
     s.set_defaults(func=_cmd_simulate)
+    r = sub.add_parser("reproduce", help="the paper's results for WC and XT: fits, report, figures")
+    r.add_argument("--json", help="also write the result JSON (DESIGN 9) to this file")
+    r.add_argument("--out", help="folder for report.md, figures and reproduce.json "
+                                 "(default: results/reproduce)")
+    r.add_argument("--via", choices=["engine", "fmu"], default="engine",
+                   help="fmu: also run the final fitted simulations through the container FMU")
+    r.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu)")
+    r.add_argument("--runs", nargs="+", metavar="RUN", help="runs to reproduce (default: WC XT)")
+    r.add_argument("--survey", action="append", metavar="RUN=FILE.csv",
+                   help="use this survey for RUN instead of the shipped one (repeatable)")
+    r.add_argument("--workers", type=int, help="processes (default: one per core)")
+    r.add_argument("--max-sims", type=int, default=16, help="simulations per fit (default 16)")
+    r.add_argument("--quiet", action="store_true", help="no progress display")
+    r.set_defaults(func=_cmd_reproduce)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, Sledge.fmu, SledgeOnSnow.fmu and .ssp")
     bu.add_argument("--out", default="build", help="output folder (default: build)")
     bu.set_defaults(func=_cmd_build)

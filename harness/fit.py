@@ -1,0 +1,241 @@
+"""Fitting a run to a survey: the snow (H, p*) to the track, v0 to the running time.
+
+The snow fit is a bounded, log-scaled least-squares problem (scipy.optimize.least_squares, trust
+region reflective) on
+
+    r = [ d_i / sigma_point  (i = 1..n survey points),
+          (H - H_m) / sd_H,  (p* - p*_m) / sd_p ]
+
+where d_i is the distance of survey point i to the simulated polyline (Eq. 8 is their maximum)
+and H_m +- sd_H, p*_m +- sd_p are the run's measured snow (Table 1): the measurements are Gaussian
+priors, and the *tension* of a fit is how far it had to move from them, in their standard
+deviations. The parameters are x = ln(H / H_m), ln(p* / p*_m), bounded to [0.02, 3] N/mm^3 and
+[5, 800] kPa; the Jacobian is a forward difference of 3 % (a simulation costs seconds, so every
+evaluation is counted: a fit stops at ``max_sims`` simulations and returns the best point seen).
+
+``sigma_point`` (default 0.05 m) is the scatter the fit expects between a good model and the
+survey: the theodolite's few cm plus the marking of the reference point. It only weighs the track
+against the priors: with 20-40 points a fit moves a parameter by several sd when the track asks
+for it (the paper's own fit moved WC's H from 0.67 +- 0.08 to 0.40 N/mm^3, -3.4 sd).
+
+Fits run the coarse ``FIT_CONFIG`` (dt = 1e-4 s, 8 sub-segments: about 2x cheaper per step
+and half the steps; its track is within 3 cm (WC) / 7 cm (XT) of the converged one, see README);
+the fitted parameters are then simulated at the converged settings for every reported figure.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ski_fmu.contact import Snow
+from ski_fmu.engine import EngineConfig, SimulationError, simulate
+from ski_fmu.runs import Run, load_run
+
+from .metrics import compare
+from .tracks import Track
+
+FIT_CONFIG = EngineConfig(dt=1e-4, n_sub=8, record_interval=0.02, energy_check=False)
+FINAL_CONFIG = EngineConfig()
+SIGMA_POINT = 0.05           # m, expected model-to-survey scatter (see module docstring)
+H_BOUNDS = (0.02e9, 3.0e9)   # N/m^3
+P_BOUNDS = (5e3, 800e3)      # Pa
+DIFF_STEP = 0.03             # relative forward-difference step (in log space)
+MAX_SIMS = 16                # simulations a snow fit may spend
+
+
+@dataclass(frozen=True)
+class Case:
+    """One simulation, picklable (for process pools): snow in SI units, optional effects (JSON)."""
+
+    run: object                  # a shipped run name, a path, or a Run
+    law: str
+    H: float
+    p_star: float
+    v0: float | None = None
+    effects: dict | None = None
+    config: EngineConfig = FINAL_CONFIG
+
+    def snow(self) -> Snow:
+        return Snow(H=self.H, p_star=self.p_star)
+
+    def simulate(self, progress: bool | None = False):
+        kw = {}
+        if self.effects:
+            from ski_fmu.effects import Effects
+            kw["effects"] = Effects.from_json(self.effects)
+        return simulate(self.run, law=self.law, snow=self.snow(), v0=self.v0, config=self.config,
+                        progress=progress, **kw)
+
+
+def simulate_case(case: Case):
+    """Module-level (picklable) entry for worker processes."""
+    return case.simulate()
+
+
+def tension_sigma(run: Run, H: float, p_star: float) -> dict:
+    """How far (H, p*) lie from the run's measured snow, in its standard deviations (signed)."""
+    return {"H": (H - run.H_measured) / run.H_sd if run.H_sd > 0 else 0.0,
+            "p_star": (p_star - run.p_star_measured) / run.p_star_sd if run.p_star_sd > 0 else 0.0}
+
+
+def largest_tension(t: dict) -> float:
+    """The signed tension of the parameter furthest from its measurement."""
+    k = max(t, key=lambda name: abs(t[name]))
+    return float(t[k])
+
+
+@dataclass
+class SnowFit:
+    """The result of :func:`fit_snow` (SI units; ``history`` has one row per simulation)."""
+
+    run: object                  # a shipped run name, a path, or a Run
+    law: str
+    H: float
+    p_star: float
+    v0: float
+    tension: dict
+    max_deviation: float          # at the fit's settings (FIT_CONFIG)
+    rms: float
+    run_time: float
+    n_sims: int
+    message: str
+    history: list = field(default_factory=list)
+
+    @property
+    def snow(self) -> Snow:
+        return Snow(H=self.H, p_star=self.p_star)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d.update(H_N_mm3=self.H / 1e9, p_star_kPa=self.p_star / 1e3,
+                 tension_sigma=largest_tension(self.tension))
+        return d
+
+
+class _Budget(Exception):
+    pass
+
+
+def fit_snow(run, survey: Track, law: str = "hypoplastic", *, v0: float | None = None,
+             effects: dict | None = None, config: EngineConfig = FIT_CONFIG,
+             sigma_point: float = SIGMA_POINT, start: tuple | None = None,
+             max_sims: int = MAX_SIMS, prior: bool = True, report=None) -> SnowFit:
+    """Fit H and p* of ``law`` to the survey's points (see the module docstring).
+
+    ``start`` (H, p*) in SI defaults to the measured snow; ``report(n_sims, best_eq8)`` is called
+    after every simulation (progress display)."""
+    from scipy.optimize import least_squares
+
+    run = load_run(run)
+    Hm, pm = run.H_measured, run.p_star_measured
+    lo = np.log([H_BOUNDS[0] / Hm, P_BOUNDS[0] / pm])
+    hi = np.log([H_BOUNDS[1] / Hm, P_BOUNDS[1] / pm])
+    x0 = np.zeros(2) if start is None else np.log([start[0] / Hm, start[1] / pm])
+    x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+    cache: dict = {}
+    history: list = []
+    best: dict = {}
+
+    def evaluate(x):
+        key = tuple(np.round(x, 12))
+        if key in cache:
+            return cache[key]
+        if len(history) >= max_sims:
+            raise _Budget
+        H, p = Hm * math.exp(x[0]), pm * math.exp(x[1])
+        case = Case(run=run, law=law, H=H, p_star=p, v0=v0, effects=effects,
+                    config=config)
+        try:
+            sim = case.simulate()
+            c = compare(sim.ref, survey.xy)
+            d = c.dist
+            row = dict(H_N_mm3=H / 1e9, p_star_kPa=p / 1e3, max_deviation_m=c.max_deviation,
+                       rms_m=c.rms, run_time_s=sim.run_time)
+        except SimulationError as exc:   # a diverged trial: as bad as the survey's extent
+            d = np.full(len(survey.xy), 10.0)
+            row = dict(H_N_mm3=H / 1e9, p_star_kPa=p / 1e3, max_deviation_m=math.inf,
+                       rms_m=math.inf, run_time_s=math.nan, error=str(exc))
+        r = d / sigma_point
+        if prior:
+            r = np.concatenate([r, [(H - Hm) / run.H_sd, (p - pm) / run.p_star_sd]])
+        row["cost"] = 0.5 * float(r @ r)
+        history.append(row)
+        if not best or row["cost"] < best["row"]["cost"]:
+            best.update(x=np.array(x), row=row)
+        cache[key] = r
+        if report is not None:
+            report(len(history), best["row"]["max_deviation_m"])
+        return r
+
+    def jacobian(x):
+        # forward differences of DIFF_STEP in ln H, ln p* (towards the inside of the bounds);
+        # scipy's own steps are ~1e-8 relative here, far below what a simulated track resolves
+        r0 = evaluate(x)
+        J = np.empty((len(r0), 2))
+        for k in range(2):
+            h = DIFF_STEP if x[k] + DIFF_STEP <= hi[k] else -DIFF_STEP
+            xk = np.array(x, dtype=float)
+            xk[k] += h
+            J[:, k] = (evaluate(xk) - r0) / h
+        return J
+
+    message = ""
+    try:
+        sol = least_squares(evaluate, x0, jac=jacobian, bounds=(lo, hi), method="trf",
+                            x_scale=1.0, ftol=1e-3, xtol=1e-3, gtol=1e-6)
+        message = sol.message
+    except _Budget:
+        message = f"stopped at the budget of {max_sims} simulations (best point returned)"
+    x, row = best["x"], best["row"]
+    H, p = Hm * math.exp(x[0]), pm * math.exp(x[1])
+    return SnowFit(run=run.name, law=law, H=H, p_star=p, v0=run.v0 if v0 is None else v0,
+                   tension=tension_sigma(run, H, p), max_deviation=row["max_deviation_m"],
+                   rms=row["rms_m"], run_time=row["run_time_s"], n_sims=len(history),
+                   message=message, history=history)
+
+
+def fit_v0(run, law: str, snow: Snow, run_time: float, *, config: EngineConfig = FIT_CONFIG,
+           effects: dict | None = None, tol: float = 0.01, max_sims: int = 6, report=None):
+    """The start speed v0 whose simulated running time equals ``run_time`` (s), by the secant
+    method on T(v0) (monotone: a faster start reaches s sooner). Returns (v0, T(v0), n_sims)."""
+    run = load_run(run)
+    if not (math.isfinite(run_time) and run_time > 0):
+        raise ValueError(f"run_time must be a positive time, got {run_time!r}")
+
+    def T(v0):
+        c = Case(run=run, law=law, H=snow.H, p_star=snow.p_star, v0=v0,
+                 effects=effects, config=config)
+        return c.simulate().run_time
+
+    a, Ta = run.v0, T(run.v0)
+    b = max(0.0, a + (0.5 if Ta > run_time else -0.5))
+    Tb = T(b)
+    n = 2
+    while abs(Tb - run_time) > tol and n < max_sims and Tb != Ta:
+        c = b + (run_time - Tb) * (b - a) / (Tb - Ta)
+        c = max(0.0, min(c, b + 3.0, 30.0))
+        a, Ta, b = b, Tb, c
+        Tb = T(b)
+        n += 1
+        if report is not None:
+            report(n, Tb)
+    return b, Tb, n
+
+
+def progress_printer(label: str, enabled: bool | None = None):
+    """A ``report`` callback that writes one status line per simulation to stderr."""
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        return None
+
+    def report(n, best):
+        print(f"  {label}: {n} simulations, best Eq. 8 {best:.3f} m", file=sys.stderr, flush=True)
+    return report
+
+
+__all__ = ["Case", "FINAL_CONFIG", "FIT_CONFIG", "SnowFit", "fit_snow", "fit_v0", "largest_tension",
+           "simulate_case", "tension_sigma"]

@@ -1,0 +1,111 @@
+"""Running many simulations on the machine's cores with one progress display.
+
+A fit or a simulation is a *job*: a picklable function and its arguments, run in a process pool
+(``workers`` >= 2) or in this process (``workers`` = 1). Jobs report each simulation they finish
+through a :class:`Reporter` (a queue shared with the pool), and :class:`JobRunner` shows the
+count on stderr with tqdm while the jobs run.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from concurrent.futures import Future, ProcessPoolExecutor
+
+
+def default_workers() -> int:
+    """One worker per core (this machine has 2), at most 4."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+class Reporter:
+    """Picklable callback ``report(n_sims, best)`` a job calls after each simulation; it forwards
+    one tick (and the job's label and best figure) to the runner's display."""
+
+    def __init__(self, queue, label: str):
+        self.queue, self.label = queue, label
+
+    def __call__(self, n_sims=None, best=None):
+        if self.queue is not None:
+            self.queue.put((self.label, best))
+
+
+def _call(fn, args, kwargs):
+    return fn(*args, **kwargs)
+
+
+class JobRunner:
+    """``with JobRunner(workers, total, desc) as jobs: fut = jobs.submit(fn, *a, label=..., **kw)``.
+
+    ``fn`` receives a ``report`` keyword (a :class:`Reporter`) if ``wants_report``; every call of
+    it advances the display by one simulation. ``total`` is the expected number of simulations
+    (an estimate: the bar's total grows if it is exceeded)."""
+
+    def __init__(self, workers: int | None = None, total: int = 0, desc: str = "simulations",
+                 progress: bool | None = None):
+        self.workers = default_workers() if workers is None else max(1, int(workers))
+        self.progress = sys.stderr.isatty() if progress is None else progress
+        self.total, self.desc = total, desc
+        self._pool = None
+        self._queue = None
+        self._bar = None
+        self._thread = None
+        self._manager = None
+        self.done = 0
+
+    def __enter__(self):
+        if self.progress:
+            from tqdm import tqdm
+            self._bar = tqdm(total=self.total, desc=self.desc, unit="sim", file=sys.stderr,
+                             leave=False, dynamic_ncols=True)
+        if self.workers > 1:
+            import multiprocessing
+            self._manager = multiprocessing.Manager()
+            self._queue = self._manager.Queue()
+            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+            self._thread = threading.Thread(target=self._drain, daemon=True)
+            self._thread.start()
+        return self
+
+    def _tick(self, label, best):
+        self.done += 1
+        if self._bar is not None:
+            if self.done > self._bar.total:
+                self._bar.total = self.done
+            text = label if best is None else f"{label}: best {best:.2f} m"
+            self._bar.set_postfix_str(text, refresh=False)
+            self._bar.update(1)
+
+    def _drain(self):
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            self._tick(*item)
+
+    def reporter(self, label: str):
+        if self._queue is not None:
+            return Reporter(self._queue, label)
+        return lambda n_sims=None, best=None: self._tick(label, best)
+
+    def submit(self, fn, *args, label: str = "", wants_report: bool = True, **kwargs) -> Future:
+        if wants_report:
+            kwargs["report"] = self.reporter(label)
+        if self._pool is not None:
+            return self._pool.submit(_call, fn, args, kwargs)
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except BaseException as exc:       # noqa: BLE001 - handed to the caller via the future
+            fut.set_exception(exc)
+        return fut
+
+    def __exit__(self, *exc):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=exc[0] is not None)
+            self._queue.put(None)
+            self._thread.join(timeout=5)
+            self._manager.shutdown()
+        if self._bar is not None:
+            self._bar.close()
+        return False
