@@ -125,16 +125,35 @@ def load_track(path) -> Track:
     return parse_track(text, where=str(path))
 
 
-def write_track(path, track: Track, decimals: int = 3) -> Path:
-    """Write a track in the survey format (the header first, then the points)."""
+def write_track(path, track: Track, decimals: int = 3, time_decimals: int | None = None) -> Path:
+    """Write a track in the survey format (the header first, then the points); coordinates with
+    ``decimals`` digits, times with ``time_decimals`` (default: ``decimals``)."""
     path = Path(path)
+    td = decimals if time_decimals is None else time_decimals
     lines = [f"# {k}: {v}" for k, v in track.meta.items()]
     cols = list(COLUMNS) + ([TIME_COLUMN] if track.t is not None else [])
     lines.append(",".join(cols))
     for i, (x, y) in enumerate(track.xy):
         row = [f"{x:.{decimals}f}", f"{y:.{decimals}f}"]
         if track.t is not None:
-            row.append(f"{track.t[i]:.{decimals}f}")
+            row.append(f"{track.t[i]:.{td}f}")
         lines.append(",".join(row))
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+SURVEYS = Path(__file__).parent / "surveys"
+
+
+def shipped_tracks() -> list[str]:
+    """Names of the shipped virtual surveys (``harness/surveys/NAME.csv``)."""
+    return sorted(p.stem for p in SURVEYS.glob("*.csv"))
+
+
+def shipped_track(name: str) -> Track:
+    """Load a shipped virtual survey by run name (``"WC"``, ``"XT"``; made by ``ski-fmu synth``,
+    see harness/surveys/README.md)."""
+    path = SURVEYS / f"{name}.csv"
+    if not path.is_file():
+        raise TrackFileError(f"no shipped survey {name!r}: shipped are {', '.join(shipped_tracks()) or 'none'}")
+    return load_track(path)

@@ -173,6 +173,48 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_synth(args) -> int:
+    from harness.synth import SYNTH_CONFIG, check_writable, synthesize, write_survey
+
+    from .effects import parse_effects
+    from .runs import load_run
+
+    run = load_run(args.run)
+    effects = parse_effects(args.effect or [])
+    if not args.noise >= 0:
+        raise UserError(f"--noise must be a standard deviation >= 0 m, got {args.noise}")
+    if not args.spacing > 0:
+        raise UserError(f"--spacing must be a positive distance in m, got {args.spacing}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    snow = _snow_from_args(run, args) if (args.H is not None or args.p_star is not None) else None
+    from dataclasses import replace
+    cfg = SYNTH_CONFIG
+    if args.dt is not None:
+        if not 0 < args.dt < 0.01:
+            raise UserError(f"--dt must be in (0, 0.01) s, got {args.dt}")
+        cfg = replace(cfg, dt=args.dt, record_interval=max(cfg.record_interval, args.dt))
+    if args.n_sub is not None:
+        if args.n_sub < 1:
+            raise UserError(f"--n-sub must be a positive integer, got {args.n_sub}")
+        cfg = replace(cfg, n_sub=args.n_sub)
+    check_writable(args.out)
+    if args.truth:
+        check_writable(args.truth)
+    track, truth = synthesize(args.run, law=args.law, effects=effects, snow=snow, noise=args.noise,
+                              spacing=args.spacing, times=args.times, seed=args.seed,
+                              progress=not args.quiet and None, config=cfg, out=args.out)
+    write_survey(args.out, track)
+    if args.truth:
+        Path(args.truth).write_text(json.dumps(truth))
+    reached = "" if truth["reached_track_length"] else " (track length NOT reached)"
+    print(f"{run.name} {truth['law']}, effects: {track.meta['effects']}: {len(track)} points"
+          f"{' with times' if args.times else ''}, run_time_s {track.meta['run_time_s']} "
+          f"(simulated {truth['run_time_s']:.3f} s{reached}), wall {truth['wall_time_s']:.0f} s")
+    print(f"  wrote {args.out}" + (f" and {args.truth}" if args.truth else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ski-fmu", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -224,6 +266,29 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
     b.set_defaults(func=_cmd_bench)
+    from .effects import effects_help
+    sy = sub.add_parser("synth", help="virtual survey: simulate a run (higher fidelity, effects), "
+                                      "sample theodolite-like noisy points, write a survey CSV",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog="effects (--effect NAME=V[,V...]):\n  "
+                               + effects_help().replace("\n", "\n  "))
+    sy.add_argument("run", help="shipped run name (WC, XT) or run JSON path")
+    sy.add_argument("--law", choices=["elastic", "hypoplastic"], default="hypoplastic")
+    sy.add_argument("--effect", action="append", metavar="NAME=V[,V...]",
+                    help="add an effect (repeatable; list below)")
+    sy.add_argument("--H", type=float, help="snow hardness, N/mm^3 (default: the paper's fit)")
+    sy.add_argument("--p-star", type=float, help="ultimate shear pressure, kPa (default: the paper's fit)")
+    sy.add_argument("--noise", type=float, default=0.03, help="survey noise sigma on x and y, m (default 0.03)")
+    sy.add_argument("--spacing", type=float, default=2.0,
+                    help="mean distance between points along the track, m (default 2; each x U(0.75, 1.25))")
+    sy.add_argument("--times", action="store_true", help="add point times t_s (noise 0.02 s)")
+    sy.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sy.add_argument("--out", required=True, help="survey CSV to write")
+    sy.add_argument("--truth", help="also write the truth JSON (noise-free track, effects, ...) here")
+    sy.add_argument("--dt", type=float, help="simulation step, s (default: the synth fidelity, 2.5e-5)")
+    sy.add_argument("--n-sub", type=int, help="sub-segments per segment (default: the synth fidelity, 24)")
+    sy.add_argument("--quiet", action="store_true", help="no progress display")
+    sy.set_defaults(func=_cmd_synth)
     return p
 
 

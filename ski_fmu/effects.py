@@ -168,7 +168,7 @@ class Effects:
 
     def to_specs(self) -> list[str]:
         """The active effects as ``NAME=V[,V...]`` strings (``parse_effects`` reads them back)."""
-        return [f"{n}=" + ",".join(f"{v:g}" for v in self.values(n)) for n in self.active()]
+        return [f"{n}=" + ",".join(_text(v) for v in self.values(n)) for n in self.active()]
 
     def to_json(self) -> dict:
         """{name: value or [values]} of the active effects ({} when none)."""
@@ -208,6 +208,12 @@ class Effects:
 
 
 _DEFAULTS = {f.name: f.default for f in fields(Effects)}
+
+
+def _text(v: float) -> str:
+    """Shortest text that reads back as the same float ("1", "0.05", "-0.3")."""
+    v = float(v)
+    return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
 
 
 def _known(name: str) -> None:
