@@ -1,5 +1,9 @@
 """Switchable model extensions: the effect library of the sim-to-real gap diagnosis (DESIGN 8).
 
+Signatures quoted below were measured here with the default engine against the run without the
+effect (Eq. 8 between the two simulated tracks, run-time change), Table 1's start and the paper's
+fitted snow; "at the end" is where the hypoplastic runs lose grip (WC after 8.9 s, XT after 6.5 s).
+
 An :class:`Effects` value says which unmodelled effects a simulation adds to the paper's model
 (``ski_fmu.engine.simulate(..., effects=...)``) and with which parameters; all are off by default
 and a simulation without effects is bit-identical to one with ``Effects()``. On the command line
@@ -13,26 +17,30 @@ Physics effects (the diagnosis library)
     Aerodynamic drag -1/2 rho CdA |v| v on the sledge's centre of mass (v its velocity, all
     three components as they come; rho = AIR_DENSITY = 1.0 kg/m^3, an estimate for a ski
     resort at about 2000 m). The paper has no drag. Signature: the path hardly moves while the
-    skis grip (CdA 0.5 moved the WC track ~1 cm), the run time grows (+0.4 s), the speed deficit
-    grows with v^2, i.e. late in the run; point times fall behind more and more.
+    skis grip (CdA 0.5 moved the WC track 8 cm, at its end), the run time grows (+0.42 s; DESIGN 8's
+    independent generator: +0.43 s), the speed deficit grows with v^2, i.e. late in the run;
+    point times fall behind more and more.
 ``speed_friction=dmu_dv`` (s/m; typical 0..0.01, allowed -0.01..0.03)
     Speed-dependent friction mu = mu0 + dmu_dv v (v the speed of the reference point, updated in
     the contact parameters every step; mu clipped at 0). Signature: like drag but growing with v
-    instead of v^2 (run time +1 s for 0.006 s/m on WC, path a few cm).
+    instead of v^2 (WC 0.006 s/m: run time +1.05 s, DESIGN 8: +1.07 s; path 10 cm at the end).
 ``edge_angle_offset=deg`` (deg; typical -5..5, allowed -15..15)
     Added to the run's edging angle beta (the boot-sole angle of the sledge). The carving radius
     follows Howe's R = r_s cos(beta): a systematic change of curvature from the start, a
-    cross-track residual growing along the turn (XT -4 deg: 0.6 m); run time nearly unchanged.
+    cross-track residual growing along the turn (XT -4 deg: 0.21 m while the skis grip, 0.95 m at
+    the end; DESIGN 8: 0.60 m), run time +0.3 s.
 ``slope_offset=deg`` (deg; typical -1..1, allowed -5..5)
     Added to the slope alpha (a mis-measured or locally different inclination): the
     acceleration changes by about g cos(alpha) delta; the along-track (time) residual grows
-    from the start, the track's shape follows through the speed (small while the skis grip).
+    from the start (WC +1 deg: -0.41 s), the track's shape follows through the speed (2 cm while
+    the skis grip; the grip is lost earlier: 0.45 m at the end).
 ``snow_gradient=g`` (1 per 10 m; typical -0.1..0.1, allowed -0.5..0.5)
     H and p* vary along the fall line: H(y) = H0 max(0.1, 1 + g y / 10 m), the same factor
     for p*, y the lower edge point of each sub-segment in S (origin: the reference point's start).
-    Signature: inside the grip margin only centimetres (depth follows H); beyond it (softer snow
-    where the demand is high, late in the turn) a grip loss: a threshold, not a drift (XT spins
-    out with 15-18 % softer snow late in the turn).
+    Signature: inside the grip margin only centimetres (depth follows H; 0.05: WC 11 cm at the
+    end, XT 4 cm while gripping and -0.18 s, the grip holds longer); beyond it (softer snow where
+    the demand is high, late in the turn) a grip loss: a threshold, not a drift (XT spins out with
+    15-18 % softer snow late in the turn).
 ``plastic_snow=e2_ratio`` (typical 0.85-0.95, allowed 0.5..0.99)
     Switches the hypoplastic unloading law (Eq. 4-5) on, with e2/e_max = e2_ratio and
     e1/e_max = e2_ratio - 0.01 (the paper: 0.90 / 0.89); for an elastic baseline. Signature: the
@@ -54,11 +62,12 @@ Outside the library (blind benchmarks: effects the diagnosis does not know)
 ``hardness_step=rel,y_m`` (1, m; rel allowed -0.9..2, y_m -20..200)
     H and p* multiplied by (1 + rel) for contact points with y > y_m, a smooth (C1) step
     centred on y_m over 0.5 m (ski_fmu.contact.STEP_WIDTH). Signature: a residual with an onset
-    where the track crosses y = y_m.
+    where the track crosses y = y_m (WC -0.2 at 20 m: 6 cm while gripping, 0.43 m at the end).
 ``extra_mass=kg`` (kg; allowed -40..100)
     Added to the rigid sledge body's mass (at its centre of mass; inertia unchanged); the start is
-    settled with it. Signature: deeper penetration, hardly any change of path or run time
-    (gravity and friction scale with the mass).
+    settled with it (0.8 s instead of 0.3 s, engine.EXTRA_MASS_SETTLE_TIME). Signature: deeper
+    penetration, hardly any change of run time (gravity and friction scale with the mass; WC
+    +20 kg: -0.02 s), but the grip at the end changes (WC holds it: 0.48 m at the end).
 """
 from __future__ import annotations
 
@@ -88,28 +97,30 @@ EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
     EffectInfo("air_drag", ("CdA",), ("m^2",), ((0.0, 2.0),), "0.2-0.6 m^2",
                "aerodynamic drag -1/2 rho CdA |v| v on the sledge's centre of mass "
                f"(rho = {AIR_DENSITY:g} kg/m^3, estimate)",
-               "path moves ~1 cm, run time grows (+0.4 s for 0.5 m^2 on WC), speed deficit ~v^2 (late)"),
+               "run time grows (WC 0.5 m^2: +0.42 s), speed deficit ~v^2 (late); path a few cm "
+               "(WC: 8 cm, at the end)"),
     EffectInfo("speed_friction", ("dmu_dv",), ("s/m",), ((-0.01, 0.03),), "0-0.01 s/m",
                "friction mu = mu0 + dmu_dv v, v the reference point's speed, every step",
-               "path moves a few cm, run time grows (+1 s for 0.006 s/m on WC), deficit ~v"),
+               "run time grows (WC 0.006 s/m: +1.05 s), deficit ~v; path a few cm (WC: 10 cm, at "
+               "the end)"),
     EffectInfo("edge_angle_offset", ("deg",), ("deg",), ((-15.0, 15.0),), "-5..5 deg",
                "added to the run's edging angle beta (carving radius ~ r_s cos beta)",
                "curvature changed from the start: cross-track residual growing along the turn "
-               "(XT -4 deg: 0.6 m), run time hardly changed"),
+               "(XT -4 deg: 0.21 m while gripping, 0.95 m at the end), run time +0.3 s"),
     EffectInfo("slope_offset", ("deg",), ("deg",), ((-5.0, 5.0),), "-1..1 deg",
                "added to the slope alpha",
-               "acceleration changed by ~g cos(alpha) delta: along-track/time residual growing "
-               "from the start; path through the speed only"),
+               "acceleration changed by ~g cos(alpha) delta: time residual growing from the start "
+               "(WC +1 deg: -0.41 s); path 2 cm while gripping, grip loss earlier (0.45 m at the end)"),
     EffectInfo("snow_gradient", ("g",), ("1/10 m",), ((-0.5, 0.5),), "-0.1..0.1 per 10 m",
                "H and p* times max(0.1, 1 + g y / 10 m), y down the fall line from the start",
-               "cm while the skis grip; beyond the grip margin a grip loss late in the turn "
-               "(threshold, not drift)"),
+               "cm while the skis grip (0.05: WC 11 cm, XT 4 cm); beyond the grip margin a grip "
+               "loss late in the turn (threshold, not drift)"),
     EffectInfo("plastic_snow", ("e2_ratio",), ("1",), ((0.5, 0.99),), "0.85-0.95",
                "hypoplastic unloading law on, e2/e_max = e2_ratio, e1/e_max = e2_ratio - 0.01",
                "for an elastic baseline: the tail keeps carving after the fall line where the "
                "elastic law spins out (metres); deeper tail"),
     EffectInfo("survey_bias", ("dx", "dy", "rot_deg"), ("m", "m", "deg"),
-               ((-5.0, 5.0), (-5.0, 5.0), (-10.0, 10.0)), "|dx|, |dy| < 0.5 m, |rot| < 2 deg",
+               ((-5.0, 5.0), (-5.0, 5.0), (-10.0, 10.0)), "dx, dy within 0.5 m, rot within 2 deg",
                "measurement-frame error of the survey: points rotated about the origin by rot_deg "
                "(counter-clockwise from +z), then shifted by (dx, dy); not physics",
                "rigid transform of all points: residual at the first point, growing linearly with "
@@ -117,10 +128,12 @@ EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
     EffectInfo("hardness_step", ("rel", "y_m"), ("1", "m"), ((-0.9, 2.0), (-20.0, 200.0)),
                "-0.3..0.3 at 10-60 m",
                "H and p* times (1 + rel) for y > y_m (smooth step over 0.5 m centred on y_m)",
-               "residual with an onset where the track crosses y = y_m", library=False),
+               "residual with an onset where the track crosses y = y_m (WC -0.2 at 20 m: 6 cm while "
+               "gripping, 0.43 m at the end)", library=False),
     EffectInfo("extra_mass", ("kg",), ("kg",), ((-40.0, 100.0),), "0-20 kg",
                "added to the rigid sledge body's mass (inertia unchanged)",
-               "deeper penetration; path and run time hardly change", library=False),
+               "deeper penetration; run time hardly changes (WC +20 kg: -0.02 s), the end's grip "
+               "changes (0.48 m at the end)", library=False),
 )}
 
 LIBRARY = tuple(n for n, e in EFFECTS.items() if e.library)

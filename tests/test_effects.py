@@ -275,3 +275,15 @@ def test_survey_bias_transform():
     np.testing.assert_allclose(e.transform_points([[1.0, 0.0], [0.0, 2.0]]),
                                [[0.4 + c, -0.3 + s], [0.4 - 2 * s, -0.3 + 2 * c]], atol=1e-12)
     np.testing.assert_array_equal(Effects().transform_points([[1.0, 2.0]]), [[1.0, 2.0]])
+
+
+def test_readme_effect_table_lists_every_effect():
+    """README's effect table is made from EFFECTS (the one source of truth): every effect with its
+    parameters, units and typical range."""
+    text = (Path(__file__).parent.parent / "README.md").read_text()
+    sec = text[text.index("## Effect library"):]
+    sec = sec[:sec.index("\n## ", 3)]
+    for e in EFFECTS.values():
+        row = next((l for l in sec.splitlines() if l.startswith(f"| `{e.name}={','.join(e.params)}`")), None)
+        assert row is not None, e.name
+        assert f"| {', '.join(e.units)} | {e.typical} |" in row
