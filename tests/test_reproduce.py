@@ -1,0 +1,83 @@
+"""Issue 5 acceptance: ``ski-fmu reproduce`` with no arguments, on the shipped virtual surveys.
+
+One full reproduction per session (about 3-4 min on 2 cores: 4 fits and 8 converged runs); the
+tests read its JSON and files. Tolerances are the issue's acceptance figures.
+"""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="session")
+def reproduced(tmp_path_factory):
+    cwd = tmp_path_factory.mktemp("reproduce")
+    env = dict(os.environ)
+    proc = subprocess.run([sys.executable, "-m", "ski_fmu.cli", "reproduce", "--quiet", "--json",
+                           str(cwd / "r.json")], cwd=cwd, capture_output=True, text=True, env=env,
+                          timeout=1200)
+    print(proc.stdout[-4000:], proc.stderr[-2000:])
+    assert proc.returncode == 0, proc.stderr
+    return cwd, json.loads((cwd / "r.json").read_text()), proc.stdout
+
+
+def test_default_folder_json_keys_and_files(reproduced):
+    cwd, doc, stdout = reproduced
+    out = cwd / "results" / "reproduce"
+    assert (out / "report.md").is_file() and (out / "reproduce.json").is_file()
+    assert str(out.relative_to(cwd)) in stdout                # it names the folder
+    for name in ("WC", "XT"):
+        rd = doc["runs"][name]
+        for k in ("hypoplastic", "elastic", "elastic_refit"):
+            assert np.isfinite(rd["max_deviation_m"][k])
+        for k in ("elastic_refit_tension_sigma", "v0_m_s", "predicted_run_time_s"):
+            assert np.isfinite(rd[k])
+        assert rd["fitted"]["H_N_mm3"] > 0 and rd["fitted"]["p_star_kPa"] > 0
+        for fig in ("track", "depth", "speed", "attack"):
+            assert (out / f"{name}_{fig}.png").stat().st_size > 10_000
+    report = (out / "report.md").read_text()
+    assert "virtual surveys" in report and "WC_track.png" in report
+
+
+def test_hypoplastic_within_035_m_and_elastic_at_least_10x(reproduced):
+    _, doc, _ = reproduced
+    for name in ("WC", "XT"):
+        md = doc["runs"][name]["max_deviation_m"]
+        print(name, md)
+        assert md["hypoplastic"] <= 0.35
+        assert md["elastic"] >= 10 * md["hypoplastic"]
+
+
+def test_elastic_refit_needs_snow_far_from_its_measurement(reproduced):
+    """The paper's argument: refitted alone the elastic law can come close, but only with p* (or
+    H) several standard deviations from Table 1's measurement."""
+    _, doc, _ = reproduced
+    for name in ("WC", "XT"):
+        rd = doc["runs"][name]
+        print(name, rd["max_deviation_m"]["elastic_refit"], rd["elastic_refit"]["tension_sigma"])
+        assert abs(rd["elastic_refit_tension_sigma"]) > 2.0
+        assert abs(rd["elastic_refit_tension_sigma"]) > abs(max(rd["fitted"]["tension_sigma"].values(), key=abs))
+
+
+def test_predicted_running_time_within_10_percent(reproduced):
+    _, doc, _ = reproduced
+    for name in ("WC", "XT"):
+        rd = doc["runs"][name]
+        assert rd["predicted_reached_track_length"]
+        assert abs(rd["predicted_run_time_s"] - rd["table1_run_time_s"]) <= 0.10 * rd["table1_run_time_s"]
+
+
+def test_outside_ski_tail_deeper_with_the_hypoplastic_law(reproduced):
+    """The numbers behind the depth figure: at the same snow the hypoplastic tail runs deeper
+    relative to the ski's deepest point, while carving and at the fall line."""
+    _, doc, _ = reproduced
+    for name in ("WC", "XT"):
+        rd = doc["runs"][name]
+        t = rd["tail_to_max_depth"]
+        assert t["hypoplastic"] > t["elastic"] + 0.05
+        hy = np.array(rd["fall_line_depth_mm"]["hypoplastic"])
+        el = np.array(rd["fall_line_depth_mm"]["elastic"])
+        assert hy[14:19].mean() > el[14:19].mean()
