@@ -37,3 +37,11 @@ def paper_runs():
     jobs = [(r, law) for r in ("WC", "XT") for law in ("hypoplastic", "elastic")]
     with ProcessPoolExecutor(max_workers=2) as pool:
         return dict(zip(jobs, pool.map(_run, jobs)))
+
+
+@pytest.fixture(scope="session")
+def built(tmp_path_factory):
+    """The three FMUs and the SSP, built once per session into a temporary folder."""
+    from fmu_src.build import build_all
+    out = tmp_path_factory.mktemp("build")
+    return build_all(out, progress=lambda m: None)

@@ -9,7 +9,6 @@ from fmpy import extract, read_model_description
 from fmpy import fmi2
 
 from fmi_helpers import OK, Log, status_of, to_step_mode
-from fmu_src.build import build_all
 from fmu_src.check import check_fmutool, check_lifecycle, check_validate
 from fmu_src.contact_slave import _default_pose
 from fmu_src.run import max_track_difference, simulate_via_fmu
@@ -17,12 +16,6 @@ from ski_fmu import ContactModel, Snow, load_ski
 from ski_fmu.engine import simulate
 
 ERROR, DISCARD = 3, 2
-
-
-@pytest.fixture(scope="session")
-def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("build")
-    return build_all(out, progress=lambda m: None)
 
 
 @pytest.fixture(scope="session")

@@ -81,3 +81,24 @@ def test_outside_ski_tail_deeper_with_the_hypoplastic_law(reproduced):
         hy = np.array(rd["fall_line_depth_mm"]["hypoplastic"])
         el = np.array(rd["fall_line_depth_mm"]["elastic"])
         assert hy[14:19].mean() > el[14:19].mean()
+
+
+def test_via_fmu_reports_the_container_against_the_engine(built, paper_runs):
+    """``reproduce --via fmu``'s step on XT (the paper's snow as the 'fitted' one, to reuse the
+    session's engine runs): the container's tracks equal the engine's (same step, same model)."""
+    from harness.fit import SnowFit
+    from harness.reproduce import _via_fmu
+    from ski_fmu.runs import load_run
+    run = load_run("XT")
+    sn = run.paper_snow()
+    fitted = {("XT", law): SnowFit(run="XT", law=law, H=sn.H, p_star=sn.p_star, v0=run.v0,
+                                   tension={}, max_deviation=0.0, rms=0.0, run_time=0.0,
+                                   n_sims=0, message="")
+              for law in ("hypoplastic", "elastic")}
+    sims = {("XT", "hypoplastic"): paper_runs[("XT", "hypoplastic")],
+            ("XT", "elastic_refit"): paper_runs[("XT", "elastic")]}
+    res = _via_fmu([run], fitted, sims, built["SledgeOnSnow"], log=print)
+    print(res)
+    for key in ("XT.hypoplastic", "XT.elastic_refit"):
+        assert res[key]["max_track_difference_m"] < 1e-3
+        assert abs(res[key]["run_time_fmu_s"] - res[key]["run_time_engine_s"]) < 0.01
