@@ -13,6 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ski_fmu.plots import slope_plane_axes  # noqa: E402
+
 from .metrics import point_to_polyline, track_length  # noqa: E402
 
 STYLE = {"hypoplastic": "-", "elastic": "--", "elastic_refit": ":"}
@@ -46,15 +48,8 @@ def plot_fig3(run: str, sims: dict, labels: dict, survey_xy, path, max_dev=None)
         ax.plot([P[i, 0], q[0]], [P[i, 1], q[1]], "-", color="m", lw=2)
         ax.plot(P[i, 0], P[i, 1], "o", mfc="none", mec="m", ms=12,
                 label=f"max deviation {d[i]:.2f} m (hypoplastic)")
-    ax.plot([0], [0], "k^", ms=7)
     ax.axvline(0.0, color="0.6", lw=0.8)
-    ax.set_xlabel("x across the slope [m]")
-    ax.set_ylabel("y down the fall line [m]")
-    ax.invert_yaxis()
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{run}: simulated tracks and survey (cf. the paper's Fig. 3)")
+    slope_plane_axes(ax, f"{run}: simulated tracks and survey (cf. the paper's Fig. 3)")
     return _save(fig, path)
 
 
@@ -96,4 +91,48 @@ def plot_attack(run: str, sims: dict, path):
     ax.set_title(f"{run}: attack angle of the outside ski's reference segment")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_residual(run: str, loc: dict, path):
+    """Cross-track residual of the baseline along the track, the located intervals shaded."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    s, off = np.asarray(loc["s_m"]), np.asarray(loc["offset_m"])
+    ax.plot(s, off, "+", color="k", label="survey point offset (+ left of travel)")
+    ax.plot(s, loc["smoothed_offset_m"], "-", color="C0", label="3-point mean")
+    th = loc["threshold_m"]
+    ax.axhspan(-th, th, color="0.9", label=f"±3σ = {th:.2f} m")
+    for k, iv in enumerate(loc["intervals"]):
+        ax.axvspan(iv["s_from_m"], max(iv["s_to_m"], iv["s_from_m"] + 0.3), color="C3", alpha=0.2,
+                   label="beyond the noise" if k == 0 else None)
+    ax.axvline(loc["fall_line_s_m"], color="C2", lw=1, ls="--", label="fall line")
+    ax.set_xlabel("arc length along the simulated track [m]")
+    ax.set_ylabel("cross-track residual [m]")
+    ax.set_title(f"{run}: where the baseline departs from the survey")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    return _save(fig, path)
+
+
+def plot_ranking(run: str, rows: list, base_score: float, path):
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.5))
+    names = [r["effect"] for r in rows][::-1]
+    gains = [(r["score_gain"] if r["score_gain"] is not None else 0.0) for r in rows][::-1]
+    colors = ["C0" if r["refitted"] else "0.7" for r in rows][::-1]
+    ax.barh(names, gains, color=colors)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel(f"score gain over the baseline (baseline score {base_score:.0f}; grey: screened out)")
+    ax.set_title(f"{run}: candidate effects, refitted and scored on held-out points")
+    ax.set_xscale("symlog", linthresh=10)
+    ax.grid(alpha=0.3, axis="x")
+    return _save(fig, path)
+
+
+def plot_before_after(run: str, tracks: dict, survey_xy, path):
+    """``tracks``: key -> (xy, linestyle, label)."""
+    fig, ax = plt.subplots(figsize=(6.4, 7.2))
+    for key, (xy, ls, label) in tracks.items():
+        ax.plot(xy[:, 0], xy[:, 1], ls, label=label)
+    ax.plot(survey_xy[:, 0], survey_xy[:, 1], "+", color="k", ms=7, label="survey")
+    slope_plane_axes(ax, f"{run}: track before and after the diagnosed effect")
     return _save(fig, path)

@@ -139,6 +139,46 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_diagnose(args) -> int:
+    from harness.diagnose import diagnose
+    from harness.diagnosis_report import verdict_text, write
+    from harness.tracks import load_track
+    from .runs import load_run
+
+    run = load_run(args.run)
+    survey = load_track(args.track)
+    cands = None
+    if args.candidates:
+        cands = [c.strip() for c in args.candidates.split(",") if c.strip()]
+    doc = diagnose(run, survey, baseline=args.baseline, candidates=cands, workers=args.workers,
+                   progress=False if args.quiet else None,
+                   log=(lambda m: None) if args.quiet else (lambda m: print("  " + m, file=sys.stderr)))
+    out = Path(args.out or Path("results") / f"diagnose_{run.name}")
+    report = write(doc, survey, out)
+    print(f"{run.name} against {survey.path} (baseline {args.baseline}): verdict "
+          f"{verdict_text(doc['verdict'])}")
+    if doc.get("verdict_note"):
+        print(f"  {doc['verdict_note']}")
+    for iv in doc["where_detail"]["intervals"]:
+        print(f"  beyond the noise from {iv['s_from_m']:.1f} to {iv['s_to_m']:.1f} m ({iv['direction']}, "
+              f"{iv['phase']}, peak {iv['peak_offset_m']:+.2f} m)")
+    print(f"  Eq. 8 {doc['max_deviation_before_m']:.3f} -> {doc['max_deviation_after_m']:.3f} m; "
+          f"run-time error {doc['run_time_error_before_s']} -> {doc['run_time_error_after_s']} s")
+    print(f"  report: {report} ({doc['simulations']} simulations, {doc['wall_time_s']:.0f} s)")
+    if args.json:
+        Path(args.json).write_text((out / "diagnosis.json").read_text())
+    return 0
+
+
+def _cmd_diagnose_benchmark(args) -> int:
+    from harness.benchmark import run_benchmark
+    if args.cases < 1:
+        raise UserError(f"--cases must be at least 1, got {args.cases}")
+    run_benchmark(args.cases, args.seed, json_path=args.json, out=args.out, quick=args.quick,
+                  progress=not args.quiet)
+    return 0
+
+
 def _cmd_build(args) -> int:
     from fmu_src.build import build_all
     paths = build_all(args.out, progress=print)
@@ -251,6 +291,24 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--max-sims", type=int, default=16, help="simulations per fit (default 16)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.set_defaults(func=_cmd_reproduce)
+    dg = sub.add_parser("diagnose", help="where a run departs from a survey, which effect, how far it shrinks")
+    dg.add_argument("--run", required=True, help="shipped run name (WC, XT) or run JSON path")
+    dg.add_argument("--track", required=True, help="survey CSV (DESIGN 7)")
+    dg.add_argument("--baseline", choices=["elastic", "hypoplastic"], default="hypoplastic")
+    dg.add_argument("--candidates", help="comma-separated effects to consider (default: the library)")
+    dg.add_argument("--json", help="also write the diagnosis JSON (DESIGN 9) to this file")
+    dg.add_argument("--out", help="folder for diagnosis.md and figures (default: results/diagnose_RUN)")
+    dg.add_argument("--workers", type=int, help="processes (default: one per core)")
+    dg.add_argument("--quiet", action="store_true", help="no progress display")
+    dg.set_defaults(func=_cmd_diagnose)
+    db = sub.add_parser("diagnose-benchmark", help="blind virtual surveys diagnosed: confusion matrix")
+    db.add_argument("--cases", type=int, default=24)
+    db.add_argument("--seed", type=int, default=0)
+    db.add_argument("--json", help="write the cases, verdicts and matrix as JSON")
+    db.add_argument("--out", help="folder for the cases' surveys and diagnoses")
+    db.add_argument("--quick", action="store_true", help="coarse settings (the CI-sized version)")
+    db.add_argument("--quiet", action="store_true")
+    db.set_defaults(func=_cmd_diagnose_benchmark)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, Sledge.fmu, SledgeOnSnow.fmu and .ssp")
     bu.add_argument("--out", default="build", help="output folder (default: build)")
     bu.set_defaults(func=_cmd_build)

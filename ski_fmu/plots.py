@@ -49,6 +49,16 @@ def plot_track(results, path, title: str = "", survey=None):
         ax.plot(r.ref[-1, 0], r.ref[-1, 1], "o", ms=4, color=ax.lines[-1].get_color())
     if survey is not None:
         ax.plot(survey[:, 0], survey[:, 1], "+", color="k", label="survey")
+    slope_plane_axes(ax, title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def slope_plane_axes(ax, title: str = ""):
+    """The slope plane seen from above as in the paper's Fig. 3: start marked, fall line (y)
+    pointing down the page, equal scales."""
     ax.plot([0], [0], "k^", ms=6)
     ax.set_xlabel("x across the slope [m]")
     ax.set_ylabel("y down the fall line [m]")
@@ -57,7 +67,3 @@ def plot_track(results, path, title: str = "", survey=None):
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

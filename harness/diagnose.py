@@ -1,0 +1,603 @@
+"""``ski-fmu diagnose``: where a simulation departs from a survey, which unmodelled effect causes
+it, and how far the gap shrinks once the effect is added (DESIGN 8).
+
+Observations and their noise (whitened residual r, chi^2 = r.r)
+---------------------------------------------------------------
+* positions: the signed cross-track offset of every survey point from the simulated track,
+  over sigma_pos = sqrt(noise^2 + SIGMA_DISC^2) (noise: the survey header's ``noise_m``, else
+  estimated from the residual's point-to-point roughness; SIGMA_DISC: the coarse fit settings'
+  own track error against the converged model, a few cm);
+* the total running time (header ``run_time_s``), sigma_T = sqrt(run_time_sd^2 + 0.03^2) s;
+* point times (column ``t_s``) where the survey has them: the simulated time at the nearest
+  track point minus t_s, sigma_t = sqrt(0.02^2 + 0.03^2) s;
+* the snow's Table 1 measurements as priors on H and p* (their tension is evidence).
+
+Method
+------
+1. *Baseline*: H and p* of the baseline law fitted to all of it (``fit_config`` settings).
+2. *Where*: the cross-track residual along the track, smoothed over 3 points; the intervals where
+   it exceeds 3 sigma_pos, their onset, direction (inward/outward of the turn), phase
+   (before/after the fall line) and the model's state there (speed, skid angle, whether the
+   shear is saturated, i.e. |skid| > atan(v*/v): demand at capacity, tail depth ratio).
+3. *Screening*: each candidate effect simulated once at a probe strength (one simulation per
+   candidate, in parallel; survey_bias needs none): a Gauss-Newton step with the baseline's
+   Jacobian predicts the chi^2 each could remove. Only the promising ones are refitted.
+4. *Refit*: effect parameters and the baseline's H, p* together on 2 of every 3 survey points,
+   scored on the held-out third: score = chi^2_heldout (scaled to all points) + chi^2 of the run
+   time + priors + k ln(N) (a BIC-like penalty per parameter).
+5. *Verdict*: ``none`` when the baseline is at noise level; ``unexplained`` when the best
+   candidate removes less than half of the excess chi^2; a group of candidates when their scores
+   are within GROUP_DELTA of each other (the data cannot separate them, e.g. the speed effects
+   without point times); else the winning effect.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ski_fmu.effects import EFFECTS, LIBRARY, Effects
+from ski_fmu.engine import RIGHT, SimulationError
+from ski_fmu.runs import load_run
+
+from .fit import FIT_CONFIG, Case, simulate_case, tension_sigma
+from .jobs import default_workers
+from .metrics import compare, track_length
+from .tracks import Track
+
+SIGMA_DISC = 0.04        # m: track error of the coarse fit settings (README: 3-7 cm Eq. 8)
+SIGMA_T_DISC = 0.03      # s: their running-time error (XT 7.96 vs 7.93 s)
+DEFAULT_NOISE = 0.03     # m, a theodolite survey, when the header does not say
+DEFAULT_T_SD = 0.04      # s, video timing of the total running time
+POINT_T_SD = 0.02        # s, one video frame
+MIN_POINTS = 9           # 6 to fit, 3 held out
+GROUP_DELTA = 6.0        # score difference below which two candidates are not separated
+EXPLAINED_MIN = 0.5      # share of the excess chi^2 a winner must remove
+NONE_CHI2 = 1.6          # baseline chi^2 per observation below which the residual is noise ...
+NONE_MAX = 4.0           # ... if also no whitened residual exceeds this
+SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
+
+# per effect: start value, scale (finite-difference step and x_scale), probe value for screening
+PARAM = {
+    "air_drag": dict(start=(0.0,), scale=(0.2,), probe=(0.3,)),
+    "speed_friction": dict(start=(0.0,), scale=(0.003,), probe=(0.004,)),
+    "edge_angle_offset": dict(start=(0.0,), scale=(1.0,), probe=(2.0,)),
+    "slope_offset": dict(start=(0.0,), scale=(0.3,), probe=(0.5,)),
+    "snow_gradient": dict(start=(0.0,), scale=(0.03,), probe=(0.05,)),
+    # a law switch: set to the paper's e2/e_max = 0.90 (not fitted; counted as one parameter) and
+    # refitted from the *measured* snow, since the elastic baseline's snow compensates the law
+    "plastic_snow": dict(start=(0.90,), scale=(0.02,), probe=(0.90,), fixed=True, from_measured=True),
+    "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), probe=None),
+}
+
+
+class DiagnosisError(ValueError):
+    """Bad input for a diagnosis (one line for the user)."""
+
+
+@dataclass
+class Observations:
+    survey: Track
+    sigma_pos: float
+    sigma_T: float | None
+    sigma_t: float | None
+    held: np.ndarray                   # bool (n,): held-out points
+    noise_source: str = ""
+
+    @property
+    def n_obs(self) -> int:
+        return len(self.survey) * (2 if self.sigma_t else 1) + (1 if self.sigma_T else 0)
+
+
+def _rough_noise(offsets) -> float:
+    """Point scatter from second differences (robust): for white noise sd(d2) = sqrt(6) sigma."""
+    d2 = np.diff(offsets, 2)
+    if len(d2) < 3:
+        return DEFAULT_NOISE
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
+class Model:
+    """Simulations of one run (cached, in a process pool) and the whitened residuals."""
+
+    def __init__(self, run, law: str, obs: Observations, config=FIT_CONFIG, pool=None):
+        self.run, self.law, self.obs, self.config, self.pool = run, law, obs, config, pool
+        self.cache: dict = {}
+        self.n_sims = 0
+        self.report = None
+
+    # ---- simulations
+    def _key(self, H, p, eff: Effects):
+        phys = {k: v for k, v in eff.to_json().items() if not EFFECTS[k].measurement}
+        return (round(H, 3), round(p, 5), json.dumps(phys, sort_keys=True))
+
+    def sims(self, points):
+        """points: list of (H, p*, Effects) -> list of SimResult (or None if it diverged)."""
+        keys = [self._key(*pt) for pt in points]
+        todo = {}
+        for k, (H, p, eff) in zip(keys, points):
+            if k not in self.cache and k not in todo:
+                phys = Effects.from_json({n: v for n, v in eff.to_json().items()
+                                          if not EFFECTS[n].measurement})
+                todo[k] = Case(self.run, self.law, H, p, effects=phys.to_json() or None,
+                               config=self.config)
+        if todo:
+            cases = list(todo.values())
+            if self.pool is not None and len(cases) > 1:
+                results = list(self.pool.map(_safe_sim, cases))
+            else:
+                results = [_safe_sim(c) for c in cases]
+            for k, res in zip(todo, results):
+                self.cache[k] = res
+                self.n_sims += 1
+                if self.report:
+                    self.report()
+        return [self.cache[k] for k in keys]
+
+    # ---- residuals
+    def residual(self, sim, eff: Effects, H, p, mask=None, prior=True) -> np.ndarray:
+        """Whitened residual vector: positions (mask: which points), run time, point times,
+        priors."""
+        o, sv = self.obs, self.obs.survey
+        idx = np.arange(len(sv)) if mask is None else np.nonzero(mask)[0]
+        if sim is None:                      # diverged: far off everywhere
+            r = np.full(len(idx), 50.0)
+            if o.sigma_T:
+                r = np.append(r, 50.0)
+            return r
+        track = eff.transform_points(sim.ref) if eff.survey_bias != (0.0, 0.0, 0.0) else sim.ref
+        c = compare(track, sv.xy[idx], sim_t=sim.t, survey_t=None if sv.t is None else sv.t[idx],
+                    sim_run_time=sim.run_time, survey_run_time=sv.run_time)
+        parts = [c.offset / o.sigma_pos]
+        if o.sigma_T and c.run_time_error is not None:
+            rt = c.run_time_error if sim.reached_length else max(c.run_time_error, 5.0)
+            parts.append([rt / o.sigma_T])
+        if o.sigma_t and c.time_residual is not None:
+            parts.append(c.time_residual / o.sigma_t)
+        if prior:
+            tn = tension_sigma(self.run, H, p)
+            parts.append([tn["H"], tn["p_star"]])
+        return np.concatenate([np.atleast_1d(np.asarray(x, float)) for x in parts])
+
+
+def _safe_sim(case):
+    try:
+        return simulate_case(case)
+    except SimulationError:
+        return None
+
+
+def _effects_for(name: str | None, theta) -> Effects:
+    if name is None:
+        return Effects()
+    vals = [float(v) for v in theta]
+    lo_hi = EFFECTS[name].ranges
+    vals = [min(max(v, lo), hi) for v, (lo, hi) in zip(vals, lo_hi)]
+    return Effects.from_json({name: vals if len(vals) > 1 else vals[0]})
+
+
+@dataclass
+class Fit:
+    effect: str | None
+    H: float
+    p_star: float
+    theta: tuple
+    chi2_fit: float
+    chi2_held: float
+    score: float
+    n_params: int
+    sims: int
+    sim: object = field(repr=False, default=None)
+
+    @property
+    def effects(self) -> Effects:
+        return _effects_for(self.effect, self.theta)
+
+
+def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims=14) -> Fit:
+    """Least squares over ln H, ln p* and the effect's parameters on the fit points (the
+    Jacobian's columns simulated in parallel); returns the best point seen within ``max_sims``."""
+    from scipy.optimize import least_squares
+    obs = model.obs
+    fitmask = ~obs.held
+    info = PARAM.get(effect) if effect else None
+    fixed = None
+    if info and info.get("fixed"):
+        fixed, info = tuple(theta0 if theta0 is not None else info["start"]), None
+    scale = np.array([0.04, 0.04] + (list(info["scale"]) if info else []))
+    t0 = list(theta0 if theta0 is not None else (info["start"] if info else ())) if info else []
+    lo = [math.log(0.02e9 / H0), math.log(5e3 / p0)] + ([r[0] for r in EFFECTS[effect].ranges] if info else [])
+    hi = [math.log(3e9 / H0), math.log(800e3 / p0)] + ([r[1] for r in EFFECTS[effect].ranges] if info else [])
+    x0 = np.clip(np.array([0.0, 0.0] + t0) / scale, np.array(lo) / scale + 1e-9, np.array(hi) / scale - 1e-9)
+    start_sims = model.n_sims
+    best = {}
+
+    def unpack(z):
+        x = z * scale
+        th = fixed if fixed is not None else tuple(x[2:])
+        return H0 * math.exp(x[0]), p0 * math.exp(x[1]), _effects_for(effect, th), th
+
+    class Stop(Exception):
+        pass
+
+    def resid_many(zs):
+        pts = [unpack(z) for z in zs]
+        new = sum(1 for (H, p, e, _) in pts if model._key(H, p, e) not in model.cache)
+        if model.n_sims - start_sims + new > max_sims and best:
+            raise Stop
+        sims = model.sims([(H, p, e) for (H, p, e, _) in pts])
+        out = []
+        for (H, p, e, th), sim in zip(pts, sims):
+            r = model.residual(sim, e, H, p, mask=fitmask)
+            cost = float(r @ r)
+            if not best or cost < best["cost"]:
+                best.update(cost=cost, H=H, p=p, theta=th, sim=sim, eff=e)
+            out.append(r)
+        return out
+
+    def fun(z):
+        return resid_many([z])[0]
+
+    def jac(z):
+        zs = [np.array(z, float)]
+        for k in range(len(z)):
+            zk = np.array(z, float)
+            step = 1.0 if zk[k] + 1.0 <= hi[k] / scale[k] else -1.0
+            zk[k] += step
+            zs.append(zk)
+        rs = resid_many(zs)
+        J = np.empty((len(rs[0]), len(z)))
+        for k in range(len(z)):
+            J[:, k] = (rs[k + 1] - rs[0]) / (zs[k + 1][k] - z[k])
+        return J
+
+    try:
+        least_squares(fun, x0, jac=jac, bounds=(np.array(lo) / scale, np.array(hi) / scale),
+                      method="trf", ftol=1e-3, xtol=1e-3, max_nfev=50)
+    except Stop:
+        pass
+    H, p, eff, sim = best["H"], best["p"], best["eff"], best["sim"]
+    r_held = model.residual(sim, eff, H, p, mask=obs.held, prior=False)
+    n_held_pts = int(obs.held.sum())
+    n_pts = len(obs.survey)
+    # held-out points' chi^2 (positions and their point times) scaled to all points
+    k_pos = n_held_pts * (2 if obs.sigma_t and obs.survey.t is not None else 1)
+    rt_part = 1 if obs.sigma_T else 0
+    pos_held = np.concatenate([r_held[:n_held_pts], r_held[n_held_pts + rt_part:]])
+    chi2_held = float(pos_held @ pos_held) * n_pts / max(n_held_pts, 1)
+    rt = float(r_held[n_held_pts] ** 2) if rt_part else 0.0
+    tn = tension_sigma(model.run, H, p)
+    n_params = 2 + (len(EFFECTS[effect].params) if effect else 0)
+    score = chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + n_params * math.log(max(obs.n_obs, 2))
+    del k_pos
+    return Fit(effect=effect, H=H, p_star=p, theta=best["theta"], chi2_fit=best["cost"],
+               chi2_held=chi2_held, score=score, n_params=n_params,
+               sims=model.n_sims - start_sims, sim=sim)
+
+
+# ---------------------------------------------------------------------------------------------
+def observations(run, survey: Track) -> Observations:
+    if len(survey) < MIN_POINTS:
+        raise DiagnosisError(f"{survey.path or 'the survey'} has {len(survey)} points: a diagnosis "
+                             f"needs at least {MIN_POINTS} (a third is held out from the fits)")
+    if survey.run is not None and survey.run != run.name:
+        raise DiagnosisError(f"{survey.path or 'the survey'} is a track of run {survey.run!r}, "
+                             f"not of {run.name!r} (header 'run')")
+    length = float(track_length(survey.xy)[-1])
+    if not 0.6 * run.track_length <= length <= 1.4 * run.track_length or np.hypot(*survey.xy[0]) > 2.0:
+        raise DiagnosisError(
+            f"{survey.path or 'the survey'} does not look like a track of run {run.name}: it is "
+            f"{length:.1f} m long (the run's s = {run.track_length:g} m) and starts "
+            f"{np.hypot(*survey.xy[0]):.1f} m from the origin")
+    meta = survey.meta
+    held = (np.arange(len(survey)) % 3) == 1
+    noise = meta.get("noise_m")
+    src = "survey header noise_m"
+    try:
+        noise = float(noise) if noise is not None else None
+    except ValueError:
+        noise = None
+    if noise is None:
+        noise, src = DEFAULT_NOISE, "default (header has no noise_m)"
+    try:
+        t_sd = float(meta.get("run_time_noise_s", DEFAULT_T_SD))
+    except ValueError:
+        t_sd = DEFAULT_T_SD
+    sigma_T = math.hypot(t_sd, SIGMA_T_DISC) if survey.run_time is not None else None
+    sigma_t = math.hypot(POINT_T_SD, SIGMA_T_DISC) if survey.t is not None else None
+    return Observations(survey=survey, sigma_pos=math.hypot(noise, SIGMA_DISC), sigma_T=sigma_T,
+                        sigma_t=sigma_t, held=held, noise_source=src)
+
+
+def where(model: Model, fit: Fit) -> dict:
+    """The residual along the track and the intervals beyond what survey noise explains."""
+    sim, sv, o = fit.sim, model.obs.survey, model.obs
+    if sim is None:
+        return {"intervals": [], "s_m": [], "offset_m": []}
+    c = compare(sim.ref, sv.xy, sim_t=sim.t, survey_t=sv.t)
+    off = c.offset
+    sm = np.convolve(np.pad(off, 1, mode="edge"), np.ones(3) / 3, mode="valid")
+    over = np.abs(sm) > 3.0 * o.sigma_pos
+    cum = track_length(sim.ref)
+    k_fall = int(np.argmin(np.abs(sim.heading)))
+    s_fall = float(cum[k_fall])
+    turn = np.sign(np.nanmean(np.diff(np.unwrap(np.radians(sim.heading))))) or -1.0
+    # heading decreasing = counter-clockwise seen from +z = turn centre on the left (+ offsets)
+    inward_sign = 1.0 if turn < 0 else -1.0
+    intervals = []
+    k = 0
+    n = len(off)
+    while k < n:
+        if not over[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < n and over[j + 1]:
+            j += 1
+        s0, s1 = float(c.s_sim[k]), float(c.s_sim[j])
+        i_t = int(np.argmin(np.abs(cum - s0)))
+        v = float(sim.speed[i_t])
+        skid = float(sim.attack[i_t])
+        d = sim.depth[i_t, RIGHT]
+        mean_off = float(np.mean(sm[k:j + 1]))
+        intervals.append({
+            "s_from_m": s0, "s_to_m": s1, "onset_s_m": s0, "onset_t_s": float(sim.t[i_t]),
+            "peak_offset_m": float(off[k:j + 1][np.argmax(np.abs(off[k:j + 1]))]),
+            "direction": "inward" if mean_off * inward_sign > 0 else "outward",
+            "phase": "before the fall line" if s0 < s_fall else "after the fall line",
+            "model_there": {"speed_m_s": v, "skid_angle_deg": skid,
+                            "shear_saturated": bool(abs(math.radians(skid)) > math.atan2(0.03, max(v, 1e-3))),
+                            "tail_to_max_depth": float(d[14:19].mean() / max(d.max(), 1e-12))}})
+        k = j + 1
+    # growth: a steady drift grows along the track, a threshold jumps
+    absoff = np.abs(sm)
+    first, last = absoff[: max(1, n // 3)].mean(), absoff[-max(1, n // 3):].mean()
+    return {"s_m": c.s_sim.tolist(), "offset_m": off.tolist(), "smoothed_offset_m": sm.tolist(),
+            "time_residual_s": None if c.time_residual is None else c.time_residual.tolist(),
+            "threshold_m": 3.0 * o.sigma_pos, "intervals": intervals, "fall_line_s_m": s_fall,
+            "growth": {"first_third_mean_abs_m": float(first), "last_third_mean_abs_m": float(last),
+                       "shape": _shape(absoff, o.sigma_pos)}}
+
+
+def _shape(absoff, sigma) -> str:
+    n = len(absoff)
+    if absoff.max() < 3 * sigma:
+        return "at noise level"
+    d = np.diff(absoff)
+    jump = d.max() if len(d) else 0.0
+    if jump > 0.5 * absoff.max() and absoff.max() > 10 * sigma:
+        return "a jump (threshold, e.g. a grip loss)"
+    if absoff[: n // 3].max() > 3 * sigma and abs(absoff[-n // 3:].mean() - absoff[: n // 3].mean()) < 2 * sigma:
+        return "present from the start, roughly constant (an offset of the frame or of the start)"
+    return "a steady drift growing along the track"
+
+
+def separating_measurement(names) -> str:
+    names = set(names)
+    if names <= set(SPEED_EFFECTS):
+        return ("times along the track (GNSS or synchronised video point times) would separate them: "
+                "drag grows with v^2, speed friction with v, a slope offset acts from the start")
+    if "survey_bias" in names:
+        return "a control point of the survey frame (or the start and end points measured twice)"
+    return "speed and penetration measurements along the track (times, groove depth)"
+
+
+def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
+             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=14, max_sims_refit=12,
+             n_refit: int = 3) -> dict:
+    """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
+    wall0 = time.perf_counter()
+    run = load_run(run)
+    if baseline not in ("elastic", "hypoplastic"):
+        raise DiagnosisError(f"unknown baseline {baseline!r}: use elastic or hypoplastic")
+    cands = list(candidates) if candidates else [n for n in LIBRARY if not (n == "plastic_snow" and baseline == "hypoplastic")]
+    for n in cands:
+        if n not in EFFECTS or not EFFECTS[n].library:
+            raise DiagnosisError(f"unknown effect {n!r}: the library has {', '.join(LIBRARY)}")
+        if n == "plastic_snow" and baseline == "hypoplastic":
+            raise DiagnosisError("plastic_snow is a candidate for an elastic baseline only "
+                                 "(the hypoplastic law has it)")
+    obs = observations(run, survey)
+    log = log or (lambda m: None)
+    workers = default_workers() if workers is None else workers
+    pool = ProcessPoolExecutor(workers) if workers > 1 else None
+    bar = None
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=max_sims_baseline + len(cands) + n_refit * max_sims_refit, unit="sim",
+                   desc=f"diagnose {run.name}", file=sys.stderr, leave=False)
+    try:
+        model = Model(run, baseline, obs, config=config, pool=pool)
+        if bar is not None:
+            def tick():
+                bar.update(1)
+            model.report = tick
+        # 1. baseline
+        log(f"baseline {baseline}: fitting H and p* ...")
+        base = fit_model(model, None, H0=run.H_measured, p0=run.p_star_measured,
+                         max_sims=max_sims_baseline)
+        if obs.noise_source.startswith("default") and base.sim is not None:
+            est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
+            obs.sigma_pos = math.hypot(max(est, 0.01), SIGMA_DISC)
+            obs.noise_source = f"estimated from the residual's roughness ({est:.3f} m)"
+        r_all = model.residual(base.sim, Effects(), base.H, base.p_star, prior=False)
+        chi2_per = float(r_all @ r_all) / obs.n_obs
+        loc = where(model, base)
+        log(f"baseline: chi2/obs {chi2_per:.1f}; {len(loc['intervals'])} interval(s) beyond 3 sigma")
+        before = _metrics(base, survey)
+        ranking = []
+        at_noise = chi2_per < NONE_CHI2 and float(np.max(np.abs(r_all))) < NONE_MAX
+        # 2. screening (one simulation per candidate, in parallel)
+        screen = _screen(model, base, cands)
+        order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
+        refit_names = [n for n in order if screen[n]["predicted_gain"] > 0][:n_refit]
+        log("screening: " + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}" for n in order))
+        # 3. refits
+        fits = {}
+        for n in refit_names:
+            log(f"refit with {n} ...")
+            H0, p0 = (run.H_measured, run.p_star_measured) if PARAM[n].get("from_measured") \
+                else (base.H, base.p_star)
+            fits[n] = fit_model(model, n, H0=H0, p0=p0, theta0=screen[n]["theta"],
+                                max_sims=max_sims_refit)
+        for n in cands:
+            f = fits.get(n)
+            row = {"effect": n, "screened_gain": screen[n]["predicted_gain"], "refitted": f is not None}
+            if f is not None:
+                m = _metrics(f, survey)
+                row.update(params=dict(zip(EFFECTS[n].params, [float(v) for v in f.theta])),
+                           score=f.score, score_gain=base.score - f.score,
+                           max_deviation_after_m=m["max_deviation_m"],
+                           heldout_rms_after_m=_heldout_rms(f, model),
+                           run_time_error_after_s=m["run_time_error_s"], time_rms_after_s=m["time_rms_s"],
+                           tension_sigma=tension_sigma(run, f.H, f.p_star),
+                           fitted_snow={"H_N_mm3": f.H / 1e9, "p_star_kPa": f.p_star / 1e3})
+            else:
+                row.update(params=dict(zip(EFFECTS[n].params, [float(v) for v in screen[n]["theta"]])),
+                           score=None, score_gain=None, max_deviation_after_m=None,
+                           heldout_rms_after_m=None)
+            ranking.append(row)
+        ranking.sort(key=lambda r: (r["score"] is None, r["score"] if r["score"] is not None else -r["screened_gain"]))
+        verdict, group_note, winner = _verdict(base, fits, at_noise, obs)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        if bar is not None:
+            bar.close()
+    after = _metrics(winner, survey) if winner is not None else before
+    doc = {
+        "run": run.name, "baseline": baseline, "verdict": verdict,
+        "verdict_note": group_note,
+        "where": [{"s_from_m": iv["s_from_m"], "s_to_m": iv["s_to_m"]} for iv in loc["intervals"]],
+        "where_detail": loc,
+        "ranking": ranking,
+        "baseline_fit": {"H_N_mm3": base.H / 1e9, "p_star_kPa": base.p_star / 1e3,
+                         "tension_sigma": tension_sigma(run, base.H, base.p_star), "score": base.score,
+                         "chi2_per_observation": chi2_per},
+        "max_deviation_before_m": before["max_deviation_m"], "max_deviation_after_m": after["max_deviation_m"],
+        "rms_before_m": before["rms_m"], "rms_after_m": after["rms_m"],
+        "heldout_rms_before_m": _heldout_rms(base, model),
+        "heldout_rms_after_m": _heldout_rms(winner, model) if winner is not None else _heldout_rms(base, model),
+        "run_time_error_before_s": before["run_time_error_s"], "run_time_error_after_s": after["run_time_error_s"],
+        "noise": {"sigma_pos_m": obs.sigma_pos, "source": obs.noise_source, "sigma_run_time_s": obs.sigma_T,
+                  "sigma_point_time_s": obs.sigma_t},
+        "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
+                   "has_point_times": survey.t is not None, "run_time_s": survey.run_time},
+        "simulations": model.n_sims, "settings": {"dt_s": config.dt, "n_sub": config.n_sub},
+        "wall_time_s": time.perf_counter() - wall0,
+    }
+    if survey.t is not None:
+        doc["time_rms_before_s"] = before["time_rms_s"]
+        doc["time_rms_after_s"] = after["time_rms_s"]
+    doc["shrink"] = _shrink(doc)
+    doc["_sims"] = {"before": base.sim, "after": winner.sim if winner is not None else None,
+                    "winner_effects": winner.effects if winner is not None else Effects()}
+    return doc
+
+
+def _metrics(fit: Fit, survey: Track) -> dict:
+    if fit.sim is None:
+        return {"max_deviation_m": math.inf, "rms_m": math.inf, "run_time_error_s": None, "time_rms_s": None}
+    track = fit.effects.transform_points(fit.sim.ref)
+    c = compare(track, survey.xy, sim_t=fit.sim.t, survey_t=survey.t, sim_run_time=fit.sim.run_time,
+                survey_run_time=survey.run_time)
+    return {"max_deviation_m": c.max_deviation, "rms_m": c.rms, "run_time_error_s": c.run_time_error,
+            "time_rms_s": c.time_rms}
+
+
+def _heldout_rms(fit: Fit, model: Model):
+    if fit is None or fit.sim is None:
+        return None
+    sv, held = model.obs.survey, model.obs.held
+    track = fit.effects.transform_points(fit.sim.ref)
+    return compare(track, sv.xy[held]).rms
+
+
+def _screen(model: Model, base: Fit, cands) -> dict:
+    """Predicted chi^2 gain of each candidate from one probe simulation (Gauss-Newton with the
+    effect's column and the snow columns, on all points)."""
+    H, p = base.H, base.p_star
+    r0 = model.residual(base.sim, Effects(), H, p)
+    # snow columns (3 % steps), the probes
+    pts = [(H * 1.04, p, Effects()), (H, p * 1.04, Effects())]
+    probes = {}
+    for n in cands:
+        pr = PARAM[n]["probe"]
+        if pr is not None:
+            probes[n] = len(pts)
+            pts.append((H, p, _effects_for(n, pr)))
+    sims = model.sims(pts)
+    Js = [(model.residual(sims[k], Effects(), *pts[k][:2]) - r0) / 0.04 for k in range(2)]
+    out = {}
+    for n in cands:
+        info = PARAM[n]
+        if n == "survey_bias":
+            cols = []
+            for k in range(3):
+                th = [0.0, 0.0, 0.0]
+                th[k] = info["scale"][k]
+                e = _effects_for(n, th)
+                cols.append((model.residual(base.sim, e, H, p) - r0) / info["scale"][k])
+            base_theta = np.zeros(3)
+        else:
+            k = probes[n]
+            pr = np.array(info["probe"], float)
+            st = np.array(info["start"], float)
+            d = pr - st
+            e = _effects_for(n, pr)
+            rp = model.residual(sims[k], e, H, p)
+            if n == "plastic_snow":      # a law switch: the probe itself is the candidate
+                out[n] = {"theta": tuple(pr), "predicted_gain": float(r0 @ r0 - rp @ rp),
+                          "predicted_score": float(rp @ rp)}
+                continue
+            cols = [(rp - r0) / d[0]]
+            base_theta = st
+        J = np.column_stack(Js + cols)
+        step, *_ = np.linalg.lstsq(J, -r0, rcond=None)
+        r1 = r0 + J @ step
+        theta = base_theta + step[2:]
+        lo_hi = EFFECTS[n].ranges
+        theta = [min(max(t, lo), hi) for t, (lo, hi) in zip(theta, lo_hi)]
+        r_snow = r0 + np.column_stack(Js) @ np.linalg.lstsq(np.column_stack(Js), -r0, rcond=None)[0]
+        gain = float(r_snow @ r_snow - r1 @ r1)
+        out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": gain,
+                  "predicted_score": float(r1 @ r1)}
+    return out
+
+
+def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations):
+    if at_noise:
+        return "none", "the baseline's residual is at the survey's noise level", None
+    if not fits:
+        return "unexplained", "no candidate effect promises to reduce the residual", None
+    ranked = sorted(fits.values(), key=lambda f: f.score)
+    best = ranked[0]
+    excess = base.score - obs.n_obs
+    gain = base.score - best.score
+    if gain <= 0 or excess <= 0 or gain < EXPLAINED_MIN * excess:
+        return ("unexplained", f"the best candidate ({best.effect}) removes {100 * max(gain, 0) / max(excess, 1e-9):.0f} % "
+                "of the excess chi^2 (less than half)", None)
+    limit = 2 if obs.sigma_t else 3
+    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA][:limit]
+    if len(group) > 1:
+        return group, ("the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)), best
+    return best.effect, "", best
+
+
+def _shrink(doc) -> dict:
+    def ratio(a, b):
+        if a is None or b is None:
+            return None
+        a, b = abs(a), abs(b)
+        return float(a / b) if b > 0 else math.inf
+    return {"max_deviation": ratio(doc["max_deviation_before_m"], doc["max_deviation_after_m"]),
+            "run_time_error": ratio(doc["run_time_error_before_s"], doc["run_time_error_after_s"]),
+            "time_rms": ratio(doc.get("time_rms_before_s"), doc.get("time_rms_after_s"))}

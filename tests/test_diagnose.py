@@ -1,0 +1,62 @@
+"""Issue 6 (in progress): the gap diagnosis's input checks and the blind benchmark's case design
+and scoring rules. The paper's case and the benchmark's accuracy are not yet tested: the
+current verdict logic names survey_bias instead of plastic_snow on the shipped surveys (see
+README, "Gap diagnosis")."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from harness.benchmark import correct, make_cases
+from harness.diagnose import DiagnosisError, diagnose, observations
+from harness.tracks import Track, shipped_track
+from ski_fmu.runs import load_run
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "ski_fmu.cli", *args], capture_output=True, text=True)
+
+
+def test_a_track_of_another_run_is_refused():
+    xt = shipped_track("XT")
+    with pytest.raises(DiagnosisError, match="track of run 'XT', not of 'WC'"):
+        diagnose("WC", xt, workers=1)
+    unnamed = Track(xy=xt.xy, meta={"run_time_s": "8.0"})      # no header: its length gives it away
+    with pytest.raises(DiagnosisError, match="does not look like a track of run WC"):
+        observations(load_run("WC"), unnamed)
+
+
+def test_a_survey_too_short_to_hold_out_a_part_is_refused():
+    wc = shipped_track("WC")
+    short = Track(xy=wc.xy[:8], meta=dict(wc.meta))
+    with pytest.raises(DiagnosisError, match="at least 9"):
+        diagnose("WC", short, workers=1)
+
+
+def test_unknown_effect_and_cli_errors_are_one_line(tmp_path):
+    with pytest.raises(DiagnosisError, match="unknown effect 'wind'"):
+        diagnose("WC", shipped_track("WC"), candidates=["wind"], workers=1)
+    p = _cli("diagnose", "--run", "WC", "--track", "harness/surveys/XT.csv")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "not of 'WC'" in p.stderr
+    p = _cli("diagnose", "--run", "WC", "--track", "harness/surveys/WC.csv", "--candidates", "wind")
+    assert p.returncode == 2 and "unknown effect 'wind'" in p.stderr and "Traceback" not in p.stderr
+    p = _cli("diagnose", "--run", "WC", "--track", str(tmp_path / "missing.csv"))
+    assert p.returncode == 2 and "cannot read" in p.stderr
+
+
+def test_benchmark_cases_are_balanced_and_scoring_follows_the_issue():
+    cases = make_cases(24, seed=0)
+    kinds = [c["truth"] for c in cases]
+    assert kinds.count("none") >= 3 and sum(k in ("hardness_step", "extra_mass") for k in kinds) >= 2
+    assert sum(c["times"] for c in cases) == 12
+    lib = {"none", "hardness_step", "extra_mass"}
+    assert len(set(kinds) - lib) == 7                      # every library effect appears
+    c = {"truth": "air_drag", "times": False}
+    assert correct(c, {"verdict": ["air_drag", "speed_friction", "slope_offset"]})
+    assert not correct(dict(c, times=True), {"verdict": ["air_drag", "speed_friction", "slope_offset"]})
+    assert not correct(c, {"verdict": "edge_angle_offset"})
+    out = {"truth": "extra_mass", "times": True}
+    assert correct(out, {"verdict": "unexplained"})
+    assert not correct(out, {"verdict": "air_drag", "shrink": {"max_deviation": 5.0, "run_time_error": 1.0}})
+    assert np.all([0.02 <= c["noise_m"] <= 0.05 for c in cases])
