@@ -154,7 +154,10 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     refs = {}
     for name in sorted({c["run"] for c in cases}):
         refs[name] = simulate(name, config=TRUTH_CONFIG, progress=False)
-    kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick else {}
+    # budgets: the CI-sized version coarse and without converged rescoring; the full one a little
+    # leaner than a single diagnosis's defaults (14 / 14) so that 24 cases take about an hour
+    kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2, final_config=None) if quick \
+        else dict(max_sims_baseline=12, max_sims_refit=10)
     results = []
     for case in cases:
         t0 = time.perf_counter()
@@ -177,6 +180,9 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             (Path(out) / f"case{case['case']:02d}.json").write_text(json.dumps(doc, default=str, indent=1))
+        if json_path:                  # after every case: a long benchmark keeps what it has
+            Path(json_path).write_text(json.dumps({"cases": results, "summary": summarise(results)},
+                                                  default=str, indent=1))
     summary = summarise(results)
     summary["wall_time_s"] = time.perf_counter() - wall0
     log(format_summary(summary))

@@ -46,7 +46,7 @@ from ski_fmu.effects import EFFECTS, LIBRARY, Effects
 from ski_fmu.engine import RIGHT, SimulationError
 from ski_fmu.runs import load_run
 
-from .fit import FIT_CONFIG, Case, simulate_case, tension_sigma
+from .fit import FINAL_CONFIG, FIT_CONFIG, Case, simulate_case, tension_sigma
 from .jobs import default_workers
 from .metrics import compare, track_length
 from .tracks import Track
@@ -63,17 +63,20 @@ NONE_CHI2 = 1.6          # baseline chi^2 per observation below which the residu
 NONE_MAX = 4.0           # ... if also no whitened residual exceeds this
 SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
 
-# per effect: start value, scale (finite-difference step and x_scale), probe value for screening
+# per effect: start value, scale (finite-difference step), span (the size of a first step: the
+# optimiser's unit, so that its initial trust region reaches typical values), probe (screening)
+SNOW_FD, SNOW_SPAN = 0.04, 0.5      # in ln H, ln p*: 4 % differences, first steps up to ~50 %
 PARAM = {
-    "air_drag": dict(start=(0.0,), scale=(0.2,), probe=(0.3,)),
-    "speed_friction": dict(start=(0.0,), scale=(0.003,), probe=(0.004,)),
-    "edge_angle_offset": dict(start=(0.0,), scale=(1.0,), probe=(2.0,)),
-    "slope_offset": dict(start=(0.0,), scale=(0.3,), probe=(0.5,)),
-    "snow_gradient": dict(start=(0.0,), scale=(0.03,), probe=(0.05,)),
+    "air_drag": dict(start=(0.0,), scale=(0.2,), span=(0.5,), probe=(0.3,)),
+    "speed_friction": dict(start=(0.0,), scale=(0.003,), span=(0.008,), probe=(0.004,)),
+    "edge_angle_offset": dict(start=(0.0,), scale=(1.0,), span=(3.0,), probe=(2.0,)),
+    "slope_offset": dict(start=(0.0,), scale=(0.3,), span=(1.0,), probe=(0.5,)),
+    "snow_gradient": dict(start=(0.0,), scale=(0.03,), span=(0.1,), probe=(0.05,)),
     # a law switch: set to the paper's e2/e_max = 0.90 (not fitted; counted as one parameter) and
     # refitted from the *measured* snow, since the elastic baseline's snow compensates the law
-    "plastic_snow": dict(start=(0.90,), scale=(0.02,), probe=(0.90,), fixed=True, from_measured=True),
-    "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), probe=None),
+    "plastic_snow": dict(start=(0.90,), scale=(0.02,), span=(0.05,), probe=(0.90,), fixed=True,
+                         from_measured=True),
+    "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), span=(0.3, 0.3, 1.0), probe=None),
 }
 
 
@@ -194,6 +197,7 @@ class Fit:
     n_params: int
     sims: int
     sim: object = field(repr=False, default=None)
+    coarse_score: float | None = None
 
     @property
     def effects(self) -> Effects:
@@ -210,7 +214,8 @@ def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims
     fixed = None
     if info and info.get("fixed"):
         fixed, info = tuple(theta0 if theta0 is not None else info["start"]), None
-    scale = np.array([0.04, 0.04] + (list(info["scale"]) if info else []))
+    scale = np.array([SNOW_SPAN, SNOW_SPAN] + (list(info["span"]) if info else []))
+    fd = np.array([SNOW_FD, SNOW_FD] + (list(info["scale"]) if info else [])) / scale
     t0 = list(theta0 if theta0 is not None else (info["start"] if info else ())) if info else []
     lo = [math.log(0.02e9 / H0), math.log(5e3 / p0)] + ([r[0] for r in EFFECTS[effect].ranges] if info else [])
     hi = [math.log(3e9 / H0), math.log(800e3 / p0)] + ([r[1] for r in EFFECTS[effect].ranges] if info else [])
@@ -248,7 +253,7 @@ def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims
         zs = [np.array(z, float)]
         for k in range(len(z)):
             zk = np.array(z, float)
-            step = 1.0 if zk[k] + 1.0 <= hi[k] / scale[k] else -1.0
+            step = fd[k] if zk[k] + fd[k] <= hi[k] / scale[k] else -fd[k]
             zk[k] += step
             zs.append(zk)
         rs = resid_many(zs)
@@ -263,22 +268,46 @@ def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims
     except Stop:
         pass
     H, p, eff, sim = best["H"], best["p"], best["eff"], best["sim"]
-    r_held = model.residual(sim, eff, H, p, mask=obs.held, prior=False)
-    n_held_pts = int(obs.held.sum())
-    n_pts = len(obs.survey)
-    # held-out points' chi^2 (positions and their point times) scaled to all points
-    k_pos = n_held_pts * (2 if obs.sigma_t and obs.survey.t is not None else 1)
-    rt_part = 1 if obs.sigma_T else 0
-    pos_held = np.concatenate([r_held[:n_held_pts], r_held[n_held_pts + rt_part:]])
-    chi2_held = float(pos_held @ pos_held) * n_pts / max(n_held_pts, 1)
-    rt = float(r_held[n_held_pts] ** 2) if rt_part else 0.0
-    tn = tension_sigma(model.run, H, p)
     n_params = 2 + (len(EFFECTS[effect].params) if effect else 0)
-    score = chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + n_params * math.log(max(obs.n_obs, 2))
-    del k_pos
+    chi2_held, score = score_of(model, H, p, eff, sim, n_params)
     return Fit(effect=effect, H=H, p_star=p, theta=best["theta"], chi2_fit=best["cost"],
                chi2_held=chi2_held, score=score, n_params=n_params,
                sims=model.n_sims - start_sims, sim=sim)
+
+
+def score_of(model: Model, H, p, eff: Effects, sim, n_params: int):
+    """(held-out chi^2 scaled to all points, score): held-out positions and point times, plus the
+    run time's chi^2, the snow's tension^2 and n_params ln N."""
+    obs = model.obs
+    r_held = model.residual(sim, eff, H, p, mask=obs.held, prior=False)
+    n_held_pts = int(obs.held.sum())
+    rt_part = 1 if obs.sigma_T else 0
+    pos_held = np.concatenate([r_held[:n_held_pts], r_held[n_held_pts + rt_part:]])
+    chi2_held = float(pos_held @ pos_held) * len(obs.survey) / max(n_held_pts, 1)
+    rt = float(r_held[n_held_pts] ** 2) if rt_part else 0.0
+    tn = tension_sigma(model.run, H, p)
+    score = chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + n_params * math.log(max(obs.n_obs, 2))
+    return chi2_held, score
+
+
+def rescore_converged(model: Model, fits: list, config=FINAL_CONFIG) -> None:
+    """Simulate each fit's point at the converged settings (in parallel) and score with those
+    tracks: the fits' coarse settings have a discretisation error of their own (a few cm) that an
+    extra parameter (a frame rotation, say) could otherwise absorb."""
+    cases = []
+    for f in fits:
+        e = f.effects
+        phys = {k: v for k, v in e.to_json().items() if not EFFECTS[k].measurement}
+        cases.append(Case(model.run, model.law, f.H, f.p_star, effects=phys or None, config=config))
+    if model.pool is not None and len(cases) > 1:
+        sims = list(model.pool.map(_safe_sim, cases))
+    else:
+        sims = [_safe_sim(c) for c in cases]
+    for f, sim in zip(fits, sims):
+        if model.report:
+            model.report()
+        f.coarse_score, f.sim = f.score, sim
+        f.chi2_held, f.score = score_of(model, f.H, f.p_star, f.effects, sim, f.n_params)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -389,8 +418,8 @@ def separating_measurement(names) -> str:
 
 
 def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
-             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=14, max_sims_refit=12,
-             n_refit: int = 3) -> dict:
+             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=14, max_sims_refit=14,
+             n_refit: int = 3, final_config=FINAL_CONFIG) -> dict:
     """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
     wall0 = time.perf_counter()
     run = load_run(run)
@@ -438,7 +467,11 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         # 2. screening (one simulation per candidate, in parallel)
         screen = _screen(model, base, cands)
         order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
-        refit_names = [n for n in order if screen[n]["predicted_gain"] > 0][:n_refit]
+        # a law switch (plastic_snow) is always refitted: one probe at the baseline's snow, which
+        # compensates the missing law, cannot predict what it does at its own snow
+        always = [n for n in order if PARAM[n].get("from_measured")]
+        refit_names = always + [n for n in order if screen[n]["predicted_gain"] > 0
+                                and n not in always][:n_refit]
         log("screening: " + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}" for n in order))
         # 3. refits
         fits = {}
@@ -448,6 +481,14 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
                 else (base.H, base.p_star)
             fits[n] = fit_model(model, n, H0=H0, p0=p0, theta0=screen[n]["theta"],
                                 max_sims=max_sims_refit)
+        if final_config is not None:
+            log("converged simulations of the baseline and the refitted candidates ...")
+            rescore_converged(model, [base] + list(fits.values()), config=final_config)
+        r_all = model.residual(base.sim, Effects(), base.H, base.p_star, prior=False)
+        chi2_per = float(r_all @ r_all) / obs.n_obs
+        at_noise = chi2_per < NONE_CHI2 and float(np.max(np.abs(r_all))) < NONE_MAX
+        loc = where(model, base)
+        before = _metrics(base, survey)
         for n in cands:
             f = fits.get(n)
             row = {"effect": n, "screened_gain": screen[n]["predicted_gain"], "refitted": f is not None}
@@ -491,7 +532,9 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
                   "sigma_point_time_s": obs.sigma_t},
         "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
                    "has_point_times": survey.t is not None, "run_time_s": survey.run_time},
-        "simulations": model.n_sims, "settings": {"dt_s": config.dt, "n_sub": config.n_sub},
+        "simulations": model.n_sims + (0 if final_config is None else 1 + len(fits)),
+        "settings": {"dt_s": config.dt, "n_sub": config.n_sub,
+                     "scored_at": None if final_config is None else {"dt_s": final_config.dt, "n_sub": final_config.n_sub}},
         "wall_time_s": time.perf_counter() - wall0,
     }
     if survey.t is not None:
@@ -564,6 +607,9 @@ def _screen(model: Model, base: Fit, cands) -> dict:
         step, *_ = np.linalg.lstsq(J, -r0, rcond=None)
         r1 = r0 + J @ step
         theta = base_theta + step[2:]
+        # a linear extrapolation can run far out (a grip loss is not linear): at most 3 spans
+        span = np.array(info["span"], float)
+        theta = np.clip(theta, base_theta - 3 * span, base_theta + 3 * span)
         lo_hi = EFFECTS[n].ranges
         theta = [min(max(t, lo), hi) for t, (lo, hi) in zip(theta, lo_hi)]
         r_snow = r0 + np.column_stack(Js) @ np.linalg.lstsq(np.column_stack(Js), -r0, rcond=None)[0]
