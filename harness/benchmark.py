@@ -157,7 +157,7 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     # budgets: the CI-sized version coarse and without converged rescoring; the full one a little
     # leaner than a single diagnosis's defaults (14 / 14) so that 24 cases take about an hour
     kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2, final_config=None) if quick \
-        else dict(max_sims_baseline=12, max_sims_refit=10)
+        else dict(max_sims_baseline=10, max_sims_refit=10)
     results = []
     for case in cases:
         t0 = time.perf_counter()

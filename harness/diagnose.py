@@ -61,6 +61,8 @@ GROUP_DELTA = 6.0        # score difference below which two candidates are not s
 EXPLAINED_MIN = 0.5      # share of the excess chi^2 a winner must remove
 NONE_CHI2 = 1.6          # baseline chi^2 per observation below which the residual is noise ...
 NONE_MAX = 4.0           # ... if also no whitened residual exceeds this
+NONE_GAIN = 10.0         # a candidate must gain this much score (strong evidence, as a BIC) ...
+NONE_CHI2_WEAK = 3.0     # ... else a residual below this chi^2 per observation is called none
 SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
 
 # per effect: start value, scale (finite-difference step), span (the size of a first step: the
@@ -129,7 +131,7 @@ class Model:
                 phys = Effects.from_json({n: v for n, v in eff.to_json().items()
                                           if not EFFECTS[n].measurement})
                 todo[k] = Case(self.run, self.law, H, p, effects=phys.to_json() or None,
-                               config=self.config)
+                               config=self.config, on_divergence="stop")
         if todo:
             cases = list(todo.values())
             if self.pool is not None and len(cases) > 1:
@@ -159,7 +161,8 @@ class Model:
                     sim_run_time=sim.run_time, survey_run_time=sv.run_time)
         parts = [c.offset / o.sigma_pos]
         if o.sigma_T and c.run_time_error is not None:
-            rt = c.run_time_error if sim.reached_length else max(c.run_time_error, 5.0)
+            # a run that stopped short (diverged or stalled) missed the survey's time by at least 1 s
+            rt = c.run_time_error if sim.reached_length else max(c.run_time_error, 1.0)
             parts.append([rt / o.sigma_T])
         if o.sigma_t and c.time_residual is not None:
             parts.append(c.time_residual / o.sigma_t)
@@ -275,6 +278,13 @@ def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims
                sims=model.n_sims - start_sims, sim=sim)
 
 
+def _refit_job(run, law, obs, config, effect, H0, p0, theta0, max_sims):
+    """One candidate's refit in a worker process (its own Model and cache)."""
+    m = Model(run, law, obs, config=config, pool=None)
+    f = fit_model(m, effect, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims)
+    return f, m.n_sims
+
+
 def score_of(model: Model, H, p, eff: Effects, sim, n_params: int):
     """(held-out chi^2 scaled to all points, score): held-out positions and point times, plus the
     run time's chi^2, the snow's tension^2 and n_params ln N."""
@@ -298,7 +308,8 @@ def rescore_converged(model: Model, fits: list, config=FINAL_CONFIG) -> None:
     for f in fits:
         e = f.effects
         phys = {k: v for k, v in e.to_json().items() if not EFFECTS[k].measurement}
-        cases.append(Case(model.run, model.law, f.H, f.p_star, effects=phys or None, config=config))
+        cases.append(Case(model.run, model.law, f.H, f.p_star, effects=phys or None, config=config,
+                          on_divergence="stop"))
     if model.pool is not None and len(cases) > 1:
         sims = list(model.pool.map(_safe_sim, cases))
     else:
@@ -418,7 +429,7 @@ def separating_measurement(names) -> str:
 
 
 def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
-             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=14, max_sims_refit=14,
+             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=12,
              n_refit: int = 3, final_config=FINAL_CONFIG) -> dict:
     """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
     wall0 = time.perf_counter()
@@ -453,6 +464,12 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         log(f"baseline {baseline}: fitting H and p* ...")
         base = fit_model(model, None, H0=run.H_measured, p0=run.p_star_measured,
                          max_sims=max_sims_baseline)
+        # continued from its best point with a candidate's budget: every candidate's refit also
+        # continues the snow fit, so without this an unconverged baseline would make any extra
+        # parameter look useful
+        cont = fit_model(model, None, H0=base.H, p0=base.p_star, max_sims=max_sims_refit)
+        if cont.chi2_fit < base.chi2_fit:
+            base = cont
         if obs.noise_source.startswith("default") and base.sim is not None:
             est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
             obs.sigma_pos = math.hypot(max(est, 0.01), SIGMA_DISC)
@@ -470,17 +487,39 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         # a law switch (plastic_snow) is always refitted: one probe at the baseline's snow, which
         # compensates the missing law, cannot predict what it does at its own snow
         always = [n for n in order if PARAM[n].get("from_measured")]
-        refit_names = always + [n for n in order if screen[n]["predicted_gain"] > 0
-                                and n not in always][:n_refit]
+        refit_names = (always + [n for n in order if screen[n]["predicted_gain"] > 0
+                                 and n not in always])[:max(n_refit, len(always))]
         log("screening: " + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}" for n in order))
         # 3. refits
         fits = {}
+        starts = {}
         for n in refit_names:
-            log(f"refit with {n} ...")
-            H0, p0 = (run.H_measured, run.p_star_measured) if PARAM[n].get("from_measured") \
-                else (base.H, base.p_star)
-            fits[n] = fit_model(model, n, H0=H0, p0=p0, theta0=screen[n]["theta"],
-                                max_sims=max_sims_refit)
+            H0, p0 = base.H, base.p_star
+            if PARAM[n].get("from_measured"):
+                # two starts, simulated together: the measured snow and the baseline's
+                starts = [(run.H_measured, run.p_star_measured), (base.H, base.p_star)]
+                e = _effects_for(n, screen[n]["theta"])
+                sims = model.sims([(h, q, e) for h, q in starts])
+                costs = [float(r @ r) for r in (model.residual(sm, e, h, q, mask=~obs.held)
+                                               for sm, (h, q) in zip(sims, starts))]
+                H0, p0 = starts[int(np.argmin(costs))]
+            starts[n] = (H0, p0)
+        # the refits run side by side, one per worker (each simulates serially): a fit's own
+        # Jacobian columns would keep only some of the cores busy
+        log(f"refits: {', '.join(refit_names)} ...")
+        args = {n: (run, baseline, obs, config, n, *starts[n], screen[n]["theta"], max_sims_refit)
+                for n in refit_names}
+        if pool is not None and len(refit_names) > 1:
+            futs = {n: pool.submit(_refit_job, *a) for n, a in args.items()}
+            done = {n: f.result() for n, f in futs.items()}
+        else:
+            done = {n: _refit_job(*a) for n, a in args.items()}
+        for n, (f, k) in done.items():
+            fits[n] = f
+            model.n_sims += k
+            for _ in range(k):
+                if model.report:
+                    model.report()
         if final_config is not None:
             log("converged simulations of the baseline and the refitted candidates ...")
             rescore_converged(model, [base] + list(fits.values()), config=final_config)
@@ -507,7 +546,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
                            heldout_rms_after_m=None)
             ranking.append(row)
         ranking.sort(key=lambda r: (r["score"] is None, r["score"] if r["score"] is not None else -r["screened_gain"]))
-        verdict, group_note, winner = _verdict(base, fits, at_noise, obs)
+        verdict, group_note, winner = _verdict(base, fits, at_noise, obs, chi2_per)
     finally:
         if pool is not None:
             pool.shutdown()
@@ -619,7 +658,7 @@ def _screen(model: Model, base: Fit, cands) -> dict:
     return out
 
 
-def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations):
+def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per: float = math.inf):
     if at_noise:
         return "none", "the baseline's residual is at the survey's noise level", None
     if not fits:
@@ -628,6 +667,10 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations):
     best = ranked[0]
     excess = base.score - obs.n_obs
     gain = base.score - best.score
+    if gain < NONE_GAIN and chi2_per < NONE_CHI2_WEAK:
+        return ("none", f"no candidate improves the score by {NONE_GAIN:g} or more (best: {best.effect}, "
+                f"{gain:+.1f}) and the residual is close to the noise (chi^2 per observation "
+                f"{chi2_per:.1f})", None)
     if gain <= 0 or excess <= 0 or gain < EXPLAINED_MIN * excess:
         return ("unexplained", f"the best candidate ({best.effect}) removes {100 * max(gain, 0) / max(excess, 1e-9):.0f} % "
                 "of the excess chi^2 (less than half)", None)

@@ -57,6 +57,7 @@ class Case:
     v0: float | None = None
     effects: dict | None = None
     config: EngineConfig = FINAL_CONFIG
+    on_divergence: str = "raise"     # "stop": fits take a diverged run up to where it stopped
 
     def snow(self) -> Snow:
         return Snow(H=self.H, p_star=self.p_star)
@@ -67,7 +68,7 @@ class Case:
             from ski_fmu.effects import Effects
             kw["effects"] = Effects.from_json(self.effects)
         return simulate(self.run, law=self.law, snow=self.snow(), v0=self.v0, config=self.config,
-                        progress=progress, **kw)
+                        progress=progress, on_divergence=self.on_divergence, **kw)
 
 
 def simulate_case(case: Case):

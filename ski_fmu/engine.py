@@ -293,7 +293,7 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
 def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: float | None = None,
              heading_deg: float | None = None, *, config: EngineConfig | None = None,
              stop_time: float | None = None, sledge: str | None = None, progress: bool | None = None,
-             effects: Effects | None = None) -> SimResult:
+             effects: Effects | None = None, on_divergence: str = "raise") -> SimResult:
     """Simulate a run of the sledge in-process.
 
     ``run``: a shipped run name or path, or a :class:`Run`. ``snow`` defaults to the paper's fitted
@@ -302,7 +302,10 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     ``time_limit_factor`` x T); with it, at that time. ``effects`` (:class:`ski_fmu.effects.Effects`)
     adds model extensions (none by default; survey_bias does not act on a simulation); they are
     recorded in ``extra["effects"]``, and ``law``/``snow`` of the result are the ones simulated
-    (plastic_snow: hypoplastic with its ratios).
+    (plastic_snow: hypoplastic with its ratios). A run that diverges raises
+    :class:`SimulationError`; with ``on_divergence="stop"`` (fits, which explore parameters where
+    a spinning ski digs in) it returns the run up to there instead, not reaching the track length,
+    with the message in ``extra["diverged"]``.
     """
     wall0 = _time.perf_counter()
     run = load_run(run)
@@ -376,39 +379,47 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                     f"{pe + ke - e0:.0f} J (no source in the model); try a smaller dt")
         n_done += 1
 
+    if on_divergence not in ("raise", "stop"):
+        raise ValueError(f"on_divergence must be 'raise' or 'stop', got {on_divergence!r}")
+    diverged = None
     mbs.step1()
     record()
     last_xy[:] = buf["ref"][0]
     try:
-        for k in range(1, n_steps + 1):
-            out = coupled_step(mbs, contact, result, hook)
-            if k % chk_every == 0 or k == n_steps:
-                xy = d.xpos[mbs.ref_body, 0:2]
-                if not np.all(np.isfinite(xy)):
-                    raise SimulationError(f"simulation diverged at t = {d.time:.3f} s (NaN in the "
-                                          "state); try a smaller dt")
-                step_len = math.hypot(xy[0] - last_xy[0], xy[1] - last_xy[1])
-                over = out.depth - thickness
-                if np.any(over > 0):
-                    s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
-                    raise SimulationError(
-                        f"simulation diverged at t = {d.time:.3f} s: ski[{s_ + 1}].seg[{i_}] is "
-                        f"{out.depth[s_, i_] * 1e3:.1f} mm deep in the snow, more than the ski is "
-                        f"thick ({thickness[s_, i_] * 1e3:.1f} mm); try a smaller dt or harder snow")
-                if stop_time is None and length + step_len >= run.track_length:
-                    frac = (run.track_length - length) / step_len if step_len > 0 else 1.0
-                    run_time = d.time - (1.0 - frac) * chk_every * config.dt
-                    length = run.track_length
-                    reached = True
+        try:
+            for k in range(1, n_steps + 1):
+                out = coupled_step(mbs, contact, result, hook)
+                if k % chk_every == 0 or k == n_steps:
+                    xy = d.xpos[mbs.ref_body, 0:2]
+                    if not np.all(np.isfinite(xy)):
+                        raise SimulationError(f"simulation diverged at t = {d.time:.3f} s (NaN in the "
+                                              "state); try a smaller dt")
+                    step_len = math.hypot(xy[0] - last_xy[0], xy[1] - last_xy[1])
+                    over = out.depth - thickness
+                    if np.any(over > 0):
+                        s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
+                        raise SimulationError(
+                            f"simulation diverged at t = {d.time:.3f} s: ski[{s_ + 1}].seg[{i_}] is "
+                            f"{out.depth[s_, i_] * 1e3:.1f} mm deep in the snow, more than the ski is "
+                            f"thick ({thickness[s_, i_] * 1e3:.1f} mm); try a smaller dt or harder snow")
+                    if stop_time is None and length + step_len >= run.track_length:
+                        frac = (run.track_length - length) / step_len if step_len > 0 else 1.0
+                        run_time = d.time - (1.0 - frac) * chk_every * config.dt
+                        length = run.track_length
+                        reached = True
+                        last_xy[:] = xy
+                        record()
+                        break
+                    length += step_len
                     last_xy[:] = xy
+                    if bar is not None and k % (chk_every * 50) == 0:
+                        bar.update(round(d.time - bar.n, 2))
+                if k % rec_every == 0:
                     record()
-                    break
-                length += step_len
-                last_xy[:] = xy
-                if bar is not None and k % (chk_every * 50) == 0:
-                    bar.update(round(d.time - bar.n, 2))
-            if k % rec_every == 0:
-                record()
+        except SimulationError as exc:
+            if on_divergence == "raise" or n_done < 2:
+                raise
+            diverged = str(exc)
     finally:
         if bar is not None:
             bar.close()
@@ -419,4 +430,6 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                     track_length=float(length), run_time=float(run_time), reached_length=reached,
                     target_length=run.track_length, wall_time=_time.perf_counter() - wall0,
                     extra={"effects": effects.to_json()})
+    if diverged:
+        res.extra["diverged"] = diverged
     return res

@@ -60,3 +60,18 @@ def test_benchmark_cases_are_balanced_and_scoring_follows_the_issue():
     assert correct(out, {"verdict": "unexplained"})
     assert not correct(out, {"verdict": "air_drag", "shrink": {"max_deviation": 5.0, "run_time_error": 1.0}})
     assert np.all([0.02 <= c["noise_m"] <= 0.05 for c in cases])
+
+
+def test_a_diverging_fit_trial_stops_with_its_partial_run():
+    """A trial far out in parameter space (XT, elastic, hard p*, 6 deg more edge) digs the
+    spinning ski's shovel in late in the run: the engine raises, a fit's case keeps the run up to
+    there, unfinished, with the message."""
+    from harness.fit import FIT_CONFIG, Case
+    from ski_fmu.engine import SimulationError
+    args = (load_run("XT"), "elastic", 0.1126e9, 144.5e3)
+    kw = dict(effects={"edge_angle_offset": 6.15}, config=FIT_CONFIG)
+    with pytest.raises(SimulationError, match="deep in the snow"):
+        Case(*args, **kw).simulate()
+    res = Case(*args, **kw, on_divergence="stop").simulate()
+    assert not res.reached_length and "deep in the snow" in res.extra["diverged"]
+    assert 5.0 < res.t[-1] < 8.0 and np.all(np.isfinite(res.ref))
