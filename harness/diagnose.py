@@ -278,6 +278,25 @@ def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims
                sims=model.n_sims - start_sims, sim=sim)
 
 
+START_GRID = ((0.6, 1.0, 1.6), (0.75, 1.0, 1.33))   # x measured H, x measured p*
+
+
+def start_grid(run) -> list:
+    """Starting points for a snow fit: the measured snow times START_GRID (9 points, simulated
+    side by side): a fit from the measurement alone can stall in the long H-p* valley."""
+    return [(run.H_measured * a, run.p_star_measured * b) for a in START_GRID[0] for b in START_GRID[1]]
+
+
+def best_start(model: Model, eff: Effects, points) -> tuple:
+    """The (H, p*) among ``points`` whose simulation (with ``eff``) fits the fit points best."""
+    sims = model.sims([(h, q, eff) for h, q in points])
+    costs = []
+    for sim, (h, q) in zip(sims, points):
+        r = model.residual(sim, eff, h, q, mask=~model.obs.held)
+        costs.append(float(r @ r))
+    return points[int(np.argmin(costs))]
+
+
 def _refit_job(run, law, obs, config, effect, H0, p0, theta0, max_sims):
     """One candidate's refit in a worker process (its own Model and cache)."""
     m = Model(run, law, obs, config=config, pool=None)
@@ -429,7 +448,7 @@ def separating_measurement(names) -> str:
 
 
 def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
-             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=12,
+             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
              n_refit: int = 3, final_config=FINAL_CONFIG) -> dict:
     """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
     wall0 = time.perf_counter()
@@ -462,8 +481,8 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
             model.report = tick
         # 1. baseline
         log(f"baseline {baseline}: fitting H and p* ...")
-        base = fit_model(model, None, H0=run.H_measured, p0=run.p_star_measured,
-                         max_sims=max_sims_baseline)
+        H0, p0 = best_start(model, Effects(), start_grid(run))
+        base = fit_model(model, None, H0=H0, p0=p0, max_sims=max_sims_baseline)
         # continued from its best point with a candidate's budget: every candidate's refit also
         # continues the snow fit, so without this an unconverged baseline would make any extra
         # parameter look useful
@@ -496,13 +515,9 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         for n in refit_names:
             H0, p0 = base.H, base.p_star
             if PARAM[n].get("from_measured"):
-                # two starts, simulated together: the measured snow and the baseline's
-                starts = [(run.H_measured, run.p_star_measured), (base.H, base.p_star)]
-                e = _effects_for(n, screen[n]["theta"])
-                sims = model.sims([(h, q, e) for h, q in starts])
-                costs = [float(r @ r) for r in (model.residual(sm, e, h, q, mask=~obs.held)
-                                               for sm, (h, q) in zip(sims, starts))]
-                H0, p0 = starts[int(np.argmin(costs))]
+                # a law switch: the best of the start grid and the baseline's snow
+                H0, p0 = best_start(model, _effects_for(n, screen[n]["theta"]),
+                                    start_grid(run) + [(base.H, base.p_star)])
             starts[n] = (H0, p0)
         # the refits run side by side, one per worker (each simulates serially): a fit's own
         # Jacobian columns would keep only some of the cores busy
