@@ -148,15 +148,16 @@ def case_shrink(case: dict, doc: dict):
 
 
 def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = False, progress=True,
-                  log=print) -> dict:
+                  log=print, cases: list | None = None) -> dict:
+    """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases')."""
     wall0 = time.perf_counter()
-    cases = make_cases(n, seed, quick=quick)
+    cases = make_cases(n, seed, quick=quick) if cases is None else [dict(c) for c in cases]
     refs = {}
     for name in sorted({c["run"] for c in cases}):
         refs[name] = simulate(name, config=TRUTH_CONFIG, progress=False)
-    # budgets: the CI-sized version coarse and without converged rescoring; the full one a little
+    # budgets: the CI-sized version XT only with small fit budgets; the full one a little
     # leaner than a single diagnosis's defaults (14 / 14) so that 24 cases take about an hour
-    kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2, final_config=None) if quick \
+    kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick \
         else dict(max_sims_baseline=10, max_sims_refit=10)
     results = []
     for case in cases:

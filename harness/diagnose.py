@@ -14,21 +14,25 @@ Observations and their noise (whitened residual r, chi^2 = r.r)
 
 Method
 ------
-1. *Baseline*: H and p* of the baseline law fitted to all of it (``fit_config`` settings).
+1. *Baseline*: H and p* of the baseline law fitted to all of it (``fit_config`` settings), from
+   the best of a 3x3 start grid around the measured snow, continued once from its best point.
 2. *Where*: the cross-track residual along the track, smoothed over 3 points; the intervals where
-   it exceeds 3 sigma_pos, their onset, direction (inward/outward of the turn), phase
+   it exceeds 3 sigma_pos / sqrt(3) (3 sd of a 3-point mean), their onset, direction (inward/outward of the turn), phase
    (before/after the fall line) and the model's state there (speed, skid angle, whether the
    shear is saturated, i.e. |skid| > atan(v*/v): demand at capacity, tail depth ratio).
 3. *Screening*: each candidate effect simulated once at a probe strength (one simulation per
    candidate, in parallel; survey_bias needs none): a Gauss-Newton step with the baseline's
-   Jacobian predicts the chi^2 each could remove. Only the promising ones are refitted.
-4. *Refit*: effect parameters and the baseline's H, p* together on 2 of every 3 survey points,
-   scored on the held-out third: score = chi^2_heldout (scaled to all points) + chi^2 of the run
-   time + priors + k ln(N) (a BIC-like penalty per parameter).
-5. *Verdict*: ``none`` when the baseline is at noise level; ``unexplained`` when the best
-   candidate removes less than half of the excess chi^2; a group of candidates when their scores
-   are within GROUP_DELTA of each other (the data cannot separate them, e.g. the speed effects
-   without point times); else the winning effect.
+   Jacobian predicts the chi^2 each could remove. Only the promising ones are refitted
+   (plastic_snow, a law switch that no probe at the compensating baseline snow predicts, always).
+4. *Refit*: effect parameters and the baseline's H, p* together on 2 of every 3 survey points
+   (the refits side by side in the pool), then each fitted point simulated at the converged
+   settings and scored on the held-out third: score = chi^2_heldout (scaled to all points) +
+   chi^2 of the run time + the snow's tension^2 + k ln(N) (a BIC-like penalty per parameter).
+5. *Verdict*: ``none`` when the baseline is at noise level (or no candidate gains NONE_GAIN and
+   the residual is near it); ``unexplained`` when the best candidate removes less than half of
+   the excess chi^2; a group of candidates when their scores are within GROUP_DELTA of each
+   other (the data cannot separate them, e.g. the speed effects without point times); else the
+   winning effect.
 """
 from __future__ import annotations
 
@@ -382,7 +386,8 @@ def where(model: Model, fit: Fit) -> dict:
     c = compare(sim.ref, sv.xy, sim_t=sim.t, survey_t=sv.t)
     off = c.offset
     sm = np.convolve(np.pad(off, 1, mode="edge"), np.ones(3) / 3, mode="valid")
-    over = np.abs(sm) > 3.0 * o.sigma_pos
+    thr = 3.0 * o.sigma_pos / math.sqrt(3.0)      # 3 sd of a 3-point mean of the noise
+    over = np.abs(sm) > thr
     cum = track_length(sim.ref)
     k_fall = int(np.argmin(np.abs(sim.heading)))
     s_fall = float(cum[k_fall])
@@ -419,20 +424,21 @@ def where(model: Model, fit: Fit) -> dict:
     first, last = absoff[: max(1, n // 3)].mean(), absoff[-max(1, n // 3):].mean()
     return {"s_m": c.s_sim.tolist(), "offset_m": off.tolist(), "smoothed_offset_m": sm.tolist(),
             "time_residual_s": None if c.time_residual is None else c.time_residual.tolist(),
-            "threshold_m": 3.0 * o.sigma_pos, "intervals": intervals, "fall_line_s_m": s_fall,
+            "threshold_m": thr, "intervals": intervals, "fall_line_s_m": s_fall,
             "growth": {"first_third_mean_abs_m": float(first), "last_third_mean_abs_m": float(last),
-                       "shape": _shape(absoff, o.sigma_pos)}}
+                       "shape": _shape(absoff, thr)}}
 
 
-def _shape(absoff, sigma) -> str:
+def _shape(absoff, thr) -> str:
+    """How the smoothed |residual| runs along the track, against the noise threshold ``thr``."""
     n = len(absoff)
-    if absoff.max() < 3 * sigma:
+    if absoff.max() < thr:
         return "at noise level"
     d = np.diff(absoff)
     jump = d.max() if len(d) else 0.0
-    if jump > 0.5 * absoff.max() and absoff.max() > 10 * sigma:
+    if jump > 0.5 * absoff.max() and absoff.max() > 3.3 * thr:
         return "a jump (threshold, e.g. a grip loss)"
-    if absoff[: n // 3].max() > 3 * sigma and abs(absoff[-n // 3:].mean() - absoff[: n // 3].mean()) < 2 * sigma:
+    if absoff[: n // 3].max() > thr and abs(absoff[-n // 3:].mean() - absoff[: n // 3].mean()) < 0.67 * thr:
         return "present from the start, roughly constant (an offset of the frame or of the start)"
     return "a steady drift growing along the track"
 
@@ -562,6 +568,14 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
             ranking.append(row)
         ranking.sort(key=lambda r: (r["score"] is None, r["score"] if r["score"] is not None else -r["screened_gain"]))
         verdict, group_note, winner = _verdict(base, fits, at_noise, obs, chi2_per)
+        same_snow = None
+        if winner is not None and final_config is not None:
+            # the paper's comparison: the baseline law at the winner's (fitted) snow
+            case = Case(run, baseline, winner.H, winner.p_star, config=final_config,
+                        on_divergence="stop")
+            sim = _safe_sim(case)
+            if sim is not None:
+                same_snow = compare(sim.ref, survey.xy).max_deviation
     finally:
         if pool is not None:
             pool.shutdown()
@@ -582,6 +596,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         "heldout_rms_before_m": _heldout_rms(base, model),
         "heldout_rms_after_m": _heldout_rms(winner, model) if winner is not None else _heldout_rms(base, model),
         "run_time_error_before_s": before["run_time_error_s"], "run_time_error_after_s": after["run_time_error_s"],
+        "max_deviation_baseline_at_winner_snow_m": same_snow,
         "noise": {"sigma_pos_m": obs.sigma_pos, "source": obs.noise_source, "sigma_run_time_s": obs.sigma_T,
                   "sigma_point_time_s": obs.sigma_t},
         "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
@@ -703,5 +718,7 @@ def _shrink(doc) -> dict:
         a, b = abs(a), abs(b)
         return float(a / b) if b > 0 else math.inf
     return {"max_deviation": ratio(doc["max_deviation_before_m"], doc["max_deviation_after_m"]),
+            "max_deviation_at_same_snow": ratio(doc.get("max_deviation_baseline_at_winner_snow_m"),
+                                                doc["max_deviation_after_m"]),
             "run_time_error": ratio(doc["run_time_error_before_s"], doc["run_time_error_after_s"]),
             "time_rms": ratio(doc.get("time_rms_before_s"), doc.get("time_rms_after_s"))}

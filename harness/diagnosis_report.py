@@ -52,13 +52,17 @@ def write(doc: dict, survey, out) -> Path:
           f"| run-time error [s] | {_f(doc['run_time_error_before_s'])} | {_f(doc['run_time_error_after_s'])} |"]
     if "time_rms_before_s" in doc:
         L.append(f"| point-time RMS [s] | {_f(doc['time_rms_before_s'])} | {_f(doc['time_rms_after_s'])} |")
+    if doc.get("max_deviation_baseline_at_winner_snow_m") is not None:
+        L.append(f"| baseline law at the winner's snow (the paper's comparison) [m] | "
+                 f"{_f(doc['max_deviation_baseline_at_winner_snow_m'])} | {_f(doc['max_deviation_after_m'])} |")
     sh = doc["shrink"]
-    L += ["", f"Shrink factors: max deviation {_f(sh['max_deviation'], '.1f')}x, run-time error "
+    L += ["", f"Shrink factors: max deviation {_f(sh['max_deviation'], '.1f')}x "
+          f"(at the same snow {_f(sh.get('max_deviation_at_same_snow'), '.1f')}x), run-time error "
           f"{_f(sh['run_time_error'], '.1f')}x" + (f", point times {_f(sh['time_rms'], '.1f')}x" if sh.get("time_rms") else "") + ".", ""]
     L += ["## Where", "",
           f"Noise: σ = {doc['noise']['sigma_pos_m'] * 100:.1f} cm per point ({doc['noise']['source']}, "
           "with the fit settings' own few cm); intervals are where the 3-point smoothed cross-track "
-          f"residual exceeds 3σ = {loc.get('threshold_m', 0):.2f} m. Growth: {loc.get('growth', {}).get('shape', '–')} "
+          f"residual exceeds 3σ/√3 = {loc.get('threshold_m', 0):.2f} m. Growth: {loc.get('growth', {}).get('shape', '–')} "
           f"(mean |residual| {loc.get('growth', {}).get('first_third_mean_abs_m', math.nan):.2f} m in the first third, "
           f"{loc.get('growth', {}).get('last_third_mean_abs_m', math.nan):.2f} m in the last).", ""]
     if loc.get("intervals"):

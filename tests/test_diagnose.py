@@ -75,3 +75,45 @@ def test_a_diverging_fit_trial_stops_with_its_partial_run():
     res = Case(*args, **kw, on_divergence="stop").simulate()
     assert not res.reached_length and "deep in the snow" in res.extra["diverged"]
     assert 5.0 < res.t[-1] < 8.0 and np.all(np.isfinite(res.ref))
+
+
+def test_tests_sized_blind_benchmark():
+    """The CI-sized benchmark: one blind XT survey without an effect (point times, small fit
+    budgets) through the benchmark's pipeline must be called none and scored correct. The full
+    benchmark (24 cases, every effect) is the documented command (README); in this quick mode
+    the small budgets misattributed an edge-angle offset and a frame error, see the README."""
+    from harness.benchmark import run_benchmark
+    cases = [dict(case=0, truth="none", run="XT", noise_m=0.03, spacing_m=2.0, times=True, seed=11,
+                  params=None)]
+    res = run_benchmark(1, 0, quick=True, log=print, cases=cases)
+    (none,) = res["cases"]
+    assert none["verdict"] == "none" and none["correct"]
+    assert res["summary"]["matrix"]["none"]["none"] == 1 and res["summary"]["accuracy"] == 1.0
+
+
+def test_paper_case_xt_elastic_baseline_lacks_plastic_snow(tmp_path):
+    """The paper's case on the shipped XT survey: an elastic baseline (its snow refitted, with
+    Table 1's priors) is diagnosed as missing plastic_snow. At the same snow the elastic law
+    drifts metres where the winner stays within decimetres (> 10x, the paper's comparison); the
+    refitted elastic baseline itself comes closer only with p* many sd from its measurement."""
+    from harness.diagnosis_report import write
+    survey = shipped_track("XT")
+    doc = diagnose("XT", survey, baseline="elastic", progress=False)
+    md = write(doc, survey, tmp_path).read_text()             # diagnosis.md, JSON and figures
+    assert "Verdict: **plastic_snow**" in md
+    for f in ("residual.png", "ranking.png", "track.png", "diagnosis.json"):
+        assert (tmp_path / f).stat().st_size > 1000
+    print({k: doc[k] for k in ("verdict", "max_deviation_before_m", "max_deviation_after_m",
+                               "max_deviation_baseline_at_winner_snow_m", "shrink",
+                               "simulations", "wall_time_s")})
+    print(doc["baseline_fit"], doc["where_detail"]["growth"], doc["where"])
+    assert doc["verdict"] == "plastic_snow"
+    assert doc["max_deviation_after_m"] < doc["max_deviation_before_m"]
+    assert doc["shrink"]["max_deviation_at_same_snow"] > 10.0
+    assert doc["baseline_fit"]["tension_sigma"]["p_star"] > 3.0      # the elastic refit's price
+    win = next(r for r in doc["ranking"] if r["effect"] == "plastic_snow")
+    assert abs(win["tension_sigma"]["p_star"]) < doc["baseline_fit"]["tension_sigma"]["p_star"]
+    assert doc["where"], "the gap is located along the track"
+    # it opens after the start and grows: a steady drift, as the paper saw
+    assert "drift" in doc["where_detail"]["growth"]["shape"]
+    assert doc["where_detail"]["growth"]["last_third_mean_abs_m"] > 3 * doc["where_detail"]["growth"]["first_third_mean_abs_m"]
