@@ -499,13 +499,9 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
             est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
             obs.sigma_pos = math.hypot(max(est, 0.01), SIGMA_DISC)
             obs.noise_source = f"estimated from the residual's roughness ({est:.3f} m)"
-        r_all = model.residual(base.sim, Effects(), base.H, base.p_star, prior=False)
-        chi2_per = float(r_all @ r_all) / obs.n_obs
-        loc = where(model, base)
-        log(f"baseline: chi2/obs {chi2_per:.1f}; {len(loc['intervals'])} interval(s) beyond 3 sigma")
-        before = _metrics(base, survey)
+        chi2_per, _ = _noise_test(model, base)
+        log(f"baseline: chi2/obs {chi2_per:.1f} (coarse settings)")
         ranking = []
-        at_noise = chi2_per < NONE_CHI2 and float(np.max(np.abs(r_all))) < NONE_MAX
         # 2. screening (one simulation per candidate, in parallel)
         screen = _screen(model, base, cands)
         order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
@@ -544,9 +540,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         if final_config is not None:
             log("converged simulations of the baseline and the refitted candidates ...")
             rescore_converged(model, [base] + list(fits.values()), config=final_config)
-        r_all = model.residual(base.sim, Effects(), base.H, base.p_star, prior=False)
-        chi2_per = float(r_all @ r_all) / obs.n_obs
-        at_noise = chi2_per < NONE_CHI2 and float(np.max(np.abs(r_all))) < NONE_MAX
+        chi2_per, at_noise = _noise_test(model, base)
         loc = where(model, base)
         before = _metrics(base, survey)
         for n in cands:
@@ -686,6 +680,13 @@ def _screen(model: Model, base: Fit, cands) -> dict:
         out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": gain,
                   "predicted_score": float(r1 @ r1)}
     return out
+
+
+def _noise_test(model: Model, base: Fit) -> tuple:
+    """(chi^2 per observation of the baseline without priors, whether it is at noise level)."""
+    r = model.residual(base.sim, Effects(), base.H, base.p_star, prior=False)
+    chi2_per = float(r @ r) / model.obs.n_obs
+    return chi2_per, chi2_per < NONE_CHI2 and float(np.max(np.abs(r))) < NONE_MAX
 
 
 def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per: float = math.inf):
