@@ -3,17 +3,28 @@
 Each case: a run (WC or XT), a truth (one library effect at a random strength, no effect, or an
 effect outside the library: a step change of hardness or a heavier sledge), random survey noise
 (2-5 cm) and spacing (1.5-3 m), point times in half of the cases. A library effect's strength is
-drawn from its typical range and raised (x1.6, up to 4 times) until it moves what the survey
-observes - positions, its run time, point times where present - by at least 3x that observable's
-noise. The truth is simulated at the converged settings (finer than the diagnosis's fit
-settings), the survey sampled from it, and the diagnosis runs on the survey alone.
+drawn from its typical range and raised (x1.6, up to MAX_RAISES times, within the effect's range)
+until it moves what the survey observes - positions, its run time, point times where present - by
+at least 3x that observable's noise *beyond what a change of the snow absorbs*: the change is
+measured after the best linearised change of H and p* (the two snow directions simulated once per
+run), because the baseline's own fit of H and p* mimics part of many effects (a gradient, a run
+time shifted by drag) and what it absorbs to noise level no diagnosis can see. The raw change at
+the same snow is recorded too. The truth is simulated at the converged settings (finer than the
+diagnosis's fit settings), the survey sampled from it, and the diagnosis runs on the survey alone.
 
 Correct: the true effect named alone or within a group the diagnosis says it cannot separate
 (<= 2 with point times, <= 3 without); ``none`` for no effect; for an effect outside the library,
-``unexplained``/``none`` or an attribution whose shrink is small (< 2x).
+``unexplained``/``none`` or an attribution whose shrink is small (< 2x, against the survey and
+against the truth).
+
+Shrink: the gap of the refitted baseline over that of the winner, in the observable the effect
+moves (max deviation for path effects, the run-time / point-time error for speed effects); both
+against the survey (noise included: a fit at noise level caps it at about the before-gap over
+2.5 sd) and against the case's noise-free truth (the sim-to-real gap itself).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -43,6 +54,7 @@ STRENGTH = {                           # typical magnitudes drawn (sign random w
     "hardness_step": lambda g: (g.choice([-1, 1]) * g.uniform(0.25, 0.4), g.uniform(12, 30)),
     "extra_mass": lambda g: (g.uniform(12, 25),),
 }
+MAX_RAISES = 6                         # x1.6 each, within the effect's range
 SCALABLE = {"air_drag", "speed_friction", "edge_angle_offset", "slope_offset", "snow_gradient",
             "survey_bias"}
 
@@ -76,51 +88,105 @@ def _truth_effects(kind, params) -> Effects:
     return Effects.from_json({kind: params if len(params) > 1 else params[0]})
 
 
-def _observed_change(res, ref, eff: Effects, case) -> float:
+SNOW_STEP = 0.04                       # ln-step of H and p* for the snow directions
+
+
+def _obs_vector(track_res, pts_xy, pts_t, run_time, times: bool, noise: float) -> np.ndarray:
+    """What a survey with points ``pts_xy`` (times ``pts_t``) and total time ``run_time`` sees of
+    the simulated ``track_res``, whitened: offsets / noise, run time / 0.04 s, point times / 0.02 s."""
+    c = compare(track_res.ref, pts_xy, sim_t=track_res.t, survey_t=pts_t if times else None,
+                sim_run_time=track_res.run_time, survey_run_time=run_time)
+    parts = [np.asarray(c.offset) / noise, [c.run_time_error / 0.04]]
+    if times and c.time_residual is not None:
+        parts.append(np.asarray(c.time_residual) / 0.02)
+    return np.concatenate(parts)
+
+
+def _observed_change(res, ref, eff: Effects, case, snow_refs=None) -> tuple[float, float]:
     """How far the effect moves what this survey observes, in units of that observable's noise
-    (the largest of positions, run time, point times)."""
-    xy = eff.transform_points(res.ref)
-    c = compare(ref.ref, xy, sim_t=ref.t, survey_t=res.t if case["times"] else None,
-                sim_run_time=ref.run_time, survey_run_time=res.run_time)
-    ratios = [c.max_deviation / case["noise_m"], abs(c.run_time_error) / 0.04]
-    if case["times"] and c.time_rms is not None:
-        ratios.append(np.max(np.abs(c.time_residual)) / 0.02)
-    return float(max(ratios))
+    (the largest whitened change over positions, run time and point times): ``(raw, net)``, raw
+    at the same snow, net after the best (linearised) change of H and p*, i.e. what a refit of the
+    baseline's own snow cannot absorb."""
+    step = max(case["spacing_m"], 1.0)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(res.ref, axis=0).T))])
+    s_pts = np.arange(0.0, s[-1], step)
+    keep = np.concatenate([[True], np.diff(s) > 0])
+    pts = np.column_stack([np.interp(s_pts, s[keep], res.ref[keep, 0]),
+                           np.interp(s_pts, s[keep], res.ref[keep, 1])])
+    pts = eff.transform_points(pts)
+    t_pts = np.interp(s_pts, s[keep], res.t[keep])
+    args = (pts, t_pts, res.run_time, case["times"], case["noise_m"])
+    r0 = _obs_vector(ref, *args)       # the survey seen from the no-effect model: minus the change
+    raw = float(np.max(np.abs(r0)))
+    if not snow_refs:
+        return raw, raw
+    J = np.column_stack([(_obs_vector(sr, *args) - r0) / SNOW_STEP for sr in snow_refs])
+    coef, *_ = np.linalg.lstsq(J, -r0, rcond=None)
+    return raw, float(np.max(np.abs(r0 + J @ coef)))
 
 
-def build_case(case: dict, refs: dict, config=TRUTH_CONFIG):
-    """Simulate the case's truth (raising a weak effect's strength) and sample its survey."""
+def snow_references(run_name: str, config=TRUTH_CONFIG) -> list:
+    """The no-effect run at H and at p* raised by SNOW_STEP (ln): the snow's directions."""
+    run = load_run(run_name)
+    out = []
+    for fh, fp in ((math.exp(SNOW_STEP), 1.0), (1.0, math.exp(SNOW_STEP))):
+        base = run.paper_snow()
+        out.append(simulate(run, snow=dataclasses.replace(base, H=base.H * fh, p_star=base.p_star * fp),
+                            config=config, progress=False))
+    return out
+
+
+def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, snow_refs: dict | None = None):
+    """Simulate the case's truth (raising a weak effect's strength until the survey sees it beyond
+    what a change of the snow absorbs) and sample its survey: ``(case, survey, truth)``."""
     kind, run = case["truth"], load_run(case["run"])
     law = "hypoplastic"
     baseline = "elastic" if kind == "plastic_snow" else "hypoplastic"
     params = case["params"]
-    for attempt in range(5):
+    sref = (snow_refs or {}).get(run.name)
+    raw = net = 0.0
+    for attempt in range(MAX_RAISES + 1):
         eff = _truth_effects(kind, params)
         if kind == "plastic_snow":
-            phys = Effects()
             res_eff = simulate(run, law="hypoplastic", snow=run.paper_snow(e1_ratio=params[0] - 0.01,
                                                                             e2_ratio=params[0]),
                                config=config, progress=False)
         elif kind == "survey_bias":
-            phys = Effects()
             res_eff = refs[run.name]
         else:
-            phys = eff
-            res_eff = simulate(run, law=law, effects=phys, config=config, progress=False) \
+            res_eff = simulate(run, law=law, effects=eff, config=config, progress=False) \
                 if eff.active() else refs[run.name]
-        ratio = _observed_change(res_eff, refs[run.name], eff, case) if kind != "none" else 0.0
-        if kind not in SCALABLE or ratio >= 3.0:
+        if kind != "none":
+            raw, net = _observed_change(res_eff, refs[run.name], eff, case,
+                                        sref if kind in SCALABLE else None)
+        if kind not in SCALABLE or net >= 3.0:
             break
-        params = [p * 1.6 for p in params]
-        params = [min(max(p, lo), hi) for p, (lo, hi) in zip(params, EFFECTS[kind].ranges)]
-    case = dict(case, params=params, observed_change_noise=ratio, baseline=baseline)
+        new = [min(max(p * 1.6, lo), hi) for p, (lo, hi) in zip(params, EFFECTS[kind].ranges)]
+        if new == params:              # at the end of the effect's range
+            break
+        params = new
+    case = dict(case, params=params, observed_change_noise=raw, observed_change_net_noise=net,
+                baseline=baseline)
     survey, truth = survey_from_result(res_eff, eff if kind == "survey_bias" else None,
                                        noise=case["noise_m"], spacing=case["spacing_m"],
                                        times=case["times"], seed=case["seed"])
     survey.meta.update({"run": run.name, "synthetic": "true", "noise_m": f"{case['noise_m']:.3f}",
                         "run_time_noise_s": "0.04", "source": "diagnose-benchmark (blind case)"})
     survey.path = f"case {case['case']}"
-    return case, survey
+    return case, survey, truth
+
+
+def gap_to_truth(sim, eff: Effects, truth: dict, times: bool) -> dict:
+    """A model's gap to the case's reality, without the survey's noise: the noise-free survey
+    points (in the survey's frame) against the simulated track as the diagnosis presents it."""
+    if sim is None:
+        return {"max_deviation_m": math.inf, "run_time_error_s": math.inf, "time_rms_s": math.inf}
+    pts = np.asarray(truth["points"])
+    xy = Effects.from_json(truth["effects"]).transform_points(pts[:, 1:3])
+    c = compare(eff.transform_points(sim.ref), xy, sim_t=sim.t, survey_t=pts[:, 0] if times else None,
+                sim_run_time=sim.run_time, survey_run_time=truth["run_time_s"])
+    return {"max_deviation_m": c.max_deviation, "run_time_error_s": c.run_time_error,
+            "time_rms_s": c.time_rms if times else None}
 
 
 def correct(case: dict, doc: dict) -> bool:
@@ -130,17 +196,31 @@ def correct(case: dict, doc: dict) -> bool:
     if kind in OUTSIDE:
         if v in ("unexplained", "none"):
             return True
-        sh = doc["shrink"]
-        return all(x is None or x < 2.0 for x in (sh["max_deviation"], sh["run_time_error"], sh.get("time_rms")))
+        # small against the survey and (where known) against the noise-free truth
+        shs = [doc["shrink"]] + ([doc["shrink_to_truth"]] if "shrink_to_truth" in doc else [])
+        return all(x is None or x < 2.0 for sh in shs
+                   for x in (sh["max_deviation"], sh["run_time_error"], sh.get("time_rms")))
     if isinstance(v, list):
         return kind in v and len(v) <= (2 if case["times"] else 3)
     return v == kind
 
 
-def case_shrink(case: dict, doc: dict):
+def _shrinks(before: dict, after: dict) -> dict:
+    def ratio(a, b):
+        if a is None or b is None:
+            return None
+        a, b = abs(a), abs(b)
+        return float(a / b) if b > 0 else math.inf
+    return {"max_deviation": ratio(before["max_deviation_m"], after["max_deviation_m"]),
+            "run_time_error": ratio(before["run_time_error_s"], after["run_time_error_s"]),
+            "time_rms": ratio(before.get("time_rms_s"), after.get("time_rms_s"))}
+
+
+def case_shrink(case: dict, doc: dict, key: str = "shrink"):
     """The shrink of the observable the effect moves most: max deviation for path effects, the
-    run-time / point-time error for speed effects."""
-    sh = doc["shrink"]
+    run-time / point-time error for speed effects (``key``: against the survey, ``shrink``, or
+    against the case's noise-free truth, ``shrink_to_truth``)."""
+    sh = doc[key]
     if case["truth"] in ("air_drag", "speed_friction", "slope_offset"):
         vals = [x for x in (sh.get("time_rms"), sh["run_time_error"]) if x is not None]
         return max(vals) if vals else None
@@ -152,9 +232,10 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases')."""
     wall0 = time.perf_counter()
     cases = make_cases(n, seed, quick=quick) if cases is None else [dict(c) for c in cases]
-    refs = {}
+    refs, snow_refs = {}, {}
     for name in sorted({c["run"] for c in cases}):
         refs[name] = simulate(name, config=TRUTH_CONFIG, progress=False)
+        snow_refs[name] = snow_references(name)
     # budgets: the CI-sized version XT only with small fit budgets; the full one a little
     # leaner than a single diagnosis's defaults (14 / 14) so that 24 cases take about an hour
     kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick \
@@ -162,11 +243,17 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     results = []
     for case in cases:
         t0 = time.perf_counter()
-        case, survey = build_case(case, refs)
+        case, survey, truth = build_case(case, refs, snow_refs=snow_refs)
         doc = diagnose(case["run"], survey, baseline=case["baseline"], progress=False, **kw)
-        doc.pop("_sims", None)
+        sims = doc.pop("_sims", None) or {}
+        gap_before = gap_to_truth(sims.get("before"), Effects(), truth, case["times"])
+        gap_after = gap_before if sims.get("after") is None else \
+            gap_to_truth(sims["after"], sims["winner_effects"], truth, case["times"])
+        doc["shrink_to_truth"] = _shrinks(gap_before, gap_after)
         ok = correct(case, doc)
         row = dict(case, verdict=doc["verdict"], correct=ok, shrink=case_shrink(case, doc),
+                   shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
+                   gap_to_truth_before=gap_before, gap_to_truth_after=gap_after,
                    max_deviation_before_m=doc["max_deviation_before_m"],
                    max_deviation_after_m=doc["max_deviation_after_m"],
                    run_time_error_before_s=doc["run_time_error_before_s"],
@@ -175,7 +262,8 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
         results.append(row)
         v = doc["verdict"]
         log(f"case {case['case']:2d} {case['run']} truth {case['truth']:<17} "
-            f"({'times' if case['times'] else 'no times'}, {case['observed_change_noise']:.0f}x noise) -> "
+            f"({'times' if case['times'] else 'no times'}, {case['observed_change_noise']:.0f}x noise, "
+            f"{case['observed_change_net_noise']:.0f}x beyond the snow) -> "
             f"{'/'.join(v) if isinstance(v, list) else v:<30} {'ok' if ok else 'WRONG'} "
             f"[{row['wall_time_s']:.0f} s]")
         if out:
@@ -203,12 +291,15 @@ def summarise(results) -> dict:
     for r in results:
         matrix[r["truth"]][_label(r["verdict"])] += 1
     lib = [r for r in results if r["truth"] in LIBRARY]
-    shr = [r["shrink"] for r in lib if r["shrink"] is not None and math.isfinite(r["shrink"])]
+    def median(key):
+        v = [r[key] for r in lib if r.get(key) is not None and math.isfinite(r[key])]
+        return float(np.median(v)) if v else None
     none = [r for r in results if r["truth"] == "none"]
     return {"cases": len(results), "correct": sum(r["correct"] for r in results),
             "accuracy": sum(r["correct"] for r in results) / max(len(results), 1),
             "none_called_none": (sum(r["verdict"] == "none" for r in none) / len(none)) if none else None,
-            "median_shrink_library": float(np.median(shr)) if shr else None,
+            "median_shrink_library": median("shrink"),
+            "median_shrink_to_truth_library": median("shrink_to_truth"),
             "matrix": matrix, "labels": labels}
 
 
@@ -220,7 +311,10 @@ def format_summary(s: dict) -> str:
     for t, row in s["matrix"].items():
         lines.append(f"{t:<18}" + "".join(f"{row[lab]:>{w + 1}}" for lab in labels))
     nn = "–" if s["none_called_none"] is None else f"{100 * s['none_called_none']:.0f} %"
-    ms = "–" if s["median_shrink_library"] is None else f"{s['median_shrink_library']:.1f}x"
+    def fx(v):
+        return "–" if v is None else f"{v:.1f}x"
+    ms = (f"{fx(s['median_shrink_library'])} against the survey, "
+          f"{fx(s.get('median_shrink_to_truth_library'))} against the noise-free truth")
     lines.append(f"correct {s['correct']}/{s['cases']} ({100 * s['accuracy']:.0f} %); none called none: "
                  f"{nn}; median shrink (library effects): {ms}")
     return "\n".join(lines)

@@ -31,8 +31,10 @@ Method
 5. *Verdict*: ``none`` when the baseline is at noise level (or no candidate gains NONE_GAIN and
    the residual is near it); ``unexplained`` when the best candidate removes less than half of
    the excess chi^2; a group of candidates when their scores are within GROUP_DELTA of each
-   other (the data cannot separate them, e.g. the speed effects without point times); else the
-   winning effect.
+   other (the data cannot separate them); without point times, a speed-effect winner is grouped
+   with the other speed effects that remove SPEED_SHARE of its gain (all three are refitted then:
+   positions and one running time cannot tell drag, speed friction and a slope offset apart);
+   else the winning effect.
 """
 from __future__ import annotations
 
@@ -68,6 +70,7 @@ NONE_MAX = 4.0           # ... if also no whitened residual exceeds this
 NONE_GAIN = 10.0         # a candidate must gain this much score (strong evidence, as a BIC) ...
 NONE_CHI2_WEAK = 3.0     # ... else a residual below this chi^2 per observation is called none
 SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
+SPEED_SHARE = 0.9        # without point times: a speed effect removing this share of the winner's gain is grouped
 
 # per effect: start value, scale (finite-difference step), span (the size of a first step: the
 # optimiser's unit, so that its initial trust region reaches typical values), probe (screening)
@@ -510,6 +513,13 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         always = [n for n in order if PARAM[n].get("from_measured")]
         refit_names = (always + [n for n in order if screen[n]["predicted_gain"] > 0
                                  and n not in always])[:max(n_refit, len(always))]
+        if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in refit_names):
+            # without point times the speed effects leave nearly the same signature (DESIGN 8):
+            # refit them all, so that the verdict can name the group they form
+            refit_names += [n for n in SPEED_EFFECTS if n in cands and n not in refit_names]
+        if bar is not None and len(refit_names) > n_refit:
+            bar.total += (len(refit_names) - n_refit) * max_sims_refit
+            bar.refresh()
         log("screening: " + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}" for n in order))
         # 3. refits
         fits = {}
@@ -706,7 +716,15 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per:
         return ("unexplained", f"the best candidate ({best.effect}) removes {100 * max(gain, 0) / max(excess, 1e-9):.0f} % "
                 "of the excess chi^2 (less than half)", None)
     limit = 2 if obs.sigma_t else 3
-    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA][:limit]
+    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA]
+    if not obs.sigma_t and best.effect in SPEED_EFFECTS:
+        # positions and one running time: the speed effects differ only where the skis skid, by
+        # less than the refits' own error (coarse step, budget); those that remove nearly as much
+        # as the winner (SPEED_SHARE of its gain) form the group
+        group += [f.effect for f in ranked if f.effect in SPEED_EFFECTS and f.effect not in group
+                  and base.score - f.score >= SPEED_SHARE * gain]
+        group.sort(key=lambda n: fits[n].score)
+    group = group[:limit]
     if len(group) > 1:
         return group, ("the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)), best
     return best.effect, "", best
