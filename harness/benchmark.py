@@ -210,7 +210,7 @@ def _shrinks(before: dict, after: dict) -> dict:
         if a is None or b is None:
             return None
         a, b = abs(a), abs(b)
-        return float(a / b) if b > 0 else math.inf
+        return float(a / b) if b > 0 else (1.0 if a == 0 else math.inf)
     return {"max_deviation": ratio(before["max_deviation_m"], after["max_deviation_m"]),
             "run_time_error": ratio(before["run_time_error_s"], after["run_time_error_s"]),
             "time_rms": ratio(before.get("time_rms_s"), after.get("time_rms_s"))}
