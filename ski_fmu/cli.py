@@ -141,7 +141,7 @@ def _cmd_reproduce(args) -> int:
 
 def _cmd_diagnose(args) -> int:
     from harness.diagnose import diagnose
-    from harness.diagnosis_report import verdict_text, write
+    from harness.diagnosis_report import _f, verdict_text, write
     from harness.tracks import load_track
     from .runs import load_run
 
@@ -163,7 +163,8 @@ def _cmd_diagnose(args) -> int:
         print(f"  beyond the noise from {iv['s_from_m']:.1f} to {iv['s_to_m']:.1f} m ({iv['direction']}, "
               f"{iv['phase']}, peak {iv['peak_offset_m']:+.2f} m)")
     print(f"  Eq. 8 {doc['max_deviation_before_m']:.3f} -> {doc['max_deviation_after_m']:.3f} m; "
-          f"run-time error {doc['run_time_error_before_s']} -> {doc['run_time_error_after_s']} s")
+          f"run-time error {_f(doc['run_time_error_before_s'], '+.3f')} -> "
+          f"{_f(doc['run_time_error_after_s'], '+.3f')} s")
     print(f"  report: {report} ({doc['simulations']} simulations, {doc['wall_time_s']:.0f} s)")
     if args.json:
         Path(args.json).write_text((out / "diagnosis.json").read_text())
