@@ -37,9 +37,9 @@ from ski_fmu.effects import EFFECTS, LIBRARY, Effects
 from ski_fmu.engine import EngineConfig, simulate
 from ski_fmu.runs import load_run
 
-from .diagnose import diagnose
-from .metrics import compare
-from .synth import survey_from_result
+from .diagnose import diagnose, shrink_ratio
+from .metrics import compare, track_length
+from .synth import sample_along, survey_from_result
 
 TRUTH_CONFIG = EngineConfig()          # converged: finer than the diagnosis's FIT_CONFIG
 OUTSIDE = ("hardness_step", "extra_mass")
@@ -107,15 +107,9 @@ def _observed_change(res, ref, eff: Effects, case, snow_refs=None) -> tuple[floa
     (the largest whitened change over positions, run time and point times): ``(raw, net)``, raw
     at the same snow, net after the best (linearised) change of H and p*, i.e. what a refit of the
     baseline's own snow cannot absorb."""
-    step = max(case["spacing_m"], 1.0)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(res.ref, axis=0).T))])
-    s_pts = np.arange(0.0, s[-1], step)
-    keep = np.concatenate([[True], np.diff(s) > 0])
-    pts = np.column_stack([np.interp(s_pts, s[keep], res.ref[keep, 0]),
-                           np.interp(s_pts, s[keep], res.ref[keep, 1])])
-    pts = eff.transform_points(pts)
-    t_pts = np.interp(s_pts, s[keep], res.t[keep])
-    args = (pts, t_pts, res.run_time, case["times"], case["noise_m"])
+    s_pts = np.arange(0.0, track_length(res.ref)[-1], max(case["spacing_m"], 1.0))
+    pts, t_pts = sample_along(res.ref, res.t, s_pts)
+    args = (eff.transform_points(pts), t_pts, res.run_time, case["times"], case["noise_m"])
     r0 = _obs_vector(ref, *args)       # the survey seen from the no-effect model: minus the change
     raw = float(np.max(np.abs(r0)))
     if not snow_refs:
@@ -128,9 +122,8 @@ def _observed_change(res, ref, eff: Effects, case, snow_refs=None) -> tuple[floa
 def snow_references(run_name: str, config=TRUTH_CONFIG) -> list:
     """The no-effect run at H and at p* raised by SNOW_STEP (ln): the snow's directions."""
     run = load_run(run_name)
-    out = []
+    out, base = [], run.paper_snow()
     for fh, fp in ((math.exp(SNOW_STEP), 1.0), (1.0, math.exp(SNOW_STEP))):
-        base = run.paper_snow()
         out.append(simulate(run, snow=dataclasses.replace(base, H=base.H * fh, p_star=base.p_star * fp),
                             config=config, progress=False))
     return out
@@ -145,7 +138,7 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, snow_refs: dict | No
     params = case["params"]
     sref = (snow_refs or {}).get(run.name)
     raw = net = 0.0
-    for attempt in range(MAX_RAISES + 1):
+    for _ in range(MAX_RAISES + 1):
         eff = _truth_effects(kind, params)
         if kind == "plastic_snow":
             res_eff = simulate(run, law="hypoplastic", snow=run.paper_snow(e1_ratio=params[0] - 0.01,
@@ -206,14 +199,9 @@ def correct(case: dict, doc: dict) -> bool:
 
 
 def _shrinks(before: dict, after: dict) -> dict:
-    def ratio(a, b):
-        if a is None or b is None:
-            return None
-        a, b = abs(a), abs(b)
-        return float(a / b) if b > 0 else (1.0 if a == 0 else math.inf)
-    return {"max_deviation": ratio(before["max_deviation_m"], after["max_deviation_m"]),
-            "run_time_error": ratio(before["run_time_error_s"], after["run_time_error_s"]),
-            "time_rms": ratio(before.get("time_rms_s"), after.get("time_rms_s"))}
+    return {"max_deviation": shrink_ratio(before["max_deviation_m"], after["max_deviation_m"]),
+            "run_time_error": shrink_ratio(before["run_time_error_s"], after["run_time_error_s"]),
+            "time_rms": shrink_ratio(before.get("time_rms_s"), after.get("time_rms_s"))}
 
 
 def case_shrink(case: dict, doc: dict, key: str = "shrink"):

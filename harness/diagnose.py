@@ -716,28 +716,28 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per:
         return ("unexplained", f"the best candidate ({best.effect}) removes {100 * max(gain, 0) / max(excess, 1e-9):.0f} % "
                 "of the excess chi^2 (less than half)", None)
     limit = 2 if obs.sigma_t else 3
-    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA]
-    if not obs.sigma_t and best.effect in SPEED_EFFECTS:
-        # positions and one running time: the speed effects differ only where the skis skid, by
-        # less than the refits' own error (coarse step, budget); those that remove nearly as much
-        # as the winner (SPEED_SHARE of its gain) form the group
-        group += [f.effect for f in ranked if f.effect in SPEED_EFFECTS and f.effect not in group
-                  and base.score - f.score >= SPEED_SHARE * gain]
-        group.sort(key=lambda n: fits[n].score)
-    group = group[:limit]
+    # without point times the speed effects differ only where the skis skid, by less than the
+    # refits' own error (coarse step, budget): those that remove nearly as much as the winner
+    # (SPEED_SHARE of its gain) join its group
+    speed = not obs.sigma_t and best.effect in SPEED_EFFECTS
+    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA
+             or (speed and f.effect in SPEED_EFFECTS and base.score - f.score >= SPEED_SHARE * gain)][:limit]
     if len(group) > 1:
         return group, ("the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)), best
     return best.effect, "", best
 
 
+def shrink_ratio(a, b):
+    """|before| / |after| (None if either is unknown; 1 for no gap before or after)."""
+    if a is None or b is None:
+        return None
+    a, b = abs(a), abs(b)
+    return float(a / b) if b > 0 else (1.0 if a == 0 else math.inf)
+
+
 def _shrink(doc) -> dict:
-    def ratio(a, b):
-        if a is None or b is None:
-            return None
-        a, b = abs(a), abs(b)
-        return float(a / b) if b > 0 else math.inf
-    return {"max_deviation": ratio(doc["max_deviation_before_m"], doc["max_deviation_after_m"]),
-            "max_deviation_at_same_snow": ratio(doc.get("max_deviation_baseline_at_winner_snow_m"),
-                                                doc["max_deviation_after_m"]),
-            "run_time_error": ratio(doc["run_time_error_before_s"], doc["run_time_error_after_s"]),
-            "time_rms": ratio(doc.get("time_rms_before_s"), doc.get("time_rms_after_s"))}
+    return {"max_deviation": shrink_ratio(doc["max_deviation_before_m"], doc["max_deviation_after_m"]),
+            "max_deviation_at_same_snow": shrink_ratio(doc.get("max_deviation_baseline_at_winner_snow_m"),
+                                                       doc["max_deviation_after_m"]),
+            "run_time_error": shrink_ratio(doc["run_time_error_before_s"], doc["run_time_error_after_s"]),
+            "time_rms": shrink_ratio(doc.get("time_rms_before_s"), doc.get("time_rms_after_s"))}

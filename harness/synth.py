@@ -46,6 +46,7 @@ from ski_fmu.effects import Effects, parse_effects
 from ski_fmu.engine import EngineConfig, SimResult, simulate
 from ski_fmu.runs import Run, load_run
 
+from .metrics import track_length
 from .tracks import Track, write_track
 
 # Higher fidelity than the default engine (dt 5e-5 s, n_sub 16, records every 10 ms). Measured on
@@ -107,8 +108,14 @@ def _check_survey_args(noise, spacing, seed):
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
 
 
-def _arc_length(xy: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+def sample_along(xy: np.ndarray, t: np.ndarray, s_pts) -> tuple[np.ndarray, np.ndarray]:
+    """Points and times of a simulated track (``xy`` (n, 2), ``t`` (n,)) at arc lengths ``s_pts``
+    (linear between the recorded samples; repeated samples, a standstill, are skipped)."""
+    s_sim = track_length(xy)
+    keep = np.concatenate([[True], np.diff(s_sim) > 0])        # strictly increasing abscissa
+    s_k, xy_k, t_k = s_sim[keep], xy[keep], t[keep]
+    pts = np.column_stack([np.interp(s_pts, s_k, xy_k[:, 0]), np.interp(s_pts, s_k, xy_k[:, 1])])
+    return pts, np.interp(s_pts, s_k, t_k)
 
 
 def survey_from_result(res: SimResult, effects: Effects | None = None, noise: float = 0.03,
@@ -120,16 +127,12 @@ def survey_from_result(res: SimResult, effects: Effects | None = None, noise: fl
     _check_survey_args(noise, spacing, seed)
     g_space, g_xy, g_t, g_T = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
     xy_sim, t_sim = res.ref, res.t
-    s_sim = _arc_length(xy_sim)
-    s_end = float(s_sim[-1])
+    s_end = float(track_length(xy_sim)[-1])
     lo, hi = SPACING_JITTER
     n_max = int(math.ceil(s_end / (lo * spacing))) + 2
     s_pts = np.concatenate([[0.0], np.cumsum(spacing * g_space.uniform(lo, hi, n_max))])
     s_pts = s_pts[s_pts <= s_end]
-    keep = np.concatenate([[True], np.diff(s_sim) > 0])        # strictly increasing abscissa
-    s_k, xy_k, t_k = s_sim[keep], xy_sim[keep], t_sim[keep]
-    true_xy = np.column_stack([np.interp(s_pts, s_k, xy_k[:, 0]), np.interp(s_pts, s_k, xy_k[:, 1])])
-    true_t = np.interp(s_pts, s_k, t_k)
+    true_xy, true_t = sample_along(xy_sim, t_sim, s_pts)
     n = len(s_pts)
     xy = true_xy + noise * g_xy.standard_normal((n, 2))
     t = None

@@ -5,13 +5,12 @@ import subprocess
 import sys
 
 import numpy as np
-
-from ski_fmu.effects import Effects
 import pytest
 
 from harness.benchmark import correct, make_cases
 from harness.diagnose import DiagnosisError, diagnose, observations
 from harness.tracks import Track, shipped_track
+from ski_fmu.effects import Effects
 from ski_fmu.runs import load_run
 
 
