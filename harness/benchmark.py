@@ -5,12 +5,14 @@ effect outside the library: a step change of hardness or a heavier sledge), rand
 (2-5 cm) and spacing (1.5-3 m), point times in half of the cases. A library effect's strength is
 drawn from its typical range and raised (x1.6, up to MAX_RAISES times, within the effect's range)
 until it moves what the survey observes - positions, its run time, point times where present - by
-at least 3x that observable's noise *beyond what a change of the snow absorbs*: the change is
-measured after the best linearised change of H and p* (the two snow directions simulated once per
-run), because the baseline's own fit of H and p* mimics part of many effects (a gradient, a run
-time shifted by drag) and what it absorbs to noise level no diagnosis can see. The raw change at
-the same snow is recorded too. The truth is simulated at the converged settings (finer than the
-diagnosis's fit settings), the survey sampled from it, and the diagnosis runs on the survey alone.
+at least 3x that observable's noise *beyond what the baseline's own snow fit absorbs*: the
+diagnosis's baseline fit of H and p* (its priors, weights and fit settings, 10 simulations) is run
+on a noise-free survey of the truth simulated at those same fit settings, and the largest change
+left is what counts. The refit of H and p* mimics part of many effects (a gradient, a run time
+shifted by drag), and what it absorbs to noise level no diagnosis can see. The raw change at the
+same snow is recorded too. An effect outside the library is raised (its first parameter) until
+the survey sees it at all, 3x raw: an invisible one would test nothing. The survey itself is sampled from the truth simulated at the converged
+settings (finer than the diagnosis's fit settings), and the diagnosis runs on the survey alone.
 
 Correct: the true effect named alone or within a group the diagnosis says it cannot separate
 (<= 2 with point times, <= 3 without); ``none`` for no effect; for an effect outside the library,
@@ -24,11 +26,11 @@ against the survey (noise included: a fit at noise level caps it at about the be
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -37,9 +39,12 @@ from ski_fmu.effects import EFFECTS, LIBRARY, Effects
 from ski_fmu.engine import EngineConfig, simulate
 from ski_fmu.runs import load_run
 
-from .diagnose import diagnose, shrink_ratio
+from .diagnose import Model, diagnose, fit_model, observations, shrink_ratio
+from .fit import FIT_CONFIG
+from .jobs import default_workers
 from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
+from .tracks import Track
 
 TRUTH_CONFIG = EngineConfig()          # converged: finer than the diagnosis's FIT_CONFIG
 OUTSIDE = ("hardness_step", "extra_mass")
@@ -51,12 +56,17 @@ STRENGTH = {                           # typical magnitudes drawn (sign random w
     "snow_gradient": lambda g: (g.choice([-1, 1]) * g.uniform(0.05, 0.12),),
     "plastic_snow": lambda g: (g.uniform(0.86, 0.94),),
     "survey_bias": lambda g: (g.uniform(-0.4, 0.4), g.uniform(-0.4, 0.4), g.uniform(-1.5, 1.5)),
-    "hardness_step": lambda g: (g.choice([-1, 1]) * g.uniform(0.25, 0.4), g.uniform(12, 30)),
+    # the step's place: a fraction of the track's extent down the fall line (build_case makes it m)
+    "hardness_step": lambda g: (g.choice([-1, 1]) * g.uniform(0.25, 0.4), g.uniform(0.3, 0.8)),
     "extra_mass": lambda g: (g.uniform(12, 25),),
 }
 MAX_RAISES = 6                         # x1.6 each, within the effect's range
+VISIBLE = 3.0                          # x noise: the change a library effect must show beyond the snow
 SCALABLE = {"air_drag", "speed_friction", "edge_angle_offset", "slope_offset", "snow_gradient",
             "survey_bias"}
+# outside effects are raised (their first parameter: the step's size, the mass) until the survey
+# sees them at all (raw change >= VISIBLE): how much of them the snow absorbs is part of the test
+RAISED_OUTSIDE = {"hardness_step": 1, "extra_mass": 1}
 
 
 def make_cases(n: int, seed: int, quick: bool = False) -> list[dict]:
@@ -88,7 +98,7 @@ def _truth_effects(kind, params) -> Effects:
     return Effects.from_json({kind: params if len(params) > 1 else params[0]})
 
 
-SNOW_STEP = 0.04                       # ln-step of H and p* for the snow directions
+SNOW_FIT_SIMS = 10                     # budget of the benchmark's snow-absorption fit
 
 
 def _obs_vector(track_res, pts_xy, pts_t, run_time, times: bool, noise: float) -> np.ndarray:
@@ -102,42 +112,54 @@ def _obs_vector(track_res, pts_xy, pts_t, run_time, times: bool, noise: float) -
     return np.concatenate(parts)
 
 
-def _observed_change(res, ref, eff: Effects, case, snow_refs=None) -> tuple[float, float]:
-    """How far the effect moves what this survey observes, in units of that observable's noise
-    (the largest whitened change over positions, run time and point times): ``(raw, net)``, raw
-    at the same snow, net after the best (linearised) change of H and p*, i.e. what a refit of the
-    baseline's own snow cannot absorb."""
+def _survey_points(res, eff: Effects, case) -> tuple:
+    """Noise-free survey points of ``res`` at the case's spacing (in the survey's frame) and their times."""
     s_pts = np.arange(0.0, track_length(res.ref)[-1], max(case["spacing_m"], 1.0))
     pts, t_pts = sample_along(res.ref, res.t, s_pts)
-    args = (eff.transform_points(pts), t_pts, res.run_time, case["times"], case["noise_m"])
-    r0 = _obs_vector(ref, *args)       # the survey seen from the no-effect model: minus the change
-    raw = float(np.max(np.abs(r0)))
-    if not snow_refs:
-        return raw, raw
-    J = np.column_stack([(_obs_vector(sr, *args) - r0) / SNOW_STEP for sr in snow_refs])
-    coef, *_ = np.linalg.lstsq(J, -r0, rcond=None)
-    return raw, float(np.max(np.abs(r0 + J @ coef)))
+    return eff.transform_points(pts), t_pts
 
 
-def snow_references(run_name: str, config=TRUTH_CONFIG) -> list:
-    """The no-effect run at H and at p* raised by SNOW_STEP (ln): the snow's directions."""
-    run = load_run(run_name)
-    out, base = [], run.paper_snow()
-    for fh, fp in ((math.exp(SNOW_STEP), 1.0), (1.0, math.exp(SNOW_STEP))):
-        out.append(simulate(run, snow=dataclasses.replace(base, H=base.H * fh, p_star=base.p_star * fp),
-                            config=config, progress=False))
-    return out
+def _observed_change(res, ref, eff: Effects, case) -> float:
+    """How far the effect (``res``: the run with it) moves what this survey observes away from
+    the no-effect run ``ref``, at the same snow, in units of that observable's noise: the largest
+    whitened change over positions, run time and point times."""
+    pts, t_pts = _survey_points(res, eff, case)
+    return float(np.max(np.abs(_obs_vector(ref, pts, t_pts, res.run_time, case["times"], case["noise_m"]))))
 
 
-def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, snow_refs: dict | None = None):
+def snow_absorbed_change(run, law: str, res, eff: Effects, case, *, max_sims=SNOW_FIT_SIMS,
+                         pool=None) -> tuple[float, dict]:
+    """What is left of an effect after the baseline's own refit of the snow: the diagnosis's
+    baseline fit (``fit_model`` with its priors and weights, at its fit settings, from the
+    truth's snow) on a noise-free survey of ``res`` (the truth simulated at those same settings,
+    so that the settings' own error does not count as change), then the largest whitened change
+    left, as in ``_observed_change``. ``(net, fitted snow)``."""
+    pts, t_pts = _survey_points(res, eff, case)
+    survey = Track(xy=pts, t=t_pts if case["times"] else None,
+                   meta={"run": run.name, "run_time_s": f"{res.run_time:.6f}", "noise_m": f"{case['noise_m']:.4f}"},
+                   path=f"case {case.get('case', '')} (noise-free)")
+    obs = observations(run, survey)
+    obs.held = np.zeros(len(survey), bool)          # the absorption fit sees every point
+    model = Model(run, law, obs, config=FIT_CONFIG, pool=pool)
+    snow = run.paper_snow()
+    fit = fit_model(model, None, H0=snow.H, p0=snow.p_star, max_sims=max_sims, score=False)
+    if fit.sim is None:
+        return math.inf, {}
+    net = float(np.max(np.abs(_obs_vector(fit.sim, pts, t_pts, res.run_time, case["times"], case["noise_m"]))))
+    return net, {"H_N_mm3": fit.H * 1e-9, "p_star_kPa": fit.p_star * 1e-3}
+
+
+def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, pool=None):
     """Simulate the case's truth (raising a weak effect's strength until the survey sees it beyond
-    what a change of the snow absorbs) and sample its survey: ``(case, survey, truth)``."""
+    what the baseline's own snow fit absorbs) and sample its survey: ``(case, survey, truth)``."""
     kind, run = case["truth"], load_run(case["run"])
     law = "hypoplastic"
     baseline = "elastic" if kind == "plastic_snow" else "hypoplastic"
     params = case["params"]
-    sref = (snow_refs or {}).get(run.name)
+    if kind == "hardness_step":        # drawn as a fraction of the track's extent down the slope
+        params = [params[0], params[1] * float(np.max(refs[run.name].ref[:, 1]))]
     raw = net = 0.0
+    absorbed_snow = None
     for _ in range(MAX_RAISES + 1):
         eff = _truth_effects(kind, params)
         if kind == "plastic_snow":
@@ -150,16 +172,25 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, snow_refs: dict | No
             res_eff = simulate(run, law=law, effects=eff, config=config, progress=False) \
                 if eff.active() else refs[run.name]
         if kind != "none":
-            raw, net = _observed_change(res_eff, refs[run.name], eff, case,
-                                        sref if kind in SCALABLE else None)
-        if kind not in SCALABLE or net >= 3.0:
+            raw = net = _observed_change(res_eff, refs[run.name], eff, case)
+        if (kind in RAISED_OUTSIDE and raw >= VISIBLE) or kind not in SCALABLE | set(RAISED_OUTSIDE):
             break
-        new = [min(max(p * 1.6, lo), hi) for p, (lo, hi) in zip(params, EFFECTS[kind].ranges)]
+        if kind in SCALABLE and raw >= VISIBLE:             # worth the fit: what does the baseline's snow absorb?
+            phys = Effects() if kind == "survey_bias" else eff
+            res_fit = simulate(run, law=law, effects=phys, config=FIT_CONFIG, progress=False)
+            net, absorbed_snow = snow_absorbed_change(run, law, res_fit, eff, case, pool=pool)
+            if net >= VISIBLE:
+                break
+        n_raised = RAISED_OUTSIDE.get(kind, len(params))
+        new = [min(max(p * (1.6 if k < n_raised else 1.0), lo), hi)
+               for k, (p, (lo, hi)) in enumerate(zip(params, EFFECTS[kind].ranges))]
         if new == params:              # at the end of the effect's range
             break
         params = new
     case = dict(case, params=params, observed_change_noise=raw, observed_change_net_noise=net,
                 baseline=baseline)
+    if absorbed_snow:
+        case["absorbing_snow"] = absorbed_snow
     survey, truth = survey_from_result(res_eff, eff if kind == "survey_bias" else None,
                                        noise=case["noise_m"], spacing=case["spacing_m"],
                                        times=case["times"], seed=case["seed"])
@@ -220,18 +251,19 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases')."""
     wall0 = time.perf_counter()
     cases = make_cases(n, seed, quick=quick) if cases is None else [dict(c) for c in cases]
-    refs, snow_refs = {}, {}
-    for name in sorted({c["run"] for c in cases}):
-        refs[name] = simulate(name, config=TRUTH_CONFIG, progress=False)
-        snow_refs[name] = snow_references(name)
+    refs = {name: simulate(name, config=TRUTH_CONFIG, progress=False)
+            for name in sorted({c["run"] for c in cases})}
     # budgets: the CI-sized version XT only with small fit budgets; the full one a little
     # leaner than a single diagnosis's defaults (14 / 14) so that 24 cases take about an hour
     kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick \
         else dict(max_sims_baseline=10, max_sims_refit=10)
     results = []
+    pool = ProcessPoolExecutor(default_workers()) if default_workers() > 1 else None
     for case in cases:
+        t_build = time.perf_counter()
+        case, survey, truth = build_case(case, refs, pool=pool)
         t0 = time.perf_counter()
-        case, survey, truth = build_case(case, refs, snow_refs=snow_refs)
+        case["build_time_s"] = t0 - t_build
         doc = diagnose(case["run"], survey, baseline=case["baseline"], progress=False, **kw)
         sims = doc.pop("_sims", None) or {}
         gap_before = gap_to_truth(sims.get("before"), Effects(), truth, case["times"])
@@ -253,13 +285,15 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
             f"({'times' if case['times'] else 'no times'}, {case['observed_change_noise']:.0f}x noise, "
             f"{case['observed_change_net_noise']:.0f}x beyond the snow) -> "
             f"{'/'.join(v) if isinstance(v, list) else v:<30} {'ok' if ok else 'WRONG'} "
-            f"[{row['wall_time_s']:.0f} s]")
+            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s]")
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             (Path(out) / f"case{case['case']:02d}.json").write_text(json.dumps(doc, default=str, indent=1))
         if json_path:                  # after every case: a long benchmark keeps what it has
             Path(json_path).write_text(json.dumps({"cases": results, "summary": summarise(results)},
                                                   default=str, indent=1))
+    if pool is not None:
+        pool.shutdown()
     summary = summarise(results)
     summary["wall_time_s"] = time.perf_counter() - wall0
     log(format_summary(summary))

@@ -214,9 +214,11 @@ class Fit:
         return _effects_for(self.effect, self.theta)
 
 
-def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims=14) -> Fit:
+def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims=14,
+              score: bool = True) -> Fit:
     """Least squares over ln H, ln p* and the effect's parameters on the fit points (the
-    Jacobian's columns simulated in parallel); returns the best point seen within ``max_sims``."""
+    Jacobian's columns simulated in parallel); returns the best point seen within ``max_sims``
+    (scored on the held-out points unless ``score`` is false: then chi2_held and score are nan)."""
     from scipy.optimize import least_squares
     obs = model.obs
     fitmask = ~obs.held
@@ -279,9 +281,9 @@ def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims
         pass
     H, p, eff, sim = best["H"], best["p"], best["eff"], best["sim"]
     n_params = 2 + (len(EFFECTS[effect].params) if effect else 0)
-    chi2_held, score = score_of(model, H, p, eff, sim, n_params)
+    chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
     return Fit(effect=effect, H=H, p_star=p, theta=best["theta"], chi2_fit=best["cost"],
-               chi2_held=chi2_held, score=score, n_params=n_params,
+               chi2_held=chi2_held, score=total, n_params=n_params,
                sims=model.n_sims - start_sims, sim=sim)
 
 

@@ -11,6 +11,7 @@ from harness.benchmark import correct, make_cases
 from harness.diagnose import DiagnosisError, diagnose, observations
 from harness.tracks import Track, shipped_track
 from ski_fmu.effects import Effects
+from ski_fmu.engine import simulate
 from ski_fmu.runs import load_run
 
 
@@ -62,26 +63,48 @@ def test_benchmark_cases_are_balanced_and_scoring_follows_the_issue():
     assert np.all([0.02 <= c["noise_m"] <= 0.05 for c in cases])
 
 
-def test_benchmark_strength_counts_only_what_the_snow_cannot_absorb():
-    """The benchmark's 'moves the survey by 3x its noise' is measured beyond the best linearised
-    change of the snow: a track that *is* a mix of the two snow directions has no net change,
-    a change orthogonal to both keeps all of it."""
-    from types import SimpleNamespace as NS
-    from harness.benchmark import _observed_change
-    x = np.linspace(0.0, 60.0, 12001)              # 5 mm: point times are read at the nearest vertex
-    t = x / 4.0 + x ** 2 / 1200.0
+def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
+    """The benchmark's 'moves the survey by 3x its noise' is measured after the baseline's own
+    snow fit on a noise-free survey (10 simulations, as in the benchmark): a survey of the plain
+    model at another snow (H x1.1, p* x0.95: 70 sd raw; measured 0.56 sd left) is absorbed to
+    below 1 sd; a survey shifted by 0.15 m (a survey-frame error, which no snow can mimic) keeps
+    nearly all of its 5 sd."""
+    from harness.benchmark import _observed_change, snow_absorbed_change
+    from harness.fit import FIT_CONFIG
+    import dataclasses
+    run = load_run("XT")
+    case = {"spacing_m": 2.5, "times": True, "noise_m": 0.03}
+    base = run.paper_snow()
+    ref = simulate(run, config=FIT_CONFIG, progress=False)
+    other = simulate(run, snow=dataclasses.replace(base, H=base.H * 1.1, p_star=base.p_star * 0.95),
+                     config=FIT_CONFIG, progress=False)
+    raw = _observed_change(other, ref, Effects(), case)
+    net, snow = snow_absorbed_change(run, "hypoplastic", other, Effects(), case, max_sims=10)
+    assert raw > 30.0 and net < 1.0
+    assert snow["p_star_kPa"] == pytest.approx(base.p_star * 0.95e-3, rel=0.05)
+    shift = Effects.from_json({"survey_bias": [0.15, 0.0, 0.0]})
+    raw = _observed_change(ref, ref, shift, case)
+    net, _ = snow_absorbed_change(run, "hypoplastic", ref, shift, case, max_sims=10)
+    assert raw == pytest.approx(5.0, rel=0.05) and net > 0.7 * raw
 
-    def res(y, tt):
-        return NS(ref=np.column_stack([x, y]), t=tt, run_time=float(tt[-1]))
-    ref = res(0.0 * x, t)
-    dirs = [res(0.004 * x, t * 1.01), res(0.2 * np.sin(x / 10.0), t * 0.995)]   # per 0.04 ln step
-    case = {"spacing_m": 2.0, "times": True, "noise_m": 0.03}
-    mix = res(0.5 * 0.004 * x - 1.5 * 0.2 * np.sin(x / 10.0), t * (1 + 0.5 * 0.01 + 1.5 * 0.005))
-    raw, net = _observed_change(mix, ref, Effects(), case, dirs)
-    assert raw > 10.0 and net < 0.05 * raw
-    bump = res(0.15 * np.exp(-((x - 30.0) / 3.0) ** 2), t)
-    raw, net = _observed_change(bump, ref, Effects(), case, dirs)
-    assert raw == pytest.approx(0.15 / 0.03, rel=0.05) and net > 0.7 * raw
+
+def test_benchmark_raises_an_invisible_outside_effect_until_the_survey_sees_it():
+    """An effect outside the library is raised until the survey sees it at all (3 sd raw): a 3 %
+    hardness step half-way down the XT track (drawn as a fraction of its extent down the fall
+    line) moves little; raised x1.6 at a time (its size, not its place) it ends at the first size
+    the survey sees."""
+    from harness.benchmark import VISIBLE, _observed_change, _truth_effects, build_case
+    from harness.fit import FIT_CONFIG
+    refs = {"XT": simulate("XT", config=FIT_CONFIG, progress=False)}
+    case = {"case": 0, "truth": "hardness_step", "run": "XT", "noise_m": 0.03, "spacing_m": 2.5,
+            "times": False, "seed": 3, "params": [0.03, 0.5]}
+    built, survey, _ = build_case(case, refs, config=FIT_CONFIG)
+    rel, y_m = built["params"]
+    assert y_m == pytest.approx(0.5 * refs["XT"].ref[:, 1].max()) and 10.0 < y_m < 13.0
+    assert rel > 0.03 and built["observed_change_noise"] >= VISIBLE
+    smaller = simulate("XT", effects=_truth_effects("hardness_step", [rel / 1.6, y_m]),
+                       config=FIT_CONFIG, progress=False)
+    assert _observed_change(smaller, refs["XT"], Effects(), case) < VISIBLE
 
 
 def test_a_diverging_fit_trial_stops_with_its_partial_run():
