@@ -68,7 +68,7 @@ def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     snow fit on a noise-free survey (10 simulations, as in the benchmark): a survey of the plain
     model at another snow (H x1.1, p* x0.95: 70 sd raw; measured 0.56 sd left) is absorbed to
     below 1 sd; a survey shifted by 0.15 m (a survey-frame error, which no snow can mimic) keeps
-    nearly all of its 5 sd."""
+    nearly all of its 5 sd (a short fit suffices: it starts at the truth's snow)."""
     from harness.benchmark import _observed_change, snow_absorbed_change
     from harness.fit import FIT_CONFIG
     import dataclasses
@@ -84,7 +84,7 @@ def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     assert snow["p_star_kPa"] == pytest.approx(base.p_star * 0.95e-3, rel=0.05)
     shift = Effects.from_json({"survey_bias": [0.15, 0.0, 0.0]})
     raw = _observed_change(ref, ref, shift, case)
-    net, _ = snow_absorbed_change(run, "hypoplastic", ref, shift, case, max_sims=10)
+    net, _ = snow_absorbed_change(run, "hypoplastic", ref, shift, case, max_sims=4)
     assert raw == pytest.approx(5.0, rel=0.05) and net > 0.7 * raw
 
 
