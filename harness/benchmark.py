@@ -11,8 +11,9 @@ on a noise-free survey of the truth simulated at those same fit settings, and th
 left is what counts. The refit of H and p* mimics part of many effects (a gradient, a run time
 shifted by drag), and what it absorbs to noise level no diagnosis can see. The raw change at the
 same snow is recorded too. An effect outside the library is raised (its first parameter) until
-the survey sees it at all, 3x raw: an invisible one would test nothing. The survey itself is sampled from the truth simulated at the converged
-settings (finer than the diagnosis's fit settings), and the diagnosis runs on the survey alone.
+the survey sees it at all, 3x raw: an invisible one would test nothing. The survey itself is
+sampled from the truth simulated at the converged settings (finer than the diagnosis's fit
+settings), and the diagnosis runs on the survey alone.
 
 Correct: the true effect named alone or within a group the diagnosis says it cannot separate
 (<= 2 with point times, <= 3 without); ``none`` for no effect; for an effect outside the library,
@@ -61,7 +62,7 @@ STRENGTH = {                           # typical magnitudes drawn (sign random w
     "extra_mass": lambda g: (g.uniform(12, 25),),
 }
 MAX_RAISES = 6                         # x1.6 each, within the effect's range
-VISIBLE = 3.0                          # x noise: the change a library effect must show beyond the snow
+VISIBLE = 3.0                          # x noise: a library effect's change beyond the snow, an outside one's raw
 SCALABLE = {"air_drag", "speed_friction", "edge_angle_offset", "slope_offset", "snow_gradient",
             "survey_bias"}
 # outside effects are raised (their first parameter: the step's size, the mass) until the survey
@@ -159,7 +160,7 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, pool=None):
     if kind == "hardness_step":        # drawn as a fraction of the track's extent down the slope
         params = [params[0], params[1] * float(np.max(refs[run.name].ref[:, 1]))]
     raw = net = 0.0
-    absorbed_snow = None
+    absorbed_snow = res_fit = None
     for _ in range(MAX_RAISES + 1):
         eff = _truth_effects(kind, params)
         if kind == "plastic_snow":
@@ -173,11 +174,16 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, pool=None):
                 if eff.active() else refs[run.name]
         if kind != "none":
             raw = net = _observed_change(res_eff, refs[run.name], eff, case)
-        if (kind in RAISED_OUTSIDE and raw >= VISIBLE) or kind not in SCALABLE | set(RAISED_OUTSIDE):
+        if kind not in SCALABLE and kind not in RAISED_OUTSIDE:
             break
-        if kind in SCALABLE and raw >= VISIBLE:             # worth the fit: what does the baseline's snow absorb?
-            phys = Effects() if kind == "survey_bias" else eff
-            res_fit = simulate(run, law=law, effects=phys, config=FIT_CONFIG, progress=False)
+        if raw >= VISIBLE:
+            if kind in RAISED_OUTSIDE:     # seen: how much the snow absorbs is part of the test
+                break
+            # worth the fit: what does the baseline's snow absorb? (a survey-frame error has no
+            # physics: its truth at the fit settings is the plain run, the same every attempt)
+            if res_fit is None or kind != "survey_bias":
+                phys = Effects() if kind == "survey_bias" else eff
+                res_fit = simulate(run, law=law, effects=phys, config=FIT_CONFIG, progress=False)
             net, absorbed_snow = snow_absorbed_change(run, law, res_fit, eff, case, pool=pool)
             if net >= VISIBLE:
                 break
