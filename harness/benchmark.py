@@ -68,6 +68,9 @@ SCALABLE = {"air_drag", "speed_friction", "edge_angle_offset", "slope_offset", "
 # outside effects are raised (their first parameter: the step's size, the mass) until the survey
 # sees them at all (raw change >= VISIBLE): how much of them the snow absorbs is part of the test
 RAISED_OUTSIDE = {"hardness_step": 1, "extra_mass": 1}
+# the summary's detection curve: library cases by their change beyond the snow fit, x noise (a
+# case is drawn at >= VISIBLE; how the share of correct verdicts grows with it is the diagnosis's power)
+VISIBILITY_BANDS = ((0.0, 6.0), (6.0, 12.0), (12.0, math.inf))
 
 
 def make_cases(n: int, seed: int, quick: bool = False) -> list[dict]:
@@ -100,6 +103,7 @@ def _truth_effects(kind, params) -> Effects:
 
 
 SNOW_FIT_SIMS = 10                     # budget of the benchmark's snow-absorption fit
+EVIDENCE_SIMS = 10                     # budget of the truth-evidence fit (truth_evidence)
 
 
 def _obs_vector(track_res, pts_xy, pts_t, run_time, times: bool, noise: float) -> np.ndarray:
@@ -206,6 +210,32 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, pool=None):
     return case, survey, truth
 
 
+def truth_evidence(case: dict, survey: Track, doc: dict, pool=None, max_sims: int = EVIDENCE_SIMS):
+    """The survey's own evidence for the truth, to tell a miss of the diagnosis from a survey that
+    cannot show the effect: the chi^2 (on the diagnosis's fit points, with its noise, fit-settings
+    error and priors, at its fit settings) that the true effect removes when it is fitted, with the
+    snow, from its true strength (and, for the law switch plastic_snow, from the truth's snow),
+    against the diagnosis's own baseline at its fitted snow. A library effect only (else None).
+    The diagnosis needs a score gain of NONE_GAIN beyond the k ln N penalty of its parameters."""
+    kind = case["truth"]
+    if kind not in LIBRARY or not case.get("params"):
+        return None
+    run = load_run(case["run"])
+    obs = observations(run, survey)
+    nz = doc["noise"]
+    obs.set_noise(noise_pos=nz["survey_noise_m"], disc_pos=nz["fit_settings_error_m"],
+                  disc_T=nz["fit_settings_time_error_s"])
+    model = Model(run, case["baseline"], obs, config=FIT_CONFIG, pool=pool)
+    H, p = doc["baseline_fit"]["H_N_mm3"] * 1e9, doc["baseline_fit"]["p_star_kPa"] * 1e3
+    (sim0,) = model.sims([(H, p, Effects())])
+    r0 = model.residual(sim0, Effects(), H, p, mask=~obs.held)
+    if kind == "plastic_snow":
+        snow = run.paper_snow()
+        H, p = snow.H, snow.p_star
+    fit = fit_model(model, kind, H0=H, p0=p, theta0=tuple(case["params"]), max_sims=max_sims, score=False)
+    return float(r0 @ r0 - fit.chi2_fit)
+
+
 def gap_to_truth(sim, eff: Effects, truth: dict, times: bool) -> dict:
     """A model's gap to the case's reality, without the survey's noise: the noise-free survey
     points (in the survey's frame) against the simulated track as the diagnosis presents it."""
@@ -253,8 +283,11 @@ def case_shrink(case: dict, doc: dict, key: str = "shrink"):
 
 
 def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = False, progress=True,
-                  log=print, cases: list | None = None) -> dict:
-    """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases')."""
+                  log=print, cases: list | None = None, evidence_fit: bool | None = None) -> dict:
+    """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases'); after each
+    diagnosis, unless ``evidence_fit`` is false (default: not in quick mode), the survey's own
+    evidence for its truth (``truth_evidence``)."""
+    evidence_fit = not quick if evidence_fit is None else evidence_fit
     wall0 = time.perf_counter()
     cases = make_cases(n, seed, quick=quick) if cases is None else [dict(c) for c in cases]
     refs = {name: simulate(name, config=TRUTH_CONFIG, progress=False)
@@ -276,6 +309,9 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
         gap_after = gap_before if sims.get("after") is None else \
             gap_to_truth(sims["after"], sims["winner_effects"], truth, case["times"])
         doc["shrink_to_truth"] = _shrinks(gap_before, gap_after)
+        t_ev = time.perf_counter()
+        evidence = truth_evidence(case, survey, doc, pool=pool) if evidence_fit else None
+        t_ev = time.perf_counter() - t_ev
         ok = correct(case, doc)
         row = dict(case, verdict=doc["verdict"], correct=ok, shrink=case_shrink(case, doc),
                    shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
@@ -284,14 +320,16 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
                    max_deviation_after_m=doc["max_deviation_after_m"],
                    run_time_error_before_s=doc["run_time_error_before_s"],
                    run_time_error_after_s=doc["run_time_error_after_s"],
-                   simulations=doc["simulations"], wall_time_s=time.perf_counter() - t0)
+                   simulations=doc["simulations"], wall_time_s=time.perf_counter() - t0 - t_ev,
+                   truth_evidence_chi2=evidence, noise=doc["noise"])
         results.append(row)
         v = doc["verdict"]
         log(f"case {case['case']:2d} {case['run']} truth {case['truth']:<17} "
             f"({'times' if case['times'] else 'no times'}, {case['observed_change_noise']:.0f}x noise, "
             f"{case['observed_change_net_noise']:.0f}x beyond the snow) -> "
             f"{'/'.join(v) if isinstance(v, list) else v:<30} {'ok' if ok else 'WRONG'} "
-            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s]")
+            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s]"
+            + ("" if evidence is None else f"; the truth's own fit gains chi^2 {evidence:.1f}"))
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             (Path(out) / f"case{case['case']:02d}.json").write_text(json.dumps(doc, default=str, indent=1))
@@ -323,12 +361,18 @@ def summarise(results) -> dict:
         v = [r[key] for r in lib if r.get(key) is not None and math.isfinite(r[key])]
         return float(np.median(v)) if v else None
     none = [r for r in results if r["truth"] == "none"]
+    bands = []
+    for lo, hi in VISIBILITY_BANDS:
+        rows = [r for r in lib if lo <= r.get("observed_change_net_noise", math.nan) < hi]
+        bands.append({"net_noise_from": lo, "net_noise_to": hi if math.isfinite(hi) else None,
+                      "cases": len(rows),
+                      "correct": sum(r["correct"] for r in rows)})
     return {"cases": len(results), "correct": sum(r["correct"] for r in results),
             "accuracy": sum(r["correct"] for r in results) / max(len(results), 1),
             "none_called_none": (sum(r["verdict"] == "none" for r in none) / len(none)) if none else None,
             "median_shrink_library": median("shrink"),
             "median_shrink_to_truth_library": median("shrink_to_truth"),
-            "matrix": matrix, "labels": labels}
+            "by_visibility": bands, "matrix": matrix, "labels": labels}
 
 
 def format_summary(s: dict) -> str:
@@ -345,6 +389,12 @@ def format_summary(s: dict) -> str:
           f"{fx(s.get('median_shrink_to_truth_library'))} against the noise-free truth")
     lines.append(f"correct {s['correct']}/{s['cases']} ({100 * s['accuracy']:.0f} %); none called none: "
                  f"{nn}; median shrink (library effects): {ms}")
+    bands = [b for b in s.get("by_visibility", []) if b["cases"]]
+    if bands:
+        lines.append("library effects by their change beyond the snow fit (x noise): " + "; ".join(
+            f"{b['net_noise_from']:g}-{b['net_noise_to']:g}: {b['correct']}/{b['cases']}"
+            if b["net_noise_to"] is not None else f">= {b['net_noise_from']:g}: {b['correct']}/{b['cases']}"
+            for b in bands))
     return "\n".join(lines)
 
 

@@ -101,6 +101,25 @@ class Observations:
     sigma_t: float | None
     held: np.ndarray                   # bool (n,): held-out points
     noise_source: str = ""
+    noise_pos: float = DEFAULT_NOISE   # m: the survey's own point noise (sigma_pos without the model's)
+    sd_T: float = DEFAULT_T_SD         # s: the survey's run-time noise
+    disc_pos: float = SIGMA_DISC       # m: the fit settings' track error
+    disc_T: float = SIGMA_T_DISC       # s: their run-time (and point-time) error
+    disc_source: str = "assumed (SIGMA_DISC, SIGMA_T_DISC)"
+
+    def set_noise(self, noise_pos=None, disc_pos=None, disc_T=None) -> None:
+        """Update the survey noise or the fit settings' error and the sigmas built from them."""
+        if noise_pos is not None:
+            self.noise_pos = noise_pos
+        if disc_pos is not None:
+            self.disc_pos = disc_pos
+        if disc_T is not None:
+            self.disc_T = disc_T
+        self.sigma_pos = math.hypot(self.noise_pos, self.disc_pos)
+        if self.sigma_T:
+            self.sigma_T = math.hypot(self.sd_T, self.disc_T)
+        if self.sigma_t:
+            self.sigma_t = math.hypot(POINT_T_SD, self.disc_T)
 
     @property
     def n_obs(self) -> int:
@@ -380,7 +399,7 @@ def observations(run, survey: Track) -> Observations:
     sigma_T = math.hypot(t_sd, SIGMA_T_DISC) if survey.run_time is not None else None
     sigma_t = math.hypot(POINT_T_SD, SIGMA_T_DISC) if survey.t is not None else None
     return Observations(survey=survey, sigma_pos=math.hypot(noise, SIGMA_DISC), sigma_T=sigma_T,
-                        sigma_t=sigma_t, held=held, noise_source=src)
+                        sigma_t=sigma_t, held=held, noise_source=src, noise_pos=noise, sd_T=t_sd)
 
 
 def where(model: Model, fit: Fit) -> dict:
@@ -502,7 +521,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
             base = cont
         if obs.noise_source.startswith("default") and base.sim is not None:
             est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
-            obs.sigma_pos = math.hypot(max(est, 0.01), SIGMA_DISC)
+            obs.set_noise(noise_pos=max(est, 0.01))
             obs.noise_source = f"estimated from the residual's roughness ({est:.3f} m)"
         chi2_per, _ = _noise_test(model, base)
         log(f"baseline: chi2/obs {chi2_per:.1f} (coarse settings)")
@@ -604,7 +623,9 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         "run_time_error_before_s": before["run_time_error_s"], "run_time_error_after_s": after["run_time_error_s"],
         "max_deviation_baseline_at_winner_snow_m": same_snow,
         "noise": {"sigma_pos_m": obs.sigma_pos, "source": obs.noise_source, "sigma_run_time_s": obs.sigma_T,
-                  "sigma_point_time_s": obs.sigma_t},
+                  "sigma_point_time_s": obs.sigma_t, "survey_noise_m": obs.noise_pos,
+                  "fit_settings_error_m": obs.disc_pos, "fit_settings_time_error_s": obs.disc_T,
+                  "fit_settings_error_source": obs.disc_source},
         "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
                    "has_point_times": survey.t is not None, "run_time_s": survey.run_time},
         "simulations": model.n_sims + (0 if final_config is None else 1 + len(fits)),

@@ -60,8 +60,9 @@ def write(doc: dict, survey, out) -> Path:
           f"(at the same snow {_f(sh.get('max_deviation_at_same_snow'), '.1f')}x), run-time error "
           f"{_f(sh['run_time_error'], '.1f')}x" + (f", point times {_f(sh['time_rms'], '.1f')}x" if sh.get("time_rms") else "") + ".", ""]
     L += ["## Where", "",
-          f"Noise: σ = {doc['noise']['sigma_pos_m'] * 100:.1f} cm per point ({doc['noise']['source']}, "
-          "with the fit settings' own few cm); intervals are where the 3-point smoothed cross-track "
+          f"Noise: σ = {doc['noise']['sigma_pos_m'] * 100:.1f} cm per point (survey {doc['noise']['source']}; "
+          f"with the fit settings' own {doc['noise'].get('fit_settings_error_m', math.nan) * 100:.1f} cm, "
+          f"{doc['noise'].get('fit_settings_error_source', 'assumed')}); intervals are where the 3-point smoothed cross-track "
           f"residual exceeds 3σ/√3 = {loc.get('threshold_m', 0):.2f} m. Growth: {loc.get('growth', {}).get('shape', '–')} "
           f"(mean |residual| {loc.get('growth', {}).get('first_third_mean_abs_m', math.nan):.2f} m in the first third, "
           f"{loc.get('growth', {}).get('last_third_mean_abs_m', math.nan):.2f} m in the last).", ""]

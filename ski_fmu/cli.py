@@ -176,7 +176,7 @@ def _cmd_diagnose_benchmark(args) -> int:
     if args.cases < 1:
         raise UserError(f"--cases must be at least 1, got {args.cases}")
     run_benchmark(args.cases, args.seed, json_path=args.json, out=args.out, quick=args.quick,
-                  progress=not args.quiet)
+                  progress=not args.quiet, evidence_fit=False if args.no_evidence else None)
     return 0
 
 
@@ -308,6 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
     db.add_argument("--json", help="write the cases, verdicts and matrix as JSON")
     db.add_argument("--out", help="folder for the cases' surveys and diagnoses")
     db.add_argument("--quick", action="store_true", help="coarse settings (the CI-sized version)")
+    db.add_argument("--no-evidence", action="store_true",
+                    help="skip the truth-evidence fit after each library case (about 10 simulations)")
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, Sledge.fmu, SledgeOnSnow.fmu and .ssp")

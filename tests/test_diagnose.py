@@ -63,6 +63,21 @@ def test_benchmark_cases_are_balanced_and_scoring_follows_the_issue():
     assert np.all([0.02 <= c["noise_m"] <= 0.05 for c in cases])
 
 
+def test_benchmark_summary_counts_verdicts_by_how_far_the_effect_shows():
+    """The detection curve: library cases binned by their change beyond the snow fit (x noise),
+    no-effect and outside cases left out of it."""
+    from harness.benchmark import summarise
+    rows = [dict(truth="air_drag", verdict="none", correct=False, observed_change_net_noise=4.0),
+            dict(truth="air_drag", verdict="air_drag", correct=True, observed_change_net_noise=5.9),
+            dict(truth="slope_offset", verdict="slope_offset", correct=True, observed_change_net_noise=6.0),
+            dict(truth="survey_bias", verdict="survey_bias", correct=True, observed_change_net_noise=40.0),
+            dict(truth="none", verdict="none", correct=True, observed_change_net_noise=0.0),
+            dict(truth="extra_mass", verdict="unexplained", correct=True, observed_change_net_noise=9.0)]
+    s = summarise(rows)
+    assert [(b["cases"], b["correct"]) for b in s["by_visibility"]] == [(2, 1), (1, 1), (1, 1)]
+    assert s["by_visibility"][-1]["net_noise_to"] is None and s["accuracy"] == 5 / 6
+
+
 def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     """The benchmark's 'moves the survey by 3x its noise' is measured after the baseline's own
     snow fit on a noise-free survey (10 simulations, as in the benchmark): a survey of the plain
@@ -123,17 +138,28 @@ def test_a_diverging_fit_trial_stops_with_its_partial_run():
 
 
 def test_tests_sized_blind_benchmark():
-    """The CI-sized benchmark: one blind XT survey without an effect (point times, small fit
-    budgets) through the benchmark's pipeline must be called none and scored correct. The full
-    benchmark (24 cases, every effect) is the documented command (README); in this quick mode
-    the small budgets misattributed an edge-angle offset and a frame error, see the README."""
+    """The CI-sized benchmark: two blind XT surveys with point times through the benchmark's
+    pipeline (small fit budgets): one without an effect must be called none; one with a speed
+    friction of 0.006 per m/s (about 36x the noise at the same snow, 35x beyond the snow fit;
+    measured) must be found, alone (point times separate it from drag and a slope offset), with
+    the point-time gap shrinking more than the issue's 3x against the survey and against the
+    noise-free truth (23x and 50x measured). The full benchmark (24 cases, every effect) is the
+    documented command (README); in this quick mode the small budgets misattributed an
+    edge-angle offset and a frame error, see the README."""
     from harness.benchmark import run_benchmark
     cases = [dict(case=0, truth="none", run="XT", noise_m=0.03, spacing_m=2.0, times=True, seed=11,
-                  params=None)]
-    res = run_benchmark(1, 0, quick=True, log=print, cases=cases)
-    (none,) = res["cases"]
+                  params=None),
+             dict(case=1, truth="speed_friction", run="XT", noise_m=0.03, spacing_m=2.0, times=True,
+                  seed=11, params=[0.006])]
+    res = run_benchmark(2, 0, quick=True, log=print, cases=cases)
+    none, sf = res["cases"]
     assert none["verdict"] == "none" and none["correct"]
-    assert res["summary"]["matrix"]["none"]["none"] == 1 and res["summary"]["accuracy"] == 1.0
+    assert sf["observed_change_net_noise"] >= 3.0 and sf["params"] == [0.006]   # not raised
+    assert sf["verdict"] == "speed_friction" and sf["correct"]
+    assert sf["shrink"] > 3.0 and sf["shrink_to_truth"] > 3.0
+    s = res["summary"]
+    assert s["matrix"]["none"]["none"] == 1 and s["matrix"]["speed_friction"]["speed_friction"] == 1
+    assert s["accuracy"] == 1.0 and s["by_visibility"][-1]["correct"] == 1
 
 
 def test_paper_case_xt_elastic_baseline_lacks_plastic_snow(tmp_path):
