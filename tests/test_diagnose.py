@@ -103,6 +103,35 @@ def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     assert raw == pytest.approx(5.0, rel=0.05) and net > 0.7 * raw
 
 
+def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
+    """The survey's own evidence for its truth (the chi^2 the true effect removes, refitted from
+    its true strength): on a noise-free survey of the plain XT run shifted by (0.1, 0.1) m, the
+    shift explains every position offset, so the evidence is the positions' whole chi^2 on the fit
+    points (bounded above by that plus the snow priors' part, which a refit may trade)."""
+    from harness.benchmark import _survey_points, truth_evidence
+    from harness.diagnose import Model
+    from harness.fit import FIT_CONFIG
+    run = load_run("XT")
+    snow = run.paper_snow()
+    ref = simulate(run, config=FIT_CONFIG, progress=False)
+    shift = Effects.from_json({"survey_bias": [0.1, 0.1, 0.0]})
+    case = {"case": 0, "truth": "survey_bias", "run": "XT", "params": [0.1, 0.1, 0.0],
+            "baseline": "hypoplastic", "times": False, "spacing_m": 2.0, "noise_m": 0.03}
+    pts, _ = _survey_points(ref, shift, case)
+    survey = Track(xy=pts, meta={"run": "XT", "run_time_s": f"{ref.run_time:.6f}", "noise_m": "0.03"})
+    doc = {"noise": {"survey_noise_m": 0.03, "fit_settings_error_m": 0.04, "fit_settings_time_error_s": 0.03},
+           "baseline_fit": {"H_N_mm3": snow.H * 1e-9, "p_star_kPa": snow.p_star * 1e-3}}
+    ev = truth_evidence(case, survey, doc, max_sims=6)
+    obs = observations(run, survey)
+    r0 = Model(run, "hypoplastic", obs, config=FIT_CONFIG).residual(ref, Effects(), snow.H, snow.p_star,
+                                                                     mask=~obs.held)
+    n_pos = int((~obs.held).sum())
+    pos2, prior2 = float(r0[:n_pos] @ r0[:n_pos]), float(r0[-2:] @ r0[-2:])
+    assert pos2 > 50.0                                  # the shift is plain to see (0.14 m over 5 cm)
+    assert 0.95 * pos2 <= ev <= pos2 + float(r0[n_pos] ** 2) + prior2 + 1e-6
+    assert truth_evidence(dict(case, truth="none", params=None), survey, doc) is None
+
+
 def test_benchmark_raises_an_invisible_outside_effect_until_the_survey_sees_it():
     """An effect outside the library is raised until the survey sees it at all (3 sd raw): a 3 %
     hardness step half-way down the XT track (drawn as a fraction of its extent down the fall
