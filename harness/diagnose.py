@@ -96,9 +96,9 @@ class DiagnosisError(ValueError):
 @dataclass
 class Observations:
     survey: Track
-    sigma_pos: float
-    sigma_T: float | None
-    sigma_t: float | None
+    sigma_pos: float                   # the sigmas are built by set_noise
+    sigma_T: float | None              # None: the survey has no run time
+    sigma_t: float | None              # None: no point times
     held: np.ndarray                   # bool (n,): held-out points
     noise_source: str = ""
     noise_pos: float = DEFAULT_NOISE   # m: the survey's own point noise (sigma_pos without the model's)
@@ -116,10 +116,8 @@ class Observations:
         if disc_T is not None:
             self.disc_T = disc_T
         self.sigma_pos = math.hypot(self.noise_pos, self.disc_pos)
-        if self.sigma_T:
-            self.sigma_T = math.hypot(self.sd_T, self.disc_T)
-        if self.sigma_t:
-            self.sigma_t = math.hypot(POINT_T_SD, self.disc_T)
+        self.sigma_T = math.hypot(self.sd_T, self.disc_T) if self.survey.run_time is not None else None
+        self.sigma_t = math.hypot(POINT_T_SD, self.disc_T) if self.survey.t is not None else None
 
     @property
     def n_obs(self) -> int:
@@ -396,10 +394,10 @@ def observations(run, survey: Track) -> Observations:
         t_sd = float(meta.get("run_time_noise_s", DEFAULT_T_SD))
     except ValueError:
         t_sd = DEFAULT_T_SD
-    sigma_T = math.hypot(t_sd, SIGMA_T_DISC) if survey.run_time is not None else None
-    sigma_t = math.hypot(POINT_T_SD, SIGMA_T_DISC) if survey.t is not None else None
-    return Observations(survey=survey, sigma_pos=math.hypot(noise, SIGMA_DISC), sigma_T=sigma_T,
-                        sigma_t=sigma_t, held=held, noise_source=src, noise_pos=noise, sd_T=t_sd)
+    obs = Observations(survey=survey, sigma_pos=math.nan, sigma_T=None, sigma_t=None, held=held,
+                       noise_source=src, noise_pos=noise, sd_T=t_sd)
+    obs.set_noise()                    # the sigmas from the noise and the fit settings' error
+    return obs
 
 
 def where(model: Model, fit: Fit) -> dict:
