@@ -185,8 +185,15 @@ def _snow_factor(y, grad, y0, step_rel, step_y, inv_step_w):
 # fields), the law flag, and the snow varying along the slope (ContactModel's snow_gradient,
 # hardness_step); P_VARY is nonzero when either of those is on (else the kernel skips them)
 (P_H, P_P_STAR, P_MU, P_V_STAR, P_V_MU, P_E1, P_E2, P_C_N, P_LAW, P_VARY, P_GRAD, P_Y0, P_STEP_REL,
- P_STEP_Y, P_STEP_INV_W) = range(15)
-N_PAR = 15
+ P_STEP_Y, P_STEP_INV_W, P_FORM) = range(16)
+N_PAR = 16
+# bits of par[P_FORM]: modelling choices DESIGN 4 leaves open (0: the defaults), for the
+# model-form study (harness/modelform.py). FORM_CENTROID: the normal force (and friction) acts
+# at the centroid of the penetrated area instead of the centre of pressure; FORM_SHEAR_MID: the
+# shear acts at, and its lateral velocity is taken at, the centre of the penetrated width
+# instead of the lower edge point
+FORM_CENTROID, FORM_SHEAR_MID = 1, 2
+CONTACT_FORMS = {"centroid": FORM_CENTROID, "shear_mid": FORM_SHEAR_MID}
 STEP_WIDTH = 0.5         # m, width of the smooth hardness step (ski_fmu.effects hardness_step)
 
 # fields of the per-sub-segment detail rows (last axis of ``sub_out``)
@@ -252,6 +259,9 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
     vary = par[P_VARY] != 0.0
     grad, y0 = par[P_GRAD], par[P_Y0]
     step_rel, step_y, inv_step_w = par[P_STEP_REL], par[P_STEP_Y], par[P_STEP_INV_W]
+    form = int(par[P_FORM])
+    at_centroid = (form & FORM_CENTROID) != 0
+    shear_mid = (form & FORM_SHEAR_MID) != 0
     err = np.zeros(3, dtype=np.int64)
     n_skis, n_seg, n_sub = sub_out.shape[0], sub_out.shape[1], sub_out.shape[2]
     R = np.empty((n_seg, 3, 3))             # columns: x_s, y_s, z_s of each segment in S
@@ -330,7 +340,9 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                     dG = _G(eb, u1, u2, k_ramp, r1, D) - _G(u_lo, u1, u2, k_ramp, r1, D)
                     Fp = Hl * cb * L * dG * inv_sb                               # Eq. 3 / Eq. 5
                     sig_bar = 0.0
-                    if dG > 0.0:
+                    if at_centroid:
+                        sig_bar = 0.5 * sig_max
+                    elif dG > 0.0:
                         dM = _M(eb, u1, u2, k_ramp, r1, D) - _M(u_lo, u1, u2, k_ramp, r1, D)
                         sig_bar = (eb * dG - dM) / (sb * dG)
                     sig_c = 0.0                      # loaded (p > 0) width along the base
@@ -343,6 +355,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                     elif eb > u1:
                         pt = k_ramp * ((1.0 - r1) * eb - r1 * D)
                     Fp = Hl * cb * L * w * pt
+                    sig_max = w
                     sig_bar = 0.5 * w
                     sig_c = w if pt > 0.0 else 0.0
                 qx = ex + sig_bar * upx             # centre of pressure on the base
@@ -365,10 +378,20 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                 Fn = Fp - (c_n * cb * sig_c * L) * vqz
                 if Fn < 0.0:
                     Fn = 0.0
-                # ---- shear (Eq. 6) across the edge tangent g in the snow plane
+                # ---- shear (Eq. 6) across the edge tangent g in the snow plane, at the lower
+                # edge (or, FORM_SHEAR_MID, at the centre of the penetrated width)
                 gx, gy = work[W_GX, j], work[W_GY, j]
                 nx, ny = -gy, gx                    # z x g: lateral direction in the snow plane
-                vl = vex * nx + vey * ny
+                if shear_mid:
+                    hm = 0.5 * sig_max
+                    rex += hm * upx
+                    rey += hm * upy
+                    rez += hm * sb
+                    vsx = vex + hm * (wy * sb - wz * upy)
+                    vsy = vey + hm * (wz * upx - wx * sb)
+                    vl = vsx * nx + vsy * ny
+                else:
+                    vl = vex * nx + vey * ny
                 Fs = -pl * eb * L * _smooth_sign(vl * inv_v_star)
                 sx, sy = Fs * nx, Fs * ny
                 # ---- friction (Eq. 7) along the edge tangent, at the centre of pressure
@@ -449,10 +472,16 @@ class ContactModel:
     10 m down the fall line), times ``1 + rel S(y)`` for ``hardness_step=(rel, y_m)``, S a smooth
     (C1) step from 0 to 1 over STEP_WIDTH = 0.5 m centred on y_m. ``set_mu`` changes the
     friction coefficient between evaluations (no allocation).
+
+    ``forms``: alternative readings of DESIGN 4 for the model-form study (names of
+    CONTACT_FORMS): ``"centroid"`` applies the normal force and friction at the centroid of the
+    penetrated area, ``"shear_mid"`` the shear at the centre of the penetrated width. None by
+    default (the centre of pressure, the edge point).
     """
 
     def __init__(self, skis, snow: Snow, law: str = "hypoplastic", n_sub: int = 16, *,
-                 snow_gradient: float = 0.0, snow_y0: float = 0.0, hardness_step=None):
+                 snow_gradient: float = 0.0, snow_y0: float = 0.0, hardness_step=None,
+                 forms=()):
         if law not in LAWS:
             raise ValueError(f"unknown contact law {law!r}: use one of {', '.join(LAWS)}")
         if isinstance(n_sub, bool) or not isinstance(n_sub, (int, np.integer)) or n_sub < 1:
@@ -489,8 +518,13 @@ class ContactModel:
         self._par = np.zeros(N_PAR)
         self._par[:P_VARY] = [sn.H, sn.p_star, sn.mu, sn.v_star, sn.v_mu, sn.e1_ratio, sn.e2_ratio,
                               sn.c_n, 1.0 if law == "hypoplastic" else 0.0]
+        unknown = [f for f in forms if f not in CONTACT_FORMS]
+        if unknown:
+            raise ValueError(f"unknown contact form {unknown[0]!r}: use {', '.join(CONTACT_FORMS)}")
+        self.forms = tuple(sorted(set(forms)))
         self._par[P_VARY:] = [1.0 if vary else 0.0, self.snow_gradient / 10.0, self.snow_y0,
-                              step_rel, step_y, 1.0 / STEP_WIDTH]
+                              step_rel, step_y, 1.0 / STEP_WIDTH,
+                              float(sum(CONTACT_FORMS[f] for f in self.forms))]
         n = self.n_skis
         self._shapes = ((n, N_SEGMENTS, 3), (n, N_SEGMENTS, 4))
 
