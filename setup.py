@@ -1,0 +1,55 @@
+"""Builds the C contact kernel (ski_fmu/csrc) into ski_fmu/_ski_contact*.so; the package's metadata
+is in pyproject.toml.
+
+The library is a plain C shared library loaded with ctypes (ski_fmu/_ckernel.py), not a Python
+extension module: the physics C stays free of Python headers and the same sources build the
+native FMU. setuptools' Extension is used only because it knows the platform's compiler and
+where the built file goes (in place for ``pip install -e .``, into the wheel for
+``pip install .``). It would ask the linker to export a ``PyInit_<name>`` symbol on platforms
+that need an export list (Windows); ``get_export_symbols`` is overridden to export the C API's
+own functions instead, so no Python stub is compiled in.
+"""
+import re
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+CSRC = Path("ski_fmu") / "csrc"
+# -O2 without -march: the library must run on any x86-64 (or other) machine of its platform;
+# -fno-math-errno: sqrt need not set errno (nothing reads it), so it is one instruction and the
+# loops with square roots can be vectorised -- the same numbers, about twice as fast;
+# -ffp-contract=off: no fused multiply-adds, so that the results agree bit for bit with the numba
+# oracle (and do not depend on the target's FMA)
+GCC_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-ffp-contract=off", "-Wall", "-Wextra",
+             "-Wpedantic", "-Werror"]
+
+
+def api_functions() -> list[str]:
+    """The skc_* functions the header declares (SKC_API)."""
+    header = (CSRC / "ski_contact.h").read_text(encoding="ascii")
+    return re.findall(r"SKC_API\s+[\w\s\*]*?\b(skc_\w+)\s*\(", header)
+
+
+class BuildCLibrary(build_ext):
+    def get_export_symbols(self, ext):
+        return api_functions()
+
+    def build_extensions(self):
+        for ext in self.extensions:
+            if self.compiler.compiler_type == "msvc":
+                ext.libraries = []              # libm is part of the C runtime there
+            else:
+                ext.extra_compile_args = GCC_FLAGS
+        super().build_extensions()
+
+
+setup(
+    ext_modules=[Extension(
+        "ski_fmu._ski_contact",
+        sources=[str(CSRC / "ski_contact.c")],
+        depends=[str(CSRC / "ski_contact.h"), str(CSRC / "ski_kernel.inc")],
+        libraries=["m"],
+    )],
+    cmdclass={"build_ext": BuildCLibrary},
+)

@@ -1,0 +1,560 @@
+/*
+ * ski_contact.c -- the ski-snow contact model (DESIGN 4; paper Eq. 1-7): models, parameters,
+ * the sub-segment layout, checks and messages. The kernel itself is in ski_kernel.inc.
+ * See ski_contact.h for the API, the array layouts, units and the memory model.
+ *
+ * C99, libm only. Compile e.g. gcc -std=c99 -O2 -Wall -Wextra -Wpedantic -Werror (add
+ * -ffp-contract=off on targets with FMA for bit-for-bit agreement with the numba oracle).
+ */
+#include "ski_contact.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define N_SEG SKC_N_SEGMENTS
+
+#define QUAT_NORM_TOL 1e-2       /* |q| may differ from 1 by this much and is normalised */
+#define SIN_BETA_FLAT 1e-9       /* below this the base is flat: no division by sin(beta) */
+#define DEPTH_TOL 1e-12          /* m; a frontal groove deeper by less is round-off, not
+                                    unloading */
+#define SNOW_FACTOR_MIN 0.1      /* the gradient never softens the snow below 10 % */
+#define THIRD (1.0 / 3.0)
+#define MODEL_MAGIC 0x536b6331UL /* "Skc1": tells a model from stray memory */
+
+/* fields of a running-surface row (3 coordinates in S each): the centre-line cubic
+ * C(t) = sum c_k t^k, the coefficients d_k of T = -dC/dt (not normalised; the curve runs
+ * rearward, so -d/dt points forward) and the cross direction before orthogonalisation,
+ * y0 + t dy; rows 0 .. N_SEG-2 are the pieces between segment centres, row N_SEG-1 the straight
+ * extension in front of seg[0], row N_SEG the one behind the last segment (ski_fmu.surface) */
+enum { K_C0 = 0, K_C1 = 3, K_C2 = 6, K_C3 = 9, K_D1 = 12, K_D2 = 15, K_D3 = 18, K_Y0 = 21,
+       K_DY = 24, N_CURVE = 27 };
+#define N_ROWS (N_SEG + 1)
+
+/* fields of the sub-segment constants, geo[s][G_*][j], j = i n_sub + k front to tail: curve
+ * parameter, length, base width, d width / d forward distance */
+enum { G_T = 0, G_LEN, G_WIDTH, G_DW, N_GEO };
+
+/* fields of the work rows handed from pass 1 to pass 2, work[W_*][j]: the lower edge point; the
+ * unit vector up the base from the lower edge (x, y; its z is sin(beta)); |sin(beta)| before
+ * its clip to 1; the unit edge tangent g in the snow plane (x, y) and the length it was
+ * normalised from (pass 2 takes (0, 1) where that is 0) */
+enum { W_EX = 0, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY, W_NG, N_WORK };
+
+/* sub-segments per block of pass 1 (ski_kernel.inc, edges); the rows of geo and work are padded
+ * to a multiple of LANES plus one block */
+#define LANES 4
+
+/* a run: sub-segments j in [first, end) on one curve row; the points of a row are consecutive,
+ * and a segment's sub-segments lie on at most two rows (its front and rear half) */
+#define MAX_RUNS (2 * N_SEG)
+
+/* The model: this header, then (offsets from its start, see model_layout) geo
+ * [n_skis][N_GEO][stride] and work [N_WORK][stride] doubles (stride: n_j padded, see LANES),
+ * runs [n_skis][MAX_RUNS][3] and n_runs [n_skis] ints. No pointers inside: the block may be
+ * copied with memcpy. */
+struct skc_model {
+    unsigned long magic;
+    size_t size;                 /* bytes of the block */
+    int n_skis;
+    int n_sub;
+    int n_j;                     /* sub-segments per ski, N_SEG n_sub */
+    int stride;                  /* of the rows of geo and work: n_j padded (LANES) */
+    double R[N_SEG * 9];         /* per segment, row-major: columns x_s, y_s, z_s in S */
+    double curve[N_ROWS * N_CURVE];
+};
+
+typedef struct layout {
+    size_t geo, work, runs, n_runs, size;      /* byte offsets, total size */
+} layout;
+
+static size_t row_stride(int n_sub)
+{
+    const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
+    return (n_j + LANES - 1) / LANES * LANES + LANES;
+}
+
+static int model_layout(int n_skis, int n_sub, layout *lay)
+{
+    size_t stride;
+    if (n_skis < 1 || n_sub < 1 || n_sub > SKC_MAX_SUB)
+        return 0;
+    stride = row_stride(n_sub);
+    lay->geo = sizeof(struct skc_model);       /* a multiple of the alignment of double */
+    lay->work = lay->geo + sizeof(double) * (size_t)n_skis * N_GEO * stride;
+    lay->runs = lay->work + sizeof(double) * N_WORK * stride;
+    lay->n_runs = lay->runs + sizeof(int) * (size_t)n_skis * MAX_RUNS * 3;
+    lay->size = lay->n_runs + sizeof(int) * (size_t)n_skis;
+    return 1;
+}
+
+#define AT(model, type, offset) ((type *)((char *)(model) + (offset)))
+
+/* derived constants of one evaluation (from skc_params) */
+typedef struct kernel_constants {
+    double H, p_star, mu, c_n, r1;
+    double k_ramp;               /* r2 / (r2 - r1): slope of the unloading ramp (Eq. 4) */
+    double u1_per_D, u2_per_D;   /* u1 = r1 D / (1 - r1), u2 = r2 D / (1 - r2) (DESIGN 4.5) */
+    double inv_v_star, inv_v_mu;
+    double grad, y0, step_rel, step_y, inv_step_w;
+    int hypo, vary, at_centroid, shear_mid;
+} kernel_constants;
+
+/* ------------------------------------------------------------------------------- helpers */
+
+static void set_error(skc_error *err, int status, int ski, int segment, int param, double value)
+{
+    if (err != NULL) {
+        err->status = status;
+        err->ski = ski;
+        err->segment = segment;
+        err->param = param;
+        err->value = value;
+    }
+}
+
+/* Odd, C1 crossing: 1.5 x - 0.5 x^3 on |x| < 1, sign(x) beyond (value 1, slope 0 at |x| = 1):
+ * the smooth shear (Eq. 6) and friction (Eq. 7) crossings */
+static double smooth_sign(double x)
+{
+    if (x >= 1.0)
+        return 1.0;
+    if (x <= -1.0)
+        return -1.0;
+    return x * (1.5 - 0.5 * x * x);
+}
+
+/* Antiderivative int_0^u p~(u') du' of the dimensionless hypoplastic pressure (Eq. 4,
+ * continuous reading; DESIGN 4.5): p~ = u above u2, k ((1 - r1) u - r1 D) on (u1, u2], 0 below
+ * u1. D = 0 (loading, and the elastic law, Eq. 2) gives u^2 / 2, taken directly. */
+static double G_int(double u, double u1, double u2, double k, double r1, double D)
+{
+    double b, g;
+    if (u <= u1)
+        return 0.0;
+    if (D == 0.0)
+        return 0.5 * (u * u);
+    b = u < u2 ? u : u2;
+    g = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1));
+    if (u > u2)
+        g += 0.5 * (u * u - u2 * u2);
+    return g;
+}
+
+/* First moment int_0^u u' p~(u') du' (for the centre of pressure); u^3 / 3 for D = 0. */
+static double M_int(double u, double u1, double u2, double k, double r1, double D)
+{
+    double b, m;
+    if (u <= u1)
+        return 0.0;
+    if (D == 0.0)
+        return (u * u * u) * THIRD;
+    b = u < u2 ? u : u2;
+    m = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1) - 0.5 * r1 * D * (b * b - u1 * u1));
+    if (u > u2)
+        m += (u * u * u - u2 * u2 * u2) * THIRD;
+    return m;
+}
+
+/* Factor on H and p* at y (m, down the fall line in S): the linear gradient
+ * max(0.1, 1 + grad (y - y0)) times the smooth hardness step 1 + step_rel S(u),
+ * u = (y - step_y) / width + 1/2, S the C1 smoothstep 3 u^2 - 2 u^3 on [0, 1] (0 below, 1 above:
+ * the step is centred on step_y and takes `width`) */
+static double snow_factor(double y, double grad, double y0, double step_rel, double step_y,
+                          double inv_step_w)
+{
+    double f = 1.0 + grad * (y - y0);
+    if (f < SNOW_FACTOR_MIN)
+        f = SNOW_FACTOR_MIN;
+    if (step_rel != 0.0) {
+        const double u = (y - step_y) * inv_step_w + 0.5;
+        if (u >= 1.0)
+            f *= 1.0 + step_rel;
+        else if (u > 0.0)
+            f *= 1.0 + step_rel * (u * u * (3.0 - 2.0 * u));
+    }
+    return f;
+}
+
+/* the kernel, compiled once (the tangent would include it again, see ski_kernel.inc) */
+#define SKC_KNAME(name) name
+#include "ski_kernel.inc"
+#undef SKC_KNAME
+
+/* ------------------------------------------------------------------ sub-segment layout */
+
+/* Sub-segment constants of one ski in its own frame (DESIGN 4.1-4.2; ski_fmu.surface
+ * point_layout): sub-segment k of segment i is centred at segment-local x = l/2 - (k + 1/2) l /
+ * n_sub; a point at x >= 0 lies on the piece from the segment in front (parameter
+ * t = (span - x) / span), one at x < 0 on the piece to the segment behind (t = -x / span), span
+ * the distance between the two centres; in front of seg[0] and behind the last segment on the
+ * straight extensions (t = -x). The width varies linearly from the front to the rear end. */
+static void ski_layout(const skc_ski *ski, int n_sub, size_t stride, double *geo, int *runs,
+                       int *n_runs)
+{
+    const int n_j = N_SEG * n_sub;
+    const double *l = ski->length;
+    int i, k, j, prev_row = -1, nr = 0;
+    for (i = 0; i < N_SEG; i++) {
+        for (k = 0; k < n_sub; k++) {
+            const double xs = 0.5 * l[i] - ((k + 0.5) * l[i]) / n_sub;
+            const double frac = (0.5 * l[i] - xs) / l[i];  /* 0 at the front end, 1 at the rear */
+            int row;
+            double t;
+            if (xs >= 0.0 && i > 0) {
+                const double span = 0.5 * (l[i - 1] + l[i]);
+                row = i - 1;
+                t = (span - xs) / span;
+            } else if (xs < 0.0 && i < N_SEG - 1) {
+                const double span = 0.5 * (l[i] + l[i + 1]);
+                row = i;
+                t = -xs / span;
+            } else {
+                row = i == 0 ? N_SEG - 1 : N_SEG;
+                t = -xs;
+            }
+            j = i * n_sub + k;
+            geo[G_T * stride + j] = t;
+            geo[G_LEN * stride + j] = l[i] / n_sub;
+            geo[G_WIDTH * stride + j] = ski->width_front[i]
+                                     + (ski->width_rear[i] - ski->width_front[i]) * frac;
+            geo[G_DW * stride + j] = (ski->width_front[i] - ski->width_rear[i]) / l[i];
+            if (row != prev_row) {      /* a new run (at most MAX_RUNS, see above) */
+                if (nr > 0)
+                    runs[3 * (nr - 1) + 2] = j;
+                runs[3 * nr] = row;
+                runs[3 * nr + 1] = j;
+                nr++;
+                prev_row = row;
+            }
+        }
+    }
+    runs[3 * (nr - 1) + 2] = n_j;
+    *n_runs = nr;
+}
+
+static int check_ski(const skc_ski *ski, int s, skc_error *err)
+{
+    int i, f;
+    for (i = 0; i < N_SEG; i++) {
+        const double v[3] = {ski->length[i], ski->width_front[i], ski->width_rear[i]};
+        for (f = 0; f < 3; f++) {
+            if (!(isfinite(v[f]) && v[f] > 0.0)) {
+                set_error(err, SKC_ERR_SKI, s, i, f, v[f]);
+                return SKC_ERR_SKI;
+            }
+        }
+    }
+    return SKC_OK;
+}
+
+/* ------------------------------------------------------------------------------- models */
+
+size_t skc_model_size(int n_skis, int n_sub)
+{
+    layout lay;
+    return model_layout(n_skis, n_sub, &lay) ? lay.size : 0;
+}
+
+skc_status skc_model_init(void *mem, size_t size, int n_skis, int n_sub, const skc_ski *skis,
+                          skc_model **model, skc_error *err)
+{
+    layout lay;
+    skc_model *m = (skc_model *)mem;
+    int s;
+    set_error(err, SKC_OK, -1, -1, -1, 0.0);
+    if (model != NULL)
+        *model = NULL;
+    if (n_skis < 1) {
+        set_error(err, SKC_ERR_N_SKIS, -1, -1, -1, n_skis);
+        return SKC_ERR_N_SKIS;
+    }
+    if (n_sub < 1 || n_sub > SKC_MAX_SUB) {
+        set_error(err, SKC_ERR_N_SUB, -1, -1, -1, n_sub);
+        return SKC_ERR_N_SUB;
+    }
+    model_layout(n_skis, n_sub, &lay);
+    if (mem == NULL || skis == NULL || size < lay.size
+            || (uintptr_t)mem % sizeof(double) != 0) {
+        set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, (double)size);
+        return SKC_ERR_ARGUMENT;
+    }
+    for (s = 0; s < n_skis; s++)
+        if (check_ski(skis + s, s, err) != SKC_OK)
+            return SKC_ERR_SKI;
+    memset(mem, 0, lay.size);
+    m->magic = MODEL_MAGIC;
+    m->size = lay.size;
+    m->n_skis = n_skis;
+    m->n_sub = n_sub;
+    m->n_j = N_SEG * n_sub;
+    m->stride = (int)row_stride(n_sub);
+    for (s = 0; s < n_skis; s++)
+        ski_layout(skis + s, n_sub, (size_t)m->stride,
+                   AT(m, double, lay.geo) + (size_t)s * N_GEO * (size_t)m->stride,
+                   AT(m, int, lay.runs) + (size_t)s * MAX_RUNS * 3, AT(m, int, lay.n_runs) + s);
+    if (model != NULL)
+        *model = m;
+    return SKC_OK;
+}
+
+skc_status skc_model_create(int n_skis, int n_sub, const skc_ski *skis, skc_model **model,
+                            skc_error *err)
+{
+    size_t size = skc_model_size(n_skis, n_sub);
+    void *mem;
+    skc_status st;
+    if (model == NULL) {
+        set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, 0.0);
+        return SKC_ERR_ARGUMENT;
+    }
+    *model = NULL;
+    if (size == 0)          /* let init report n_skis or n_sub */
+        return skc_model_init(NULL, 0, n_skis, n_sub, skis, model, err);
+    mem = malloc(size);
+    if (mem == NULL) {
+        set_error(err, SKC_ERR_MEMORY, -1, -1, -1, (double)size);
+        return SKC_ERR_MEMORY;
+    }
+    st = skc_model_init(mem, size, n_skis, n_sub, skis, model, err);
+    if (st != SKC_OK)
+        free(mem);
+    return st;
+}
+
+void skc_model_free(skc_model *model)
+{
+    if (model != NULL) {
+        model->magic = 0;
+        free(model);
+    }
+}
+
+int skc_model_n_skis(const skc_model *model)
+{
+    return model != NULL && model->magic == MODEL_MAGIC ? model->n_skis : 0;
+}
+
+int skc_model_n_sub(const skc_model *model)
+{
+    return model != NULL && model->magic == MODEL_MAGIC ? model->n_sub : 0;
+}
+
+/* --------------------------------------------------------------------------- parameters */
+
+/* the range of each parameter, as in ski_fmu.contact.Snow and ContactModel */
+static const char *const PARAM_NAMES[SKC_N_PARAMS] = {
+    "H", "p_star", "mu", "v_star", "v_mu", "e1_ratio", "e2_ratio", "c_n", "grad", "y0",
+    "step_rel", "step_y", "step_width", "law", "form"};
+static const char *const PARAM_RULES[SKC_N_PARAMS] = {
+    "must be finite and > 0", "must be finite and >= 0", "must be finite and >= 0",
+    "must be finite and > 0", "must be finite and > 0", "needs 0 < e1_ratio < e2_ratio < 1",
+    "needs 0 < e1_ratio < e2_ratio < 1", "must be finite and >= 0", "must be finite",
+    "must be finite", "must be finite and > -1", "must be finite", "must be finite and > 0",
+    "must be 1 (elastic) or 2 (hypoplastic)", "must be a combination of the bits 1 and 2"};
+
+static int bad_param(skc_error *err, int param, double value)
+{
+    set_error(err, SKC_ERR_PARAM, -1, -1, param, value);
+    return SKC_ERR_PARAM;
+}
+
+skc_status skc_params_check(const skc_params *par, skc_error *err)
+{
+    set_error(err, SKC_OK, -1, -1, -1, 0.0);
+    if (par == NULL) {
+        set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, 0.0);
+        return SKC_ERR_ARGUMENT;
+    }
+    if (!(isfinite(par->H) && par->H > 0.0))
+        return bad_param(err, SKC_P_H, par->H);
+    if (!(isfinite(par->p_star) && par->p_star >= 0.0))
+        return bad_param(err, SKC_P_P_STAR, par->p_star);
+    if (!(isfinite(par->mu) && par->mu >= 0.0))
+        return bad_param(err, SKC_P_MU, par->mu);
+    if (!(isfinite(par->v_star) && par->v_star > 0.0))
+        return bad_param(err, SKC_P_V_STAR, par->v_star);
+    if (!(isfinite(par->v_mu) && par->v_mu > 0.0))
+        return bad_param(err, SKC_P_V_MU, par->v_mu);
+    if (!(isfinite(par->e1_ratio) && par->e1_ratio > 0.0 && par->e1_ratio < par->e2_ratio))
+        return bad_param(err, SKC_P_E1_RATIO, par->e1_ratio);
+    if (!(isfinite(par->e2_ratio) && par->e2_ratio < 1.0))
+        return bad_param(err, SKC_P_E2_RATIO, par->e2_ratio);
+    if (!(isfinite(par->c_n) && par->c_n >= 0.0))
+        return bad_param(err, SKC_P_C_N, par->c_n);
+    if (!isfinite(par->grad))
+        return bad_param(err, SKC_P_GRAD, par->grad);
+    if (!isfinite(par->y0))
+        return bad_param(err, SKC_P_Y0, par->y0);
+    if (!(isfinite(par->step_rel) && par->step_rel > -1.0))
+        return bad_param(err, SKC_P_STEP_REL, par->step_rel);
+    if (!isfinite(par->step_y))
+        return bad_param(err, SKC_P_STEP_Y, par->step_y);
+    if (!(isfinite(par->step_width) && par->step_width > 0.0))
+        return bad_param(err, SKC_P_STEP_WIDTH, par->step_width);
+    if (par->law != SKC_LAW_ELASTIC && par->law != SKC_LAW_HYPOPLASTIC)
+        return bad_param(err, SKC_P_LAW, par->law);
+    if ((par->form & ~(SKC_FORM_CENTROID | SKC_FORM_SHEAR_MID)) != 0)
+        return bad_param(err, SKC_P_FORM, par->form);
+    return SKC_OK;
+}
+
+static void kernel_setup(const skc_params *par, kernel_constants *kc)
+{
+    const double r1 = par->e1_ratio, r2 = par->e2_ratio;
+    kc->H = par->H;
+    kc->p_star = par->p_star;
+    kc->mu = par->mu;
+    kc->c_n = par->c_n;
+    kc->r1 = r1;
+    kc->k_ramp = r2 / (r2 - r1);
+    kc->u1_per_D = r1 / (1.0 - r1);        /* Eq. 4: u1 = r1 D / (1 - r1) */
+    kc->u2_per_D = r2 / (1.0 - r2);        /* u2 = r2 D / (1 - r2) */
+    kc->inv_v_star = 1.0 / par->v_star;
+    kc->inv_v_mu = 1.0 / par->v_mu;
+    kc->grad = par->grad;
+    kc->y0 = par->y0;
+    kc->step_rel = par->step_rel;
+    kc->step_y = par->step_y;
+    kc->inv_step_w = 1.0 / par->step_width;
+    kc->hypo = par->law == SKC_LAW_HYPOPLASTIC;
+    /* the snow factor is skipped when both variations are off (then it is exactly 1) */
+    kc->vary = par->grad != 0.0 || par->step_rel != 0.0;
+    kc->at_centroid = (par->form & SKC_FORM_CENTROID) != 0;
+    kc->shear_mid = (par->form & SKC_FORM_SHEAR_MID) != 0;
+}
+
+double skc_snow_factor(const skc_params *par, double y)
+{
+    if (par->grad == 0.0 && par->step_rel == 0.0)
+        return 1.0;
+    return snow_factor(y, par->grad, par->y0, par->step_rel, par->step_y, 1.0 / par->step_width);
+}
+
+/* ---------------------------------------------------------------------------- evaluation */
+
+skc_status skc_evaluate(skc_model *model, const skc_params *par, const skc_inputs *in,
+                        skc_outputs *out, skc_error *err)
+{
+    kernel_constants kc;
+    layout lay;
+    int s, st;
+    size_t n_j, stride;
+    if (model == NULL || model->magic != MODEL_MAGIC) {
+        set_error(err, SKC_ERR_MODEL, -1, -1, -1, 0.0);
+        return SKC_ERR_MODEL;
+    }
+    if (in == NULL || out == NULL || in->pos == NULL || in->quat == NULL || in->vel == NULL
+            || in->omega == NULL || out->seg == NULL || out->totals == NULL) {
+        set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, 0.0);
+        return SKC_ERR_ARGUMENT;
+    }
+    st = skc_params_check(par, err);
+    if (st != SKC_OK)
+        return (skc_status)st;
+    kernel_setup(par, &kc);
+    model_layout(model->n_skis, model->n_sub, &lay);
+    n_j = (size_t)model->n_j;
+    stride = (size_t)model->stride;
+    for (s = 0; s < model->n_skis; s++) {
+        const size_t o3 = (size_t)s * N_SEG * 3;
+        const double *geo = AT(model, double, lay.geo) + (size_t)s * N_GEO * stride;
+        double *work = AT(model, double, lay.work);
+        int seg_bad = -1;
+        double value = 0.0;
+        st = frames(in->pos + o3, in->quat + (size_t)s * N_SEG * 4, in->vel + o3,
+                    in->omega + o3, model->R, model->curve, &seg_bad, &value);
+        if (st != SKC_OK) {
+            set_error(err, st, s, seg_bad, -1, value);
+            return (skc_status)st;
+        }
+        edges(model->curve, AT(model, int, lay.runs) + (size_t)s * MAX_RUNS * 3,
+              AT(model, int, lay.n_runs)[s], geo + G_T * stride, geo + G_WIDTH * stride,
+              geo + G_DW * stride, work + W_EX * stride, work + W_EY * stride,
+              work + W_EZ * stride, work + W_UPX * stride, work + W_UPY * stride,
+              work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride,
+              work + W_NG * stride);
+        ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work, model->n_sub,
+                   stride, out->seg + (size_t)s * N_SEG * SKC_N_SEG_OUT,
+                   out->totals + SKC_N_TOTALS * s,
+                   out->sub != NULL ? out->sub + (size_t)s * n_j * SKC_N_FIELDS : NULL);
+    }
+    return SKC_OK;
+}
+
+/* ------------------------------------------------------------------------------ messages */
+
+const char *skc_status_text(int status)
+{
+    switch (status) {
+    case SKC_OK: return "no error";
+    case SKC_ERR_POS: return "position (pos) is not finite (NaN or Inf)";
+    case SKC_ERR_QUAT: return "quaternion (quat) is not finite (NaN or Inf)";
+    case SKC_ERR_QUAT_NORM: return "quaternion (quat) is not of unit length";
+    case SKC_ERR_VEL: return "velocity (vel) is not finite (NaN or Inf)";
+    case SKC_ERR_OMEGA: return "angular velocity (omega) is not finite (NaN or Inf)";
+    case SKC_ERR_PARAM: return "a parameter is out of its range";
+    case SKC_ERR_N_SUB: return "n_sub is outside 1..SKC_MAX_SUB";
+    case SKC_ERR_N_SKIS: return "n_skis is below 1";
+    case SKC_ERR_SKI: return "a segment length or width is not finite and positive";
+    case SKC_ERR_ARGUMENT: return "a required pointer is NULL, or the memory is too small or "
+                                  "misaligned";
+    case SKC_ERR_MODEL: return "not an initialised model";
+    case SKC_ERR_MEMORY: return "out of memory";
+    default: return "unknown status";
+    }
+}
+
+const char *skc_param_name(int param)
+{
+    return param >= 0 && param < SKC_N_PARAMS ? PARAM_NAMES[param] : "?";
+}
+
+/* v as the shortest of %.15g and %.17g that reads back as v (as Python's repr does mostly) */
+static const char *number(double v, char *text, size_t size)
+{
+    snprintf(text, size, "%.15g", v);
+    if (isfinite(v) && strtod(text, NULL) != v)
+        snprintf(text, size, "%.17g", v);
+    return text;
+}
+
+int skc_error_message(const skc_error *err, char *buf, size_t size)
+{
+    static const char *const SKI_FIELDS[3] = {"length", "width_front", "width_rear"};
+    char dummy[1], v[32];
+    if (buf == NULL || size == 0) {         /* only the length is wanted */
+        buf = dummy;
+        size = 1;
+    }
+    if (err == NULL)
+        return snprintf(buf, size, "%s", skc_status_text(SKC_ERR_ARGUMENT));
+    switch (err->status) {
+    case SKC_ERR_POS: case SKC_ERR_QUAT: case SKC_ERR_VEL: case SKC_ERR_OMEGA:
+        return snprintf(buf, size, "ski[%d].seg[%d]: %s", err->ski + 1, err->segment,
+                        skc_status_text(err->status));
+    case SKC_ERR_QUAT_NORM:
+        return snprintf(buf, size, "ski[%d].seg[%d]: quaternion (quat) has length %.6g, not 1 "
+                        "(tolerance %g)", err->ski + 1, err->segment, err->value, QUAT_NORM_TOL);
+    case SKC_ERR_PARAM:
+        return snprintf(buf, size, "parameter %s = %s %s", skc_param_name(err->param),
+                        number(err->value, v, sizeof v),
+                        err->param >= 0 && err->param < SKC_N_PARAMS
+                        ? PARAM_RULES[err->param] : "is out of range");
+    case SKC_ERR_N_SUB:
+        return snprintf(buf, size, "n_sub = %s must be an integer in 1..%d",
+                        number(err->value, v, sizeof v), SKC_MAX_SUB);
+    case SKC_ERR_N_SKIS:
+        return snprintf(buf, size, "n_skis = %s must be at least 1",
+                        number(err->value, v, sizeof v));
+    case SKC_ERR_SKI:
+        return snprintf(buf, size, "ski[%d].seg[%d]: %s = %s must be finite and positive",
+                        err->ski + 1, err->segment,
+                        err->param >= 0 && err->param < 3 ? SKI_FIELDS[err->param] : "?",
+                        number(err->value, v, sizeof v));
+    default:
+        return snprintf(buf, size, "%s", skc_status_text(err->status));
+    }
+}
