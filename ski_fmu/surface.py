@@ -18,6 +18,10 @@ Per pose, ``frames`` turns each piece f into the power-basis coefficients of its
     C(t) = c0 + t (c1 + t (c2 + t c3)),   T ~ -dC/dt = d1 + t (d2 + t d3),   Y ~ y0 + t dy.
 Two further rows describe the straight extensions as degree-1 "pieces" in t = -x: row n-1 in
 front of seg[0] and row n behind the last segment (n the number of segments).
+
+The contact model's kernel has its own C copy of this surface (ski_fmu/csrc/ski_kernel.inc:
+frames, edges); the numba functions here serve ``running_surface`` and the numba oracle
+(ski_fmu/_numba_oracle.py) the C kernel is tested against.
 """
 from __future__ import annotations
 
