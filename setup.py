@@ -16,13 +16,18 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 CSRC = Path("ski_fmu") / "csrc"
-# -O2 without -march: the library must run on any x86-64 (or other) machine of its platform;
-# -fno-math-errno: sqrt need not set errno (nothing reads it), so it is one instruction and the
-# loops with square roots can be vectorised -- the same numbers, about twice as fast;
+# -O2 without -march: the library must run on any x86-64 (or other) machine of its platform
+# (with GCC on x86-64 Linux the kernel's two passes are also compiled for AVX2 and picked at load
+# time, see SKC_HOT in ski_contact.c);
+# -fno-math-errno: sqrt need not set errno (nothing reads it), so it is one instruction;
+# -fno-trapping-math: the kernel never reads floating-point exception flags, so the compiler may
+# compute both sides of a select (pass 2 is written branch-free for that) -- with both, -O2
+# vectorises the loops over the sub-segments; neither changes a single computed number (no
+# -ffast-math: no reassociation, no finite-math assumptions);
 # -ffp-contract=off: no fused multiply-adds, so that the results agree bit for bit with the numba
 # oracle (and do not depend on the target's FMA)
-GCC_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-ffp-contract=off", "-Wall", "-Wextra",
-             "-Wpedantic", "-Werror"]
+GCC_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off",
+             "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 
 
 def api_functions() -> list[str]:

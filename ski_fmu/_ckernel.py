@@ -68,11 +68,13 @@ def library_path() -> Path:
                       "install the package with `python3 -m pip install -e .` (needs a C compiler)")
 
 
-def _load() -> ctypes.PyDLL:
+def load(path) -> ctypes.PyDLL:
+    """The kernel library at ``path`` with its function signatures declared (the package's own
+    is ``lib``; tests load other builds of the same sources)."""
     # PyDLL: the call keeps the GIL, as the numba kernel did; a model holds its work space, so
     # two threads must not evaluate one model at once (and a 10 us call gains nothing from
     # releasing it)
-    lib = ctypes.PyDLL(str(library_path()))
+    lib = ctypes.PyDLL(str(path))
     P = ctypes.POINTER
     vp = ctypes.c_void_p
     sigs = {
@@ -99,7 +101,7 @@ def _load() -> ctypes.PyDLL:
     return lib
 
 
-lib = _load()
+lib = load(library_path())
 
 
 def address(obj) -> ctypes.c_void_p:

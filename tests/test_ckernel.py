@@ -374,19 +374,54 @@ def test_sources_are_clean_ascii_without_tabs_or_trailing_blanks():
             assert len(line) <= 100, f"{f.name}:{n}"
 
 
+def evaluate_with(lib, model, pose):
+    """``model.evaluate`` through another build ``lib`` of the kernel (a ContactResult)."""
+    n, n_sub = model.n_skis, model.n_sub
+    err = ck.Error()
+    size = lib.skc_model_size(n, n_sub)
+    mem = np.zeros(-(-size // 8))
+    skis = (ck.SkiGeometry * n)(*(ck.ski_geometry(s) for s in model.skis))
+    assert lib.skc_model_init(mem.ctypes.data, size, n, n_sub, skis, None, ctypes.byref(err)) == 0
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in pose]
+    inputs = ck.Inputs(*(a.ctypes.data for a in arrays))
+    res = model.new_result()
+    outputs = ck.Outputs(res._seg.ctypes.data, res._tot.ctypes.data, res._sub.ctypes.data)
+    assert lib.skc_evaluate(mem.ctypes.data, ctypes.addressof(model._cpar),
+                            ctypes.addressof(inputs), ctypes.addressof(outputs),
+                            ctypes.addressof(err)) == 0
+    return res
+
+
 @NEEDS_GCC
-def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path):
+@pytest.mark.parametrize("defines", [[], ["-DSKC_NO_CLONES"]], ids=["as is", "baseline only"])
+def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path, defines):
+    """The sources compile with the plain flags (no -fno-math-errno, -fno-trapping-math: the
+    loops are then not vectorised) into a library depending on libc and libm only, which gives
+    the oracle's numbers too (also without the AVX2 clones: the baseline x86-64 code)."""
     lib = tmp_path / "libskc.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
-                    "-shared", "-fPIC", *map(str, SOURCES), "-o", str(lib), "-lm"], check=True)
+                    *defines, "-shared", "-fPIC", *map(str, SOURCES), "-o", str(lib), "-lm"],
+                   check=True)
     deps = subprocess.run(["ldd", str(lib)], capture_output=True, text=True, check=True).stdout
-    names = {line.split()[0] for line in deps.splitlines() if line.strip()}
-    assert {n.split(".so")[0] for n in names} <= {"linux-vdso", "libc", "libm", "/lib64/ld-linux-x86-64",
-                                                 "ld-linux-x86-64", "linux-gate"}, deps
+    names = {line.split()[0].split(".so")[0] for line in deps.splitlines() if line.strip()}
+    assert names <= {"linux-vdso", "libc", "libm", "/lib64/ld-linux-x86-64", "linux-gate"}, deps
     for so in (lib, ck.library_path()):
         undefined = subprocess.run(["nm", "-D", "--undefined-only", str(so)], capture_output=True,
                                    text=True, check=True).stdout
-        assert not [s for s in undefined.split() if s.startswith("Py") or s.startswith("_Py")], so
+        assert not [s for s in undefined.split() if s.startswith(("Py", "_Py"))], so
+    other = ck.load(lib)
+    rng = np.random.default_rng(5)
+    for law, options in (("hypoplastic", {}), ("elastic", {"forms": ("shear_mid",)}),
+                         ("hypoplastic", {"snow_gradient": 0.5, "forms": ("centroid",)})):
+        skis = [load_ski("WC"), load_ski("XT")]
+        model = ContactModel(skis, SNOW, law=law, **options)
+        oracle = Oracle(model)
+        for kind in ("carve", "skid", "flat", "deep") * 5:
+            pose = random_pose(rng, skis, kind)
+            res, ref = evaluate_with(other, model, pose), oracle.evaluate(*pose)[1]
+            np.testing.assert_array_equal(res._sub, ref._sub)
+            np.testing.assert_array_equal(res._seg, ref._seg)
+            np.testing.assert_array_equal(res._tot, ref._tot)
 
 
 @NEEDS_GCC

@@ -39,9 +39,13 @@ enum { G_T = 0, G_LEN, G_WIDTH, G_DW, N_GEO };
 
 /* fields of the work rows handed from pass 1 to pass 2, work[W_*][j]: the lower edge point; the
  * unit vector up the base from the lower edge (x, y; its z is sin(beta)); |sin(beta)| before
- * its clip to 1; the unit edge tangent g in the snow plane (x, y) and the length it was
- * normalised from (pass 2 takes (0, 1) where that is 0) */
-enum { W_EX = 0, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY, W_NG, N_WORK };
+ * its clip to 1; the unit edge tangent g in the snow plane (x, y) */
+enum { W_EX = 0, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY,
+/* and the rows of pass 2: edge depth, e_max - e_bar, e_max (Eq. 4); per sub-segment the normal
+ * force, shear and friction (x, y), torque about the segment origin, lateral velocity and the
+ * point where the normal force acts */
+       S_EB, S_D, S_EMAX, S_FN, S_SX, S_SY, S_FFX, S_FFY, S_TX, S_TY, S_TZ, S_VL, S_QX, S_QY,
+       S_QZ, N_WORK };
 
 /* sub-segments per block of pass 1 (ski_kernel.inc, edges); the rows of geo and work are padded
  * to a multiple of LANES plus one block */
@@ -99,8 +103,27 @@ typedef struct kernel_constants {
     double u1_per_D, u2_per_D;   /* u1 = r1 D / (1 - r1), u2 = r2 D / (1 - r2) (DESIGN 4.5) */
     double inv_v_star, inv_v_mu;
     double grad, y0, step_rel, step_y, inv_step_w;
-    int hypo, vary, at_centroid, shear_mid;
+    double centroid, shear_mid;  /* the form flags as 1.0 or 0.0 (blends in pass 2) */
+    int hypo, vary;
 } kernel_constants;
+
+/* SKC_INLINE: a helper that must be inlined (it is specialised by constant arguments).
+ * SKC_HOT: the two passes of the kernel; with GCC on x86-64 Linux they are compiled twice, for
+ * the baseline x86-64 (SSE2) and for AVX2, and the loader picks the one the CPU runs (an ifunc):
+ * the binary still runs on any x86-64, and AVX2 doubles the width of the vectorised loops. Both
+ * give the same numbers (no FMA: AVX2 does not imply it, and -ffp-contract=off). Define
+ * SKC_NO_CLONES to build one version only. */
+#if defined(__GNUC__)
+#define SKC_INLINE inline __attribute__((always_inline))
+#else
+#define SKC_INLINE inline
+#endif
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(SKC_NO_CLONES)
+#define SKC_HOT __attribute__((target_clones("avx2", "default")))
+#else
+#define SKC_HOT
+#endif
 
 /* ------------------------------------------------------------------------------- helpers */
 
@@ -117,65 +140,62 @@ static void set_error(skc_error *err, int status, int ski, int segment, int para
 
 /* Odd, C1 crossing: 1.5 x - 0.5 x^3 on |x| < 1, sign(x) beyond (value 1, slope 0 at |x| = 1):
  * the smooth shear (Eq. 6) and friction (Eq. 7) crossings */
-static double smooth_sign(double x)
+static inline double smooth_sign(double x)
 {
-    if (x >= 1.0)
-        return 1.0;
-    if (x <= -1.0)
-        return -1.0;
-    return x * (1.5 - 0.5 * x * x);
+    const double c = x * (1.5 - 0.5 * x * x);
+    return x >= 1.0 ? 1.0 : (x <= -1.0 ? -1.0 : c);
 }
 
 /* Antiderivative int_0^u p~(u') du' of the dimensionless hypoplastic pressure (Eq. 4,
  * continuous reading; DESIGN 4.5): p~ = u above u2, k ((1 - r1) u - r1 D) on (u1, u2], 0 below
- * u1. D = 0 (loading, and the elastic law, Eq. 2) gives u^2 / 2, taken directly. */
-static double G_int(double u, double u1, double u2, double k, double r1, double D)
+ * u1; D = 0 (loading, and the elastic law, Eq. 2) gives u^2 / 2. Written as selects of values
+ * all computed (the same numbers as the branches of the numba oracle), so that the loop of
+ * pass 2 has no control flow. */
+static inline double G_int(double u, double u1, double u2, double k, double r1, double D)
 {
-    double b, g;
-    if (u <= u1)
-        return 0.0;
-    if (D == 0.0)
-        return 0.5 * (u * u);
-    b = u < u2 ? u : u2;
-    g = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1));
-    if (u > u2)
-        g += 0.5 * (u * u - u2 * u2);
-    return g;
+    const double b = u < u2 ? u : u2;
+    const double ramp = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1));
+    const double g = u > u2 ? ramp + 0.5 * (u * u - u2 * u2) : ramp;
+    const double g0 = 0.5 * (u * u);
+    return u <= u1 ? 0.0 : (D == 0.0 ? g0 : g);
+}
+
+/* G and M of the loading branch (D = 0, so u1 = 0): what G_int and M_int give then */
+static inline double G_load(double u)
+{
+    return u <= 0.0 ? 0.0 : 0.5 * (u * u);
+}
+
+static inline double M_load(double u)
+{
+    return u <= 0.0 ? 0.0 : (u * u * u) * THIRD;
 }
 
 /* First moment int_0^u u' p~(u') du' (for the centre of pressure); u^3 / 3 for D = 0. */
-static double M_int(double u, double u1, double u2, double k, double r1, double D)
+static inline double M_int(double u, double u1, double u2, double k, double r1, double D)
 {
-    double b, m;
-    if (u <= u1)
-        return 0.0;
-    if (D == 0.0)
-        return (u * u * u) * THIRD;
-    b = u < u2 ? u : u2;
-    m = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1) - 0.5 * r1 * D * (b * b - u1 * u1));
-    if (u > u2)
-        m += (u * u * u - u2 * u2 * u2) * THIRD;
-    return m;
+    const double b = u < u2 ? u : u2;
+    const double ramp = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1)
+                             - 0.5 * r1 * D * (b * b - u1 * u1));
+    const double m = u > u2 ? ramp + (u * u * u - u2 * u2 * u2) * THIRD : ramp;
+    const double m0 = (u * u * u) * THIRD;
+    return u <= u1 ? 0.0 : (D == 0.0 ? m0 : m);
 }
 
 /* Factor on H and p* at y (m, down the fall line in S): the linear gradient
  * max(0.1, 1 + grad (y - y0)) times the smooth hardness step 1 + step_rel S(u),
  * u = (y - step_y) / width + 1/2, S the C1 smoothstep 3 u^2 - 2 u^3 on [0, 1] (0 below, 1 above:
  * the step is centred on step_y and takes `width`) */
-static double snow_factor(double y, double grad, double y0, double step_rel, double step_y,
-                          double inv_step_w)
+static inline double snow_factor(double y, double grad, double y0, double step_rel,
+                                 double step_y, double inv_step_w)
 {
-    double f = 1.0 + grad * (y - y0);
-    if (f < SNOW_FACTOR_MIN)
-        f = SNOW_FACTOR_MIN;
-    if (step_rel != 0.0) {
-        const double u = (y - step_y) * inv_step_w + 0.5;
-        if (u >= 1.0)
-            f *= 1.0 + step_rel;
-        else if (u > 0.0)
-            f *= 1.0 + step_rel * (u * u * (3.0 - 2.0 * u));
-    }
-    return f;
+    const double lin = 1.0 + grad * (y - y0);
+    const double f = lin < SNOW_FACTOR_MIN ? SNOW_FACTOR_MIN : lin;
+    const double u = (y - step_y) * inv_step_w + 0.5;
+    const double ramp = f * (1.0 + step_rel * (u * u * (3.0 - 2.0 * u)));
+    /* with step_rel = 0 each branch is f * 1 = f, and with grad = 0 too the factor is exactly
+     * 1: the same numbers as skipping what is off */
+    return u >= 1.0 ? f * (1.0 + step_rel) : (u > 0.0 ? ramp : f);
 }
 
 /* the kernel, compiled once (the tangent would include it again, see ski_kernel.inc) */
@@ -422,14 +442,12 @@ static void kernel_setup(const skc_params *par, kernel_constants *kc)
     kc->hypo = par->law == SKC_LAW_HYPOPLASTIC;
     /* the snow factor is skipped when both variations are off (then it is exactly 1) */
     kc->vary = par->grad != 0.0 || par->step_rel != 0.0;
-    kc->at_centroid = (par->form & SKC_FORM_CENTROID) != 0;
-    kc->shear_mid = (par->form & SKC_FORM_SHEAR_MID) != 0;
+    kc->centroid = (par->form & SKC_FORM_CENTROID) != 0 ? 1.0 : 0.0;
+    kc->shear_mid = (par->form & SKC_FORM_SHEAR_MID) != 0 ? 1.0 : 0.0;
 }
 
 double skc_snow_factor(const skc_params *par, double y)
 {
-    if (par->grad == 0.0 && par->step_rel == 0.0)
-        return 1.0;
     return snow_factor(y, par->grad, par->y0, par->step_rel, par->step_y, 1.0 / par->step_width);
 }
 
@@ -474,8 +492,7 @@ skc_status skc_evaluate(skc_model *model, const skc_params *par, const skc_input
               AT(model, int, lay.n_runs)[s], geo + G_T * stride, geo + G_WIDTH * stride,
               geo + G_DW * stride, work + W_EX * stride, work + W_EY * stride,
               work + W_EZ * stride, work + W_UPX * stride, work + W_UPY * stride,
-              work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride,
-              work + W_NG * stride);
+              work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride);
         ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work, model->n_sub,
                    stride, out->seg + (size_t)s * N_SEG * SKC_N_SEG_OUT,
                    out->totals + SKC_N_TOTALS * s,

@@ -9,16 +9,18 @@
  * switched on next to the statements they differentiate. For now it is included once, plain.
  * Every branch decides on primal values only, so a tangent can follow the same branches.
  *
- * It is a line-by-line port of the numba kernel (ski_fmu/_numba_oracle.py: frames,
- * surface_point, _edges, _contact_kernel), in the same order of floating-point operations, so
- * that the two agree to the last bit where the compilers do (no FMA contraction: compile with
- * -ffp-contract=off where the target has FMA).
+ * It is a port of the numba kernel (ski_fmu/_numba_oracle.py: frames, surface_point, _edges,
+ * _contact_kernel) computing every number with the same floating-point operations in the same
+ * order, so that the two agree to the last bit (no FMA contraction: -ffp-contract=off where the
+ * target has FMA). Only the control flow differs: branches the oracle takes per sub-segment are
+ * selects here (both sides computed, then one taken), so that the loops vectorise.
  *
  * Per ski: frames() checks the inputs and sets up the running surface (rows of `curve`);
  * pass 1, edges(), finds the lower edge, edging angle and edge tangent of every sub-segment,
- * independently of each other (a loop the compiler may vectorise); pass 2, ski_forces(), runs
- * front to tail (the frontal maximum of Eq. 4 needs the sub-segments in front): edge depth,
- * pressure law, forces and the sums per segment.
+ * independently of each other; pass 2, ski_forces(): depths() runs front to tail (the frontal
+ * maximum of Eq. 4 needs the sub-segments in front), loads() applies the pressure law and
+ * computes the forces of each sub-segment independently, sums() adds them up per segment and
+ * per ski in the oracle's order and writes the detail rows.
  */
 
 #ifndef SKC_KNAME
@@ -143,13 +145,13 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
  * (a fixed trip count, which -O2 vectorises: the square roots and divisions are most of the
  * time here); a block may run past the end of its run, into the next run (which overwrites
  * those j again) or, for the last run, into the padding of the geo and work rows. */
-static void SKC_KNAME(edges)(const double *curve, const int *runs, int n_runs,
+static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n_runs,
                              const double *restrict g_t, const double *restrict g_width,
                              const double *restrict g_dw, double *restrict w_ex,
                              double *restrict w_ey, double *restrict w_ez,
                              double *restrict w_upx, double *restrict w_upy,
                              double *restrict w_sb, double *restrict w_gx,
-                             double *restrict w_gy, double *restrict w_ng)
+                             double *restrict w_gy)
 {
     /* each row a separate restrict parameter: the compiler then knows they do not overlap and
      * vectorises without run-time alias checks */
@@ -187,7 +189,7 @@ static void SKC_KNAME(edges)(const double *curve, const int *runs, int n_runs,
             const double a = Tx * Tx + Ty * Ty + Tz * Tz;
             const double yt = Yx * Tx + Yy * Ty + Yz * Tz;
             double sa, sy, rr, inv_T, inv_Y, ux, uy, vx, vy, vz;
-            double side, hw, half_dw, gx, gy, ng, inv_ng;
+            double side, hw, half_dw, gx, gy, ng2, none, inv_ng;
             Yx = a * Yx - yt * Tx;
             Yy = a * Yy - yt * Ty;
             Yz = a * Yz - yt * Tz;
@@ -212,202 +214,265 @@ static void SKC_KNAME(edges)(const double *curve, const int *runs, int n_runs,
             w_upx[j] = -side * vx;          /* unit vector up the base from the lower edge */
             w_upy[j] = -side * vy;
             w_sb[j] = fabs(vz);             /* sin(beta) = -side Y_z; clipped to 1 in pass 2 */
-            /* ---- edge tangent g in the snow plane, with the sidecut slope (Eq. 6 and 7);
-             * pass 2 replaces it by (0, 1) where |g| = 0 */
+            /* ---- edge tangent g in the snow plane, with the sidecut slope (Eq. 6 and 7); if
+             * it has no length there (a vertical tangent), g = (0, 1): adding 1 to g_y and
+             * |g|^2 then (and 0 otherwise, which changes nothing) does that without a branch */
             half_dw = side * 0.5 * g_dw[j];
             gx = ux + half_dw * vx;
             gy = uy + half_dw * vy;
-            ng = sqrt(gx * gx + gy * gy);
-            inv_ng = 1.0 / ng;
+            ng2 = gx * gx + gy * gy;
+            none = (double)(ng2 == 0.0);
+            gy += none;
+            inv_ng = 1.0 / sqrt(ng2 + none);
             w_gx[j] = gx * inv_ng;
             w_gy[j] = gy * inv_ng;
-            w_ng[j] = ng;
         }
     }
 }
 
-/* Pass 2, one ski, front to tail: edge depth, frontal maximum (Eq. 4), pressure law integrated
- * across the width (Eq. 1-5), normal damping, shear (Eq. 6), friction (Eq. 7), the sums per
- * segment and per ski. pos, vel, omega, seg, totals, sub point at the ski's block; sub may be
- * NULL (no detail rows). */
-static void SKC_KNAME(ski_forces)(const kernel_constants *kc, const double *pos,
-                                  const double *vel, const double *omega, const double *geo,
-                                  const double *work, int n_sub, size_t n_j, double *seg,
-                                  double *totals, double *sub)
+/* Pass 2a, one ski, front to tail: edge depth e_bar (DESIGN 4.2) and, for the hypoplastic law,
+ * e_max - e_bar with e_max the deepest edge among the sub-segments in front (Eq. 4): the only
+ * part of pass 2 that is not independent per sub-segment. */
+static void SKC_KNAME(depths)(int hypo, size_t n_j, const double *restrict w_ez,
+                              double *restrict s_eb, double *restrict s_D,
+                              double *restrict s_emax)
 {
-    const double *g_len = geo + G_LEN * n_j;
-    const double *g_width = geo + G_WIDTH * n_j;
     double emax_run = 0.0;          /* deepest edge among the sub-segments in front (Eq. 4) */
+    size_t j;
+    for (j = 0; j < n_j; j++) {
+        const double ez = w_ez[j];
+        const double eb = ez < 0.0 ? -ez : 0.0;
+        double D = 0.0;             /* e_max - e_bar: > 0 on the unloading branch */
+        if (hypo && emax_run - eb > DEPTH_TOL)
+            D = emax_run - eb;
+        s_emax[j] = emax_run;
+        if (eb > emax_run)
+            emax_run = eb;
+        s_eb[j] = eb;
+        s_D[j] = D;
+    }
+}
+
+/* Pass 2b, one segment (sub-segments j0 .. j0 + n_sub - 1; the segment origin p0, its velocity
+ * v0 and angular velocity om): pressure law integrated across the width (Eq. 1-5), normal
+ * damping, shear (Eq. 6) and friction (Eq. 7) of each sub-segment, and its force and torque
+ * about the segment origin, into the s_* rows (exactly 0 above the snow). Every branch of the
+ * law is computed and the result selected, so that the loop has no control flow and is
+ * vectorised in blocks of LANES like pass 1 (a block may run into the next segment, which
+ * overwrites those j again, or into the padding).
+ * `general` is a constant at each call (the function is always inlined): 0 is the common case
+ * (edged base, loading or the elastic law, the snow uniform, the default forms), which needs
+ * neither the unloading ramp, nor the flat base, nor the snow factor, nor the form blends; 1 is
+ * everything. Both give the same numbers where the common case applies. */
+static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int general,
+                                        size_t j0, int n_sub, const double *p0,
+                                        const double *v0, const double *om,
+                                        const double *restrict g_width,
+                                        const double *restrict g_len,
+                                        const double *restrict w_ex,
+                                        const double *restrict w_ey,
+                                        const double *restrict w_ez,
+                                        const double *restrict w_upx,
+                                        const double *restrict w_upy,
+                                        const double *restrict w_sb,
+                                        const double *restrict w_gx,
+                                        const double *restrict w_gy,
+                                        const double *restrict s_eb,
+                                        const double *restrict s_D, double *restrict s_fn,
+                                        double *restrict s_sx, double *restrict s_sy,
+                                        double *restrict s_ffx, double *restrict s_ffy,
+                                        double *restrict s_tx, double *restrict s_ty,
+                                        double *restrict s_tz, double *restrict s_vl,
+                                        double *restrict s_qx, double *restrict s_qy,
+                                        double *restrict s_qz)
+{
+    /* the constants as locals: stores through the row pointers cannot change them */
+    const double H = kc->H, p_star = kc->p_star, mu = kc->mu, c_n = kc->c_n, r1 = kc->r1;
+    const double k_ramp = kc->k_ramp, u1_per_D = kc->u1_per_D, u2_per_D = kc->u2_per_D;
+    const double inv_v_star = kc->inv_v_star, inv_v_mu = kc->inv_v_mu;
+    const double grad = kc->grad, y0 = kc->y0, step_rel = kc->step_rel, step_y = kc->step_y;
+    const double inv_step_w = kc->inv_step_w;
+    /* the form flags (1 or 0) blend two readings: c a + (1 - c) b is exactly a or b */
+    const double centroid = kc->centroid, shear_mid = kc->shear_mid;
+    const double px0 = p0[0], py0 = p0[1], pz0 = p0[2];
+    const double vx0 = v0[0], vy0 = v0[1], vz0 = v0[2];
+    const double wx = om[0], wy = om[1], wz = om[2];
+    const size_t j_end = j0 + (size_t)n_sub;
+    size_t jb, l;
+    for (jb = j0; jb < j_end; jb += LANES) for (l = 0; l < LANES; l++) {
+        const size_t j = jb + l;
+        const double eb = s_eb[j], D = s_D[j];
+        const double ex = w_ex[j], ey = w_ey[j], ez = w_ez[j];
+        const double upx = w_upx[j], upy = w_upy[j];
+        const double sb_raw = w_sb[j], gx = w_gx[j], gy = w_gy[j];
+        const double sb = sb_raw > 1.0 ? 1.0 : sb_raw;      /* clipped (round-off) */
+        const double cb = sqrt(1.0 - sb * sb);
+        const double w = g_width[j], L = g_len[j];
+        const int in_snow = eb > 0.0;
+        double Hl = H, pl = p_star, u1, u2, inv_sb, u_lo, dG, Fp, dM, cop, sig_bar;
+        double sc, sig_c, sig_max, qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
+        double vex, vey, vez, vqx, vqy, vqz, Fn, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy;
+        if (general) {              /* local H and p* (snow varying along y; factor 1 if off) */
+            const double fac = snow_factor(ey, grad, y0, step_rel, step_y, inv_step_w);
+            Hl = H * fac;
+            pl = p_star * fac;
+        }
+        /* ---- pressure law integrated across the width (Eq. 1-5) */
+        u1 = u1_per_D * D;          /* local depth below which p = 0 */
+        u2 = u2_per_D * D;          /* local depth above which p = H e */
+        /* inclined base: the penetrated width along the base, at most the whole width (the
+         * trapezoid), and the closed-form integrals G, M of the pressure between the local
+         * depths u_lo and e_bar (D = 0 in the common case: u1 = 0, G = u^2 / 2, M = u^3 / 3) */
+        inv_sb = 1.0 / sb;
+        sig_max = eb * inv_sb < w ? eb * inv_sb : w;
+        u_lo = eb - sig_max * sb;
+        if (general) {
+            dG = G_int(eb, u1, u2, k_ramp, r1, D) - G_int(u_lo, u1, u2, k_ramp, r1, D);
+            dM = M_int(eb, u1, u2, k_ramp, r1, D) - M_int(u_lo, u1, u2, k_ramp, r1, D);
+        } else {
+            dG = G_load(eb) - G_load(u_lo);
+            dM = M_load(eb) - M_load(u_lo);
+        }
+        Fp = Hl * cb * L * dG * inv_sb;                                 /* Eq. 1, 3 / Eq. 5 */
+        cop = (eb * dG - dM) / (sb * dG);   /* centre of pressure from the lower edge */
+        sig_bar = dG > 0.0 ? cop : 0.0;
+        sc = (eb - u1) * inv_sb;            /* loaded (p > 0) width along the base */
+        sig_c = eb > u1 ? (sc < sig_max ? sc : sig_max) : 0.0;
+        if (general) {
+            /* flat base: uniform depth across the width (Eq. 2, 4) */
+            const double pt = eb > u2 ? eb : (eb > u1 ? k_ramp * ((1.0 - r1) * eb - r1 * D)
+                                                       : 0.0);
+            const double Fp_flat = Hl * cb * L * w * pt;
+            const int flat = !(sb > SIN_BETA_FLAT);
+            sig_bar = centroid * (0.5 * sig_max) + (1.0 - centroid) * sig_bar;
+            Fp = flat ? Fp_flat : Fp;
+            sig_c = flat ? (pt > 0.0 ? w : 0.0) : sig_c;
+            sig_bar = flat ? 0.5 * w : sig_bar;
+            sig_max = flat ? w : sig_max;
+        }
+        qx = ex + sig_bar * upx;            /* centre of pressure on the base */
+        qy = ey + sig_bar * upy;
+        qz = ez + sig_bar * sb;
+        rex = ex - px0;                     /* lower edge and centre of pressure relative to */
+        rey = ey - py0;                     /* the segment origin */
+        rez = ez - pz0;
+        rqx = qx - px0;
+        rqy = qy - py0;
+        rqz = qz - pz0;
+        /* velocities: v_e = v + omega x r_e at the edge, v_q = v_e + sig_bar omega x up */
+        vex = vx0 + wy * rez - wz * rey;
+        vey = vy0 + wz * rex - wx * rez;
+        vez = vz0 + wx * rey - wy * rex;
+        vqx = vex + sig_bar * (wy * sb - wz * upy);
+        vqy = vey + sig_bar * (wz * upx - wx * sb);
+        vqz = vez + sig_bar * (wx * upy - wy * upx);
+        /* viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9);
+         * the snow cannot pull */
+        Fn = Fp - (c_n * cb * sig_c * L) * vqz;
+        Fn = Fn < 0.0 ? 0.0 : Fn;
+        /* ---- shear (Eq. 6) across the edge tangent g in the snow plane, at the lower edge
+         * (or, SKC_FORM_SHEAR_MID, at the centre of the penetrated width) */
+        nx = -gy;                           /* z x g: lateral direction in the snow plane */
+        ny = gx;
+        vl = vex * nx + vey * ny;
+        if (general) {
+            const double hm = 0.5 * sig_max;
+            const double vl_mid = (vex + hm * (wy * sb - wz * upy)) * nx
+                                  + (vey + hm * (wz * upx - wx * sb)) * ny;
+            vl = shear_mid * vl_mid + (1.0 - shear_mid) * vl;
+            rex += shear_mid * (hm * upx);
+            rey += shear_mid * (hm * upy);
+            rez += shear_mid * (hm * sb);
+        }
+        Fs = -pl * eb * L * smooth_sign(vl * inv_v_star);                         /* Eq. 6 */
+        sx = Fs * nx;
+        sy = Fs * ny;
+        /* ---- friction (Eq. 7) along the edge tangent, at the centre of pressure */
+        Ff = -mu * Fn * smooth_sign((vqx * gx + vqy * gy) * inv_v_mu);
+        ffx = Ff * gx;
+        ffy = Ff * gy;
+        /* ---- this sub-segment's force and torque about the segment origin (DESIGN 4.9) */
+        s_fn[j] = in_snow ? Fn : 0.0;
+        s_sx[j] = in_snow ? sx : 0.0;
+        s_sy[j] = in_snow ? sy : 0.0;
+        s_ffx[j] = in_snow ? ffx : 0.0;
+        s_ffy[j] = in_snow ? ffy : 0.0;
+        s_tx[j] = in_snow ? rqy * Fn - rqz * ffy - rez * sy : 0.0;
+        s_ty[j] = in_snow ? rqz * ffx - rqx * Fn + rez * sx : 0.0;
+        s_tz[j] = in_snow ? rqx * ffy - rqy * ffx + rex * sy - rey * sx : 0.0;
+        s_vl[j] = in_snow ? vl : 0.0;
+        s_qx[j] = in_snow ? qx : ex;        /* above the snow: the edge point */
+        s_qy[j] = in_snow ? qy : ey;
+        s_qz[j] = in_snow ? qz : ez;
+    }
+}
+
+/* loads() of segment i with the rows of the work space (general as in loads) */
+static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, const int general,
+                                                int i, int n_sub, const double *pos,
+                                                const double *vel, const double *omega,
+                                                const double *geo, double *w, size_t st)
+{
+    SKC_KNAME(loads)(kc, general, (size_t)i * (size_t)n_sub, n_sub, pos + 3 * i, vel + 3 * i,
+                     omega + 3 * i, geo + G_WIDTH * st, geo + G_LEN * st, w + W_EX * st,
+                     w + W_EY * st, w + W_EZ * st, w + W_UPX * st, w + W_UPY * st,
+                     w + W_SIN_BETA * st, w + W_GX * st, w + W_GY * st, w + S_EB * st,
+                     w + S_D * st, w + S_FN * st, w + S_SX * st, w + S_SY * st,
+                     w + S_FFX * st, w + S_FFY * st, w + S_TX * st, w + S_TY * st,
+                     w + S_TZ * st, w + S_VL * st, w + S_QX * st, w + S_QY * st,
+                     w + S_QZ * st);
+}
+
+/* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments, and
+ * the detail rows (if sub is not NULL). */
+static void SKC_KNAME(sums)(int n_sub, size_t stride, const double *work, double *seg,
+                            double *totals, double *sub)
+{
     double Fn_tot = 0.0, sfx = 0.0, sfy = 0.0, ffx_tot = 0.0, ffy_tot = 0.0;
-    int i, k, c;
+    int i, k;
     for (i = 0; i < N_SEG; i++) {
         double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0, dmax = 0.0;
-        const double px0 = pos[3 * i], py0 = pos[3 * i + 1], pz0 = pos[3 * i + 2];
-        const double vx0 = vel[3 * i], vy0 = vel[3 * i + 1], vz0 = vel[3 * i + 2];
-        const double wx = omega[3 * i], wy = omega[3 * i + 1], wz = omega[3 * i + 2];
         for (k = 0; k < n_sub; k++) {
             const size_t j = (size_t)(i * n_sub + k);
-            double *row = sub != NULL ? sub + j * SKC_N_FIELDS : NULL;
-            /* ---- edge depth and edging angle (DESIGN 4.2), frontal maximum (Eq. 4) */
-            const double ex = work[W_EX * n_j + j];
-            const double ey = work[W_EY * n_j + j];
-            const double ez = work[W_EZ * n_j + j];
-            const double upx = work[W_UPX * n_j + j];
-            const double upy = work[W_UPY * n_j + j];
-            const double sb_raw = work[W_SIN_BETA * n_j + j];
-            const double sb = sb_raw > 1.0 ? 1.0 : sb_raw;  /* clipped (round-off) */
-            const double eb = ez < 0.0 ? -ez : 0.0;
-            double D, cb, w, L, Hl, pl, u1, u2, Fp, sig_max, sig_bar, sig_c;
-            double qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
-            double vex, vey, vez, vqx, vqy, vqz, Fn, gx, gy, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy;
-            if (row != NULL) {
-                row[SKC_F_EDGE_DEPTH] = eb;
-                row[SKC_F_E_MAX] = emax_run;
-                row[SKC_F_SIN_BETA] = sb;
-                row[SKC_F_EDGE_POINT] = ex;
-                row[SKC_F_EDGE_POINT + 1] = ey;
-                row[SKC_F_EDGE_POINT + 2] = ez;
-            }
+            const double eb = work[S_EB * stride + j];
+            const double Fn = work[S_FN * stride + j];
+            const double sx = work[S_SX * stride + j], sy = work[S_SY * stride + j];
+            const double ffx = work[S_FFX * stride + j], ffy = work[S_FFY * stride + j];
             if (eb > dmax)
                 dmax = eb;
-            D = 0.0;                    /* e_max - e_bar: > 0 on the unloading branch */
-            if (kc->hypo && emax_run - eb > DEPTH_TOL)
-                D = emax_run - eb;
-            if (eb > emax_run)
-                emax_run = eb;
-            if (row != NULL)
-                row[SKC_F_UNLOADING] = D > 0.0 ? 1.0 : 0.0;
-            if (eb <= 0.0) {            /* above the snow: no force */
-                if (row != NULL) {
-                    for (c = SKC_F_NORMAL; c < SKC_F_POINT; c++)
-                        row[c] = 0.0;
-                    row[SKC_F_POINT] = ex;
-                    row[SKC_F_POINT + 1] = ey;
-                    row[SKC_F_POINT + 2] = ez;
-                }
-                continue;
-            }
-            cb = sqrt(1.0 - sb * sb);
-            w = g_width[j];
-            L = g_len[j];
-            Hl = kc->H;                 /* local H and p* (snow varying along y) */
-            pl = kc->p_star;
-            if (kc->vary) {
-                const double fac = snow_factor(ey, kc->grad, kc->y0, kc->step_rel, kc->step_y,
-                                               kc->inv_step_w);
-                Hl = kc->H * fac;
-                pl = kc->p_star * fac;
-            }
-            /* ---- pressure law integrated across the width (Eq. 1-5) */
-            u1 = kc->u1_per_D * D;      /* local depth below which p = 0 */
-            u2 = kc->u2_per_D * D;      /* local depth above which p = H e */
-            if (sb > SIN_BETA_FLAT) {
-                const double inv_sb = 1.0 / sb;
-                double u_lo, dG;
-                /* penetrated width along the base, at most the whole width (trapezoid) */
-                sig_max = eb * inv_sb < w ? eb * inv_sb : w;
-                u_lo = eb - sig_max * sb;
-                dG = G_int(eb, u1, u2, kc->k_ramp, kc->r1, D)
-                     - G_int(u_lo, u1, u2, kc->k_ramp, kc->r1, D);
-                Fp = Hl * cb * L * dG * inv_sb;                         /* Eq. 1, 3 / Eq. 5 */
-                sig_bar = 0.0;          /* centre of pressure, from the lower edge */
-                if (kc->at_centroid) {
-                    sig_bar = 0.5 * sig_max;
-                } else if (dG > 0.0) {
-                    const double dM = M_int(eb, u1, u2, kc->k_ramp, kc->r1, D)
-                                      - M_int(u_lo, u1, u2, kc->k_ramp, kc->r1, D);
-                    sig_bar = (eb * dG - dM) / (sb * dG);
-                }
-                sig_c = 0.0;            /* loaded (p > 0) width along the base */
-                if (eb > u1) {
-                    const double s_c = (eb - u1) * inv_sb;
-                    sig_c = s_c < sig_max ? s_c : sig_max;
-                }
-            } else {                    /* flat base: uniform depth across the width */
-                double pt = 0.0;
-                if (eb > u2)
-                    pt = eb;                                            /* Eq. 2 */
-                else if (eb > u1)
-                    pt = kc->k_ramp * ((1.0 - kc->r1) * eb - kc->r1 * D);   /* Eq. 4 ramp */
-                Fp = Hl * cb * L * w * pt;
-                sig_max = w;
-                sig_bar = 0.5 * w;
-                sig_c = pt > 0.0 ? w : 0.0;
-            }
-            qx = ex + sig_bar * upx;    /* centre of pressure on the base */
-            qy = ey + sig_bar * upy;
-            qz = ez + sig_bar * sb;
-            rex = ex - px0;             /* lower edge and centre of pressure relative to the */
-            rey = ey - py0;             /* segment origin */
-            rez = ez - pz0;
-            rqx = qx - px0;
-            rqy = qy - py0;
-            rqz = qz - pz0;
-            /* velocities: v_e = v + omega x r_e at the edge, v_q = v_e + sig_bar omega x up */
-            vex = vx0 + wy * rez - wz * rey;
-            vey = vy0 + wz * rex - wx * rez;
-            vez = vz0 + wx * rey - wy * rex;
-            vqx = vex + sig_bar * (wy * sb - wz * upy);
-            vqy = vey + sig_bar * (wz * upx - wx * sb);
-            vqz = vez + sig_bar * (wx * upy - wy * upx);
-            /* viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9);
-             * the snow cannot pull */
-            Fn = Fp - (kc->c_n * cb * sig_c * L) * vqz;
-            if (Fn < 0.0)
-                Fn = 0.0;
-            /* ---- shear (Eq. 6) across the edge tangent g in the snow plane, at the lower edge
-             * (or, SKC_FORM_SHEAR_MID, at the centre of the penetrated width) */
-            gx = 0.0;                   /* no tangent in the snow plane: along y */
-            gy = 1.0;
-            if (work[W_NG * n_j + j] > 0.0) {
-                gx = work[W_GX * n_j + j];
-                gy = work[W_GY * n_j + j];
-            }
-            nx = -gy;                   /* z x g: lateral direction in the snow plane */
-            ny = gx;
-            if (kc->shear_mid) {
-                const double hm = 0.5 * sig_max;
-                const double vsx = vex + hm * (wy * sb - wz * upy);
-                const double vsy = vey + hm * (wz * upx - wx * sb);
-                rex += hm * upx;
-                rey += hm * upy;
-                rez += hm * sb;
-                vl = vsx * nx + vsy * ny;
-            } else {
-                vl = vex * nx + vey * ny;
-            }
-            Fs = -pl * eb * L * smooth_sign(vl * kc->inv_v_star);                 /* Eq. 6 */
-            sx = Fs * nx;
-            sy = Fs * ny;
-            /* ---- friction (Eq. 7) along the edge tangent, at the centre of pressure */
-            Ff = -kc->mu * Fn * smooth_sign((vqx * gx + vqy * gy) * kc->inv_v_mu);
-            ffx = Ff * gx;
-            ffy = Ff * gy;
-            if (row != NULL) {
+            fx += sx + ffx;
+            fy += sy + ffy;
+            fz += Fn;
+            tx += work[S_TX * stride + j];
+            ty += work[S_TY * stride + j];
+            tz += work[S_TZ * stride + j];
+            Fn_tot += Fn;
+            sfx += sx;
+            sfy += sy;
+            ffx_tot += ffx;
+            ffy_tot += ffy;
+            if (sub != NULL) {
+                double *row = sub + j * SKC_N_FIELDS;
+                const double sb = work[W_SIN_BETA * stride + j];
+                row[SKC_F_EDGE_DEPTH] = eb;
+                row[SKC_F_E_MAX] = work[S_EMAX * stride + j];
+                row[SKC_F_UNLOADING] = work[S_D * stride + j] > 0.0 ? 1.0 : 0.0;
+                row[SKC_F_SIN_BETA] = sb > 1.0 ? 1.0 : sb;
                 row[SKC_F_NORMAL] = Fn;
-                row[SKC_F_V_LAT] = vl;
+                row[SKC_F_V_LAT] = work[S_VL * stride + j];
                 row[SKC_F_SHEAR] = sx;
                 row[SKC_F_SHEAR + 1] = sy;
                 row[SKC_F_SHEAR + 2] = 0.0;
                 row[SKC_F_FRICTION] = ffx;
                 row[SKC_F_FRICTION + 1] = ffy;
                 row[SKC_F_FRICTION + 2] = 0.0;
-                row[SKC_F_POINT] = qx;
-                row[SKC_F_POINT + 1] = qy;
-                row[SKC_F_POINT + 2] = qz;
+                row[SKC_F_POINT] = work[S_QX * stride + j];
+                row[SKC_F_POINT + 1] = work[S_QY * stride + j];
+                row[SKC_F_POINT + 2] = work[S_QZ * stride + j];
+                row[SKC_F_EDGE_POINT] = work[W_EX * stride + j];
+                row[SKC_F_EDGE_POINT + 1] = work[W_EY * stride + j];
+                row[SKC_F_EDGE_POINT + 2] = work[W_EZ * stride + j];
             }
-            /* ---- sum per segment; torque about the segment origin (DESIGN 4.9) */
-            fx += sx + ffx;
-            fy += sy + ffy;
-            fz += Fn;
-            tx += rqy * Fn - rqz * ffy - rez * sy;
-            ty += rqz * ffx - rqx * Fn + rez * sx;
-            tz += rqx * ffy - rqy * ffx + rex * sy - rey * sx;
-            Fn_tot += Fn;
-            sfx += sx;
-            sfy += sy;
-            ffx_tot += ffx;
-            ffy_tot += ffy;
         }
         seg[SKC_N_SEG_OUT * i] = fx;
         seg[SKC_N_SEG_OUT * i + 1] = fy;
@@ -420,4 +485,33 @@ static void SKC_KNAME(ski_forces)(const kernel_constants *kc, const double *pos,
     totals[0] = Fn_tot;
     totals[1] = sqrt(sfx * sfx + sfy * sfy);
     totals[2] = sqrt(ffx_tot * ffx_tot + ffy_tot * ffy_tot);
+}
+
+/* Pass 2, one ski (pass 1 done): pos, vel, omega, seg, totals, sub point at the ski's block;
+ * sub may be NULL (no detail rows). A segment takes the common-case loads() when none of its
+ * sub-segments is unloading or flat and the model has no snow variation and the default forms. */
+static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const double *pos,
+                                          const double *vel, const double *omega,
+                                          const double *geo, double *work, int n_sub,
+                                          size_t stride, double *seg, double *totals,
+                                          double *sub)
+{
+    const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
+    const size_t st = stride;
+    const int any_general = kc->vary || kc->centroid != 0.0 || kc->shear_mid != 0.0;
+    int i, k;
+    SKC_KNAME(depths)(kc->hypo, n_j, work + W_EZ * st, work + S_EB * st, work + S_D * st,
+                      work + S_EMAX * st);
+    for (i = 0; i < N_SEG; i++) {
+        const double *D = work + S_D * st + (size_t)i * (size_t)n_sub;
+        const double *sb = work + W_SIN_BETA * st + (size_t)i * (size_t)n_sub;
+        int general = any_general;
+        for (k = 0; k < n_sub && !general; k++)
+            general = D[k] > 0.0 || !(sb[k] > SIN_BETA_FLAT);
+        if (general)
+            SKC_KNAME(segment_loads)(kc, 1, i, n_sub, pos, vel, omega, geo, work, st);
+        else
+            SKC_KNAME(segment_loads)(kc, 0, i, n_sub, pos, vel, omega, geo, work, st);
+    }
+    SKC_KNAME(sums)(n_sub, stride, work, seg, totals, sub);
 }
