@@ -23,45 +23,91 @@ print(t1 - t0, t2 - t1)
 
 def _batches(call, repeat: int) -> list[float]:
     """µs per call in 10 batches of repeat / 10 calls."""
-    batches = []
+    return _interleaved({"call": call}, repeat)["call"]
+
+
+def _interleaved(calls: dict, repeat: int) -> dict:
+    """µs per call of each of ``calls`` (name: function) in 10 batches of repeat / 10 calls,
+    the batches of the different calls taking turns (so that a busy machine slows them alike)."""
     n = max(1, repeat // 10)
+    out = {name: [] for name in calls}
     for _ in range(10):
-        t = time.perf_counter()
-        for _ in range(n):
-            call()
-        batches.append((time.perf_counter() - t) / n * 1e6)
-    return batches
+        for name, call in calls.items():
+            t = time.perf_counter()
+            for _ in range(n):
+                call()
+            out[name].append((time.perf_counter() - t) / n * 1e6)
+    return out
 
 
 def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
-    """µs per ContactModel.evaluate for 2 skis x 19 segments x n_sub on the demo carving pose
-    (and per evaluate_into, which reuses the result buffers)."""
+    """µs per contact evaluation for 2 skis x 19 segments x n_sub on the demo carving pose: the C
+    kernel through ContactModel (evaluate, which allocates; evaluate_into with and without the
+    sub-segment detail), the C kernel's own time (the bare ctypes call with prebuilt arguments,
+    less that of a call that returns at once) and so the binding's overhead, beside the numba
+    oracle's kernel (ski_fmu._numba_oracle, called directly, detail included) in the same run."""
+    from ._numba_oracle import Oracle, _contact_kernel, oracle_par
     from .demo import carving_pose, demo_model
 
     res = subprocess.run([sys.executable, "-c", COLD.format(n_sub=n_sub)], capture_output=True,
                          text=True, check=True)
     t_import, t_first = (float(v) for v in res.stdout.split())
     figures = {"cold_import_s": t_import, "cold_first_evaluate_s": t_first}
+    med = statistics.median
     for law in ("hypoplastic", "elastic"):
         model, skis = demo_model(law=law, n_sub=n_sub)
-        pose = carving_pose(skis)
-        out = model.evaluate(*pose)                      # warm-up (compile or load the cache)
+        pose = [np.ascontiguousarray(a) for a in carving_pose(skis)]
+        out = model.evaluate(*pose)
         in_snow = int((out.edge_depth > 0).sum())
-        batches = _batches(lambda: model.evaluate(*pose), repeat)
-        result = model.new_result()
-        into = _batches(lambda: model.evaluate_into(*pose, result), repeat)
-        figures[law] = {"median_us": statistics.median(batches), "min_us": min(batches),
-                        "into_median_us": statistics.median(into), "into_min_us": min(into),
-                        "sub_segments": out.edge_depth.size, "in_snow": in_snow}
-    print(f"contact evaluation, 2 skis x 19 segments x {n_sub} sub-segments (demo carving pose):")
+        f = {"sub_segments": out.edge_depth.size, "in_snow": in_snow}
+        full, lean = model.new_result(), model.new_result(detail=False)
+        call, args, err = model._call, model._args, model._err_arg
+        times = {
+            "evaluate": lambda: model.evaluate(*pose),
+            "into": lambda: model.evaluate_into(*pose, full),
+            "into_lean": lambda: model.evaluate_into(*pose, lean),
+        }
+        for name in ("into", "into_lean"):                   # binds the result's pointers
+            times[name]()
+        out_full, out_lean = full._c_out, lean._c_out
+        times["call"] = lambda: call(*args, out_full, err)
+        times["call_lean"] = lambda: call(*args, out_lean, err)
+        times["call_null"] = lambda: call(None, args[1], args[2], out_full, err)   # returns at once
+        oracle = Oracle(model)
+        par = oracle_par(model._cpar)
+        o_out = (np.empty((2, 19, 7)), np.empty((2, 3)), np.empty((2, 19, n_sub, 18)))
+        times["numba"] = lambda: _contact_kernel(*pose, oracle.geo, oracle.runs, par, *o_out)
+        np.testing.assert_array_equal(model.evaluate(*pose)._sub, oracle.evaluate(*pose)[1]._sub)
+        for fn in times.values():
+            fn()                                             # warm-up (numba: compile / cache)
+        for name, b in _interleaved(times, repeat).items():
+            f[name + "_median_us"], f[name + "_min_us"] = med(b), min(b)
+        # the kernel alone and the binding's overhead from the best batches (the least disturbed
+        # by other work on the machine)
+        null = f["call_null_min_us"]
+        f["c_kernel_us"] = f["call_min_us"] - null
+        f["c_kernel_lean_us"] = f["call_lean_min_us"] - null
+        f["binding_overhead_us"] = f["into_min_us"] - f["c_kernel_us"]
+        f["binding_overhead_lean_us"] = f["into_lean_min_us"] - f["c_kernel_lean_us"]
+        # kept names of earlier versions of this benchmark
+        f["median_us"], f["min_us"] = f["evaluate_median_us"], f["evaluate_min_us"]
+        figures[law] = f
+    print(f"contact evaluation, 2 skis x 19 segments x {n_sub} sub-segments (demo carving pose; "
+          "µs, median of 10 batches, best in brackets):")
     for law in ("hypoplastic", "elastic"):
         f = figures[law]
-        print(f"  {law:>11}: {f['median_us']:7.1f} µs per evaluation (median of 10 batches, "
-              f"best {f['min_us']:.1f}); {f['in_snow']} of {f['sub_segments']} sub-segments in the snow")
-        print(f"  {'':>11}  {f['into_median_us']:7.1f} µs per evaluate_into (reused result buffers; "
-              f"best {f['into_min_us']:.1f})")
-    print(f"  cold start: import + model set-up {t_import:.2f} s, first evaluation {t_first:.3f} s "
-          "(numba compiles once, then loads its cache)")
+        m = lambda k: f"{f[k + '_median_us']:6.1f} ({f[k + '_min_us']:.1f})"     # noqa: E731
+        print(f"  {law}: {f['in_snow']} of {f['sub_segments']} sub-segments in the snow")
+        print(f"    C kernel alone      {f['c_kernel_us']:6.1f}         with detail, "
+              f"{f['c_kernel_lean_us']:.1f} without (best bare ctypes call less "
+              f"{f['call_null_min_us']:.2f} for a call that returns at once)")
+        print(f"    numba oracle kernel {m('numba')}  with detail (called directly)")
+        print(f"    evaluate_into       {m('into')}  with detail; {m('into_lean')} without "
+              f"(new_result(detail=False))")
+        print(f"    binding overhead    {f['binding_overhead_us']:6.1f}         with detail, "
+              f"{f['binding_overhead_lean_us']:.1f} without (best evaluate_into less the kernel)")
+        print(f"    evaluate            {m('evaluate')}  (allocates the result)")
+    print(f"  cold start: import + model set-up {t_import:.2f} s, first evaluation {t_first:.3f} s")
     return figures
 
 
