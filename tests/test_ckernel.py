@@ -15,7 +15,7 @@ from ski_fmu import _ckernel as ck
 from ski_fmu import contact
 from ski_fmu._numba_oracle import Oracle, _snow_factor
 from ski_fmu.demo import carving_pose
-from ski_fmu.geometry import edged_frame, matrix_to_quat
+from ski_fmu.geometry import edged_frame, matrix_to_quat, quat_to_matrix
 
 SNOW = Snow.paper_units(0.40, 140.0)
 N_POSES = 1000                      # per law
@@ -65,14 +65,14 @@ def random_pose(rng, skis, kind):
         half = 0.25 * (ski.width_front + ski.width_rear)
         e = {"deep": rng.uniform(0.02, 0.06)}.get(kind, rng.uniform(-0.002, 0.012))
         k = rng.integers(19)
-        low = pos[s, k, 2] - half[k] * abs(quat_matrix(quat[s, k])[2, 1])
+        low = pos[s, k, 2] - half[k] * abs(quat_to_matrix(quat[s, k])[2, 1])
         pos[s, :, 2] -= low + e
         if rng.random() < 0.3:
             lifted = rng.random(19) < 0.3
             pos[s, lifted, 2] += rng.uniform(0.0, 0.05, lifted.sum())
         # velocities: along the ski (carving) or with a lateral part (skidding); some tiny
-        x_axis = np.array([quat_matrix(q)[:, 0] for q in quat[s]])
-        y_axis = np.array([quat_matrix(q)[:, 1] for q in quat[s]])
+        frames = quat_to_matrix(quat[s])
+        x_axis, y_axis = frames[:, :, 0], frames[:, :, 1]
         speed = rng.choice([0.0, 0.005, 0.02, rng.uniform(1, 20)])
         lat = {"skid": rng.uniform(-2, 2)}.get(kind, rng.normal(0, 0.02))
         vel[s] = speed * x_axis + lat * y_axis + rng.normal(0, 0.01, (19, 3))
@@ -80,14 +80,6 @@ def random_pose(rng, skis, kind):
         omega[s] = rng.normal(0, 0.5, (19, 3))
         quat[s] *= 1.0 + rng.uniform(-5e-3, 5e-3, (19, 1))   # normalised by the kernel
     return pos, quat, vel, omega
-
-
-def quat_matrix(q):
-    q = q / np.linalg.norm(q)
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 SETUPS = [  # (skis, n_sub, model options, pose kinds)
@@ -123,7 +115,8 @@ def parity():
     for law in ("elastic", "hypoplastic"):
         diff = {name: 0.0 for name, _ in QUANTITIES}
         scale = {name: 0.0 for name, _ in QUANTITIES}
-        counts = {"poses": 0, "in_snow": 0, "unloading": 0, "full_width": 0, "lifted": 0}
+        counts = {"poses": 0, "in_snow": 0, "unloading": 0, "full_width": 0, "flat": 0,
+                  "lifted": 0, "shear_crossing": 0}
         per_setup = -(-N_POSES // len(SETUPS))
         for ski_names, n_sub, options, kinds in SETUPS:
             skis = [load_ski(s) for s in ski_names]
@@ -149,6 +142,8 @@ def parity():
                 counts["unloading"] += int(ref.unloading.sum())
                 counts["lifted"] += int((ref.depth == 0).sum())
                 counts["full_width"] += int((ed > width * sb).sum())
+                counts["flat"] += int(((ed > 0) & (sb <= 1e-9)).sum())      # SIN_BETA_FLAT
+                counts["shear_crossing"] += int(((ed > 0) & (np.abs(ref.v_lat) < SNOW.v_star)).sum())
         out[law] = {"abs": diff, "rel": {k: diff[k] / scale[k] if scale[k] else 0.0
                                          for k in diff}, "scale": scale, "counts": counts}
     return out
@@ -162,9 +157,11 @@ def test_c_kernel_matches_the_numba_oracle(parity, law):
     # the poses exercise what they are meant to: snow contact, lifted segments, the trapezoid
     # (edge depth beyond the base width), and for the hypoplastic law the unloading branch
     assert c["in_snow"] > 100 * c["poses"] and c["lifted"] > 0 and c["full_width"] > 0
+    assert c["flat"] > 0 and c["shear_crossing"] > 0
     assert (c["unloading"] > 0) == (law == "hypoplastic")
     worst = max(p["rel"], key=p["rel"].get)
-    print(f"\n{law}: largest relative difference {p['rel'][worst]:.3g} ({worst}); "
+    print(f"\n{law}: {c}; largest relative difference {p['rel'][worst]:.3g} ({worst}), "
+          f"largest absolute {max(p['abs'].values()):.3g}; "
           + ", ".join(f"{k} {v:.2g}" for k, v in p["rel"].items()))
     assert p["rel"][worst] <= PARITY_RTOL, p
 
@@ -254,10 +251,11 @@ def test_non_finite_inputs_give_the_status_and_message(wc, xt, what, idx, code, 
         model.evaluate(**arrays)
     ski = "WC" if idx[0] == 0 else "XT"
     name = contact.ERR_QUANTITY[code]
-    assert str(exc.value) == f"ski[{idx[0] + 1}] ({ski}).seg[{idx[1]}]: {name} is not finite (NaN or Inf)"
+    where = f"seg[{idx[1]}]: {name} is not finite (NaN or Inf)"
+    assert str(exc.value) == f"ski[{idx[0] + 1}] ({ski}).{where}"
     assert (model._err.status, model._err.ski, model._err.segment) == (code, idx[0], idx[1])
     # the kernel's own message, for callers without Python (the FMU)
-    assert ck.error_message(model._err) == f"ski[{idx[0] + 1}].seg[{idx[1]}]: {name} is not finite (NaN or Inf)"
+    assert ck.error_message(model._err) == f"ski[{idx[0] + 1}].{where}"
 
 
 def test_zero_and_long_quaternions(wc):
@@ -305,7 +303,8 @@ def test_bad_parameters_give_a_status_naming_them(field, value, words):
 def test_mu_set_out_of_range_is_refused_at_evaluation(wc):
     model = ContactModel([wc], SNOW)
     model.set_mu(-0.1)
-    with pytest.raises(ValueError, match=r"contact model: parameter mu = -0.1 must be finite and >= 0"):
+    with pytest.raises(ValueError,
+                       match=r"contact model: parameter mu = -0.1 must be finite and >= 0"):
         model.evaluate(*carving_pose([wc]))
 
 
@@ -428,11 +427,14 @@ def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path, defines):
 def test_ctypes_mirror_matches_the_header(tmp_path):
     """The structs and constants of _ckernel.py and contact.py are those of ski_contact.h."""
     checks = {
-        "sizeof(skc_params)": ctypes.sizeof(ck.Params), "sizeof(skc_ski)": ctypes.sizeof(ck.SkiGeometry),
-        "sizeof(skc_error)": ctypes.sizeof(ck.Error), "sizeof(skc_inputs)": ctypes.sizeof(ck.Inputs),
+        "sizeof(skc_params)": ctypes.sizeof(ck.Params),
+        "sizeof(skc_ski)": ctypes.sizeof(ck.SkiGeometry),
+        "sizeof(skc_error)": ctypes.sizeof(ck.Error),
+        "sizeof(skc_inputs)": ctypes.sizeof(ck.Inputs),
         "sizeof(skc_outputs)": ctypes.sizeof(ck.Outputs), "SKC_N_FIELDS": contact.N_FIELDS,
         "SKC_N_SEGMENTS": ck.N_SEGMENTS, "SKC_N_SEG_OUT": ck.N_SEG_OUT, "SKC_MAX_SUB": ck.MAX_SUB,
-        "SKC_LAW_ELASTIC": contact.LAWS["elastic"], "SKC_LAW_HYPOPLASTIC": contact.LAWS["hypoplastic"],
+        "SKC_LAW_ELASTIC": contact.LAWS["elastic"],
+        "SKC_LAW_HYPOPLASTIC": contact.LAWS["hypoplastic"],
         "SKC_FORM_CENTROID": contact.FORM_CENTROID, "SKC_FORM_SHEAR_MID": contact.FORM_SHEAR_MID,
         "SKC_ERR_PARAM": ck.ERR_PARAM, "SKC_ERR_QUAT_NORM": contact.ERR_QUAT_NORM,
     }
@@ -448,9 +450,11 @@ def test_ctypes_mirror_matches_the_header(tmp_path):
         if quantity in word:
             checks[f"SKC_ERR_{word[quantity]}"] = code
     src = tmp_path / "mirror.c"
-    src.write_text('#include <stddef.h>\n#include <stdio.h>\n#include "ski_contact.h"\nint main(void) {\n'
-                   + "".join(f'    printf("%ld\\n", (long)({expr}));\n' for expr in checks) + "    return 0;\n}\n")
+    lines = "".join(f'    printf("%ld\\n", (long)({expr}));\n' for expr in checks)
+    src.write_text('#include <stddef.h>\n#include <stdio.h>\n#include "ski_contact.h"\n'
+                   f"int main(void) {{\n{lines}    return 0;\n}}\n")
     exe = tmp_path / "mirror"
-    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", f"-I{CSRC}", str(src), "-o", str(exe)], check=True)
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", f"-I{CSRC}", str(src), "-o", str(exe)],
+                   check=True)
     got = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
     assert dict(zip(checks, map(int, got))) == checks
