@@ -72,7 +72,9 @@ class SimResult:
     speed (n,) of the reference point; heading (n,) deg of the reference segment's x_s;
     attack (n,) deg, skid (attack) angle of the reference segment: angle from its x_s to its
     velocity, in the snow plane; depth (n, 2, 19) m; force (n, 2, 19, 3) N; Fn, Fs, Ff (n, 2) N;
-    roll (n,) deg, sledge roll about its forward axis relative to the start; energy (n,) J.
+    capacity (n, 2) N, the shear the edges could hold, sum of p* e_bar L over the sub-segments
+    (Eq. 6 at full crossing, with the local p* where the snow varies); roll (n,) deg, sledge roll
+    about its forward axis relative to the start; energy (n,) J.
     """
 
     run: str
@@ -92,6 +94,7 @@ class SimResult:
     Fn: np.ndarray
     Fs: np.ndarray
     Ff: np.ndarray
+    capacity: np.ndarray
     roll: np.ndarray
     energy: np.ndarray
     track_length: float              # m travelled by the reference point
@@ -227,14 +230,15 @@ class EffectHook:
 
 
 def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0: float,
-                settle_time: float) -> None:
-    """The start of a run (DESIGN 5): skis carved to Howe's shape, set on the snow and settled at
-    rest under the snow-normal component of gravity for ``settle_time`` (coupled with ``contact``),
-    then the reference point put at the origin and the whole sledge given ``v0`` along the heading.
-    Leaves ``mbs`` at t = 0 with its kinematics computed. Shared by the engine and the Sledge FMU."""
+                settle_time: float, bend: str = "howe") -> None:
+    """The start of a run (DESIGN 5): skis carved to Howe's shape (``bend="rest"``: left in
+    their rest shape), set on the snow and settled at rest under the snow-normal component of
+    gravity for ``settle_time`` (coupled with ``contact``), then the reference point put at the
+    origin and the whole sledge given ``v0`` along the heading. Leaves ``mbs`` at t = 0 with its
+    kinematics computed. Shared by the engine and the Sledge FMU."""
     import mujoco
     m, d = mbs.model, mbs.data
-    mbs.reset(heading_deg, 0.0, bend="howe")
+    mbs.reset(heading_deg, 0.0, bend="howe" if bend == "howe" else None)
     g_full = m.opt.gravity.copy()
     m.opt.gravity[:] = (0.0, 0.0, g_full[2])
     result = contact.new_result()
@@ -257,12 +261,13 @@ def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0:
 
 
 def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, config: EngineConfig,
-                 sledge=None, effects: Effects | None = None):
+                 sledge=None, effects: Effects | None = None, form=None):
     """The models of a run with the set-up part of the effects: ``(law, snow, mbs, contact,
     hook)``. slope_offset / edge_angle_offset go into the RunSetup, extra_mass into the sledge
     body, plastic_snow switches the law to hypoplastic with its e-ratios, snow_gradient and
     hardness_step into the contact model; ``hook`` (an :class:`EffectHook`, or None when no
-    per-step effect is on) does speed friction and air drag in :func:`coupled_step`."""
+    per-step effect is on) does speed friction and air drag in :func:`coupled_step`. ``form``
+    (:class:`ski_fmu.modelform.ModelForm`) goes into the sledge model and the contact's forms."""
     from .contact import LAWS
     effects = Effects() if effects is None else effects
     if not isinstance(effects, Effects):
@@ -283,9 +288,10 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
                              f"({sl.mass:g} kg) without mass")
         sledge = replace(sl, mass=sl.mass + effects.extra_mass)
     mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.integrator,
-                      dt=config.dt)   # energy() computes it on demand: no per-step cost
+                      dt=config.dt, form=form)   # energy() computes it on demand: no per-step cost
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub,
-                           snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step)
+                           snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step,
+                           forms=mbs.form.contact_forms)
     hook = EffectHook(mbs, contact, effects)
     return law, snow, mbs, contact, (hook if hook.active else None)
 
@@ -293,7 +299,7 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
 def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: float | None = None,
              heading_deg: float | None = None, *, config: EngineConfig | None = None,
              stop_time: float | None = None, sledge: str | None = None, progress: bool | None = None,
-             effects: Effects | None = None, on_divergence: str = "raise") -> SimResult:
+             effects: Effects | None = None, on_divergence: str = "raise", form=None) -> SimResult:
     """Simulate a run of the sledge in-process.
 
     ``run``: a shipped run name or path, or a :class:`Run`. ``snow`` defaults to the paper's fitted
@@ -305,7 +311,9 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     (plastic_snow: hypoplastic with its ratios). A run that diverges raises
     :class:`SimulationError`; with ``on_divergence="stop"`` (fits, which explore parameters where
     a spinning ski digs in) it returns the run up to there instead, not reaching the track length,
-    with the message in ``extra["diverged"]``.
+    with the message in ``extra["diverged"]``. ``form`` (:class:`ski_fmu.modelform.ModelForm`)
+    changes modelling choices and construction estimates (the model-form study); its changes
+    are recorded in ``extra["model_form"]``.
     """
     wall0 = _time.perf_counter()
     run = load_run(run)
@@ -316,8 +324,10 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         raise ValueError(f"v0 must be a finite speed >= 0 m/s, got {v0!r}")
     heading = run.phi_deg if heading_deg is None else float(heading_deg)
     effects = Effects() if effects is None else effects
-    law, snow, mbs, contact, hook = build_models(run, law, snow, heading, v0, config, sledge, effects)
+    law, snow, mbs, contact, hook = build_models(run, law, snow, heading, v0, config, sledge, effects,
+                                                 form)
     thickness = np.stack([s.thickness for s in mbs.skis])
+    sub_len = np.stack([s.length for s in mbs.skis]) / config.n_sub       # (2, 19) m
     d = mbs.data
 
     result = contact.new_result()
@@ -326,7 +336,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     settle = config.settle_time
     if effects.extra_mass != 0.0:
         settle = max(settle, EXTRA_MASS_SETTLE_TIME)
-    start_state(mbs, contact, heading, v0, settle)
+    start_state(mbs, contact, heading, v0, settle, bend=mbs.form.prebend)
     roll0 = math.asin(max(-1.0, min(1.0, d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1])))
     t_end = stop_time if stop_time is not None else config.time_limit_factor * run.run_time
     n_steps = int(math.ceil(t_end / config.dt - 1e-9))
@@ -335,7 +345,9 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     n_rec = n_steps // rec_every + 2
     buf = {k: np.zeros((n_rec, *shape)) for k, shape in dict(
         t=(), ref=(2,), sledge_pos=(3,), speed=(), heading=(), attack=(), depth=(2, N_SEGMENTS),
-        force=(2, N_SEGMENTS, 3), Fn=(2,), Fs=(2,), Ff=(2,), roll=(), energy=()).items()}
+        force=(2, N_SEGMENTS, 3), Fn=(2,), Fs=(2,), Ff=(2,), capacity=(2,), roll=(),
+        energy=()).items()}
+    vary = contact.snow_gradient != 0.0 or contact.hardness_step is not None
     n_done = 0
     length = 0.0
     last_xy = np.zeros(2)
@@ -364,6 +376,10 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         buf["depth"][r] = out.depth
         buf["force"][r] = out.force
         buf["Fn"][r], buf["Fs"][r], buf["Ff"][r] = out.Fn, out.Fs, out.Ff
+        e_len = out.edge_depth * sub_len[:, :, None]                    # e_bar L per sub-segment
+        if vary:
+            e_len = e_len * contact.snow_factor(out.edge_point[..., 1])
+        buf["capacity"][r] = contact.snow.p_star * e_len.sum(axis=(1, 2))   # Eq. 6, |x| >= 1
         # roll: change of the sledge's lateral axis elevation since the start (deg)
         lat_z = d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1]
         buf["roll"][r] = math.degrees(math.asin(max(-1.0, min(1.0, lat_z))) - roll0)
@@ -429,7 +445,9 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                     **{k: v[:n_done].copy() for k, v in buf.items()},
                     track_length=float(length), run_time=float(run_time), reached_length=reached,
                     target_length=run.track_length, wall_time=_time.perf_counter() - wall0,
-                    extra={"effects": effects.to_json()})
+                    extra={"effects": effects.to_json(), "total_mass_kg": mbs.total_mass})
+    if not mbs.form.is_default:
+        res.extra["model_form"] = mbs.form.changes()
     if diverged:
         res.extra["diverged"] = diverged
     return res

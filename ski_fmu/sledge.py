@@ -358,9 +358,10 @@ def _segment_geom(ski: Ski, i: int, k: int) -> str:
 
 
 def ski_body_xml(ski: Ski, k: int, pos, quat, *, rigid_binding=True, root_joint="", visual=True,
-                 damping=True, plate_cells=True) -> str:
+                 damping=True, plate_cells=True, torsion_held=()) -> str:
     """MJCF of one ski as a body tree rooted at its anchor segment (seg[10]) placed at ``pos``,
-    ``quat`` in the parent; ``root_joint`` is inserted into the anchor (e.g. a freejoint)."""
+    ``quat`` in the parent; ``root_joint`` is inserted into the anchor (e.g. a freejoint).
+    ``torsion_held``: joints that get no torsion hinge (the boot sole holds the ski's roll there)."""
     b0, b1, a = _rigid_block(ski, rigid_binding)
     L = ski.length
     centre = ski.segment_front_x + 0.5 * L
@@ -371,11 +372,14 @@ def ski_body_xml(ski: Ski, k: int, pos, quat, *, rigid_binding=True, root_joint=
     dscale = scale if damping else np.zeros(N_JOINTS)
 
     def joints(j: int, sign: float, x: float) -> str:
-        return (f'<joint name="{name}_bend{j}" type="hinge" pos="{_f(x)} 0 0" axis="0 {_f(sign)} 0" '
+        bend = (f'<joint name="{name}_bend{j}" type="hinge" pos="{_f(x)} 0 0" axis="0 {_f(sign)} 0" '
                 f'stiffness="{_f(scale[j] * ski.k_bend[j])}" damping="{_f(dscale[j] * ski.c_bend[j])}" '
-                f'springref="{_f(qref[j])}"/>'
-                f'<joint name="{name}_tors{j}" type="hinge" pos="{_f(x)} 0 0" axis="{_f(sign)} 0 0" '
-                f'stiffness="{_f(scale[j] * ski.k_torsion[j])}" damping="{_f(dscale[j] * ski.c_torsion[j])}"/>')
+                f'springref="{_f(qref[j])}"/>')
+        if j in torsion_held:
+            return bend
+        return bend + (f'<joint name="{name}_tors{j}" type="hinge" pos="{_f(x)} 0 0" axis="{_f(sign)} 0 0" '
+                       f'stiffness="{_f(scale[j] * ski.k_torsion[j])}" '
+                       f'damping="{_f(dscale[j] * ski.c_torsion[j])}"/>')
 
     def body(i: int, inner: str, head: str, body_pos) -> str:
         geom = _segment_geom(ski, i, k) if visual else ""
@@ -577,14 +581,20 @@ class SledgeModel(_SegmentedModel):
 
     def __init__(self, ski_left="WC", ski_right="WC", sledge="default", setup: RunSetup | None = None,
                  *, integrator: str = DEFAULT_INTEGRATOR, dt: float = DEFAULT_DT, visual: bool = False,
-                 energy: bool = False, damping: bool = True):
+                 energy: bool = False, damping: bool = True, form=None):
+        """``form`` (:class:`ski_fmu.modelform.ModelForm`, default: the shipped model) changes
+        the skis' joints, masses, camber and shovel rise, the plate cells, the sledge's inertia
+        and centre of mass (see that module)."""
+        from .modelform import ModelForm
+        form = ModelForm() if form is None else form
         if integrator not in INTEGRATORS:
             raise ValueError(f"unknown integrator {integrator!r}: use one of {', '.join(INTEGRATORS)}")
         if not (isinstance(dt, (int, float)) and 0.0 < dt < 0.01):
             raise ValueError(f"dt must be in (0, 0.01) s, got {dt!r}")
         self.setup = setup or RunSetup()
-        self.sledge = load_sledge(sledge)
-        skis = [load_ski(ski_left), load_ski(ski_right)]
+        self.form = form
+        skis = [form.apply_ski(load_ski(ski_left)), form.apply_ski(load_ski(ski_right))]
+        self.sledge = form.apply_sledge(load_sledge(sledge), skis[1], self.setup.edge_angle_deg)
         b = math.radians(self.setup.edge_angle_deg)
         sl = self.sledge
         q_roll = matrix_to_quat(edged_frame((1.0, 0.0, 0.0), b))   # skis in the sledge frame
@@ -597,8 +607,12 @@ class SledgeModel(_SegmentedModel):
                f'rgba="0.5 0.5 0.5 1"/>') if visual else ""
         body = (f'<body name="sledge" pos="0 0 0">{free}<inertial pos="{_f(com)}" mass="{_f(sl.mass)}" '
                 f'diaginertia="{_f(sl.inertia)}"/>{vis}'
-                + ski_body_xml(skis[0], 1, [0, sl.stance, 0], q_roll, visual=visual, damping=damping)
-                + ski_body_xml(skis[1], 2, [0, 0, 0], q_roll, visual=visual, damping=damping)
+                + ski_body_xml(skis[0], 1, [0, sl.stance, 0], q_roll, visual=visual, damping=damping,
+                               plate_cells=form.plate_cells, rigid_binding=form.rigid_binding,
+                               torsion_held=form.torsion_held(skis[0]))
+                + ski_body_xml(skis[1], 2, [0, 0, 0], q_roll, visual=visual, damping=damping,
+                               plate_cells=form.plate_cells, rigid_binding=form.rigid_binding,
+                               torsion_held=form.torsion_held(skis[1]))
                 + '</body>')
         xml = _model_xml(body, self.setup.gravity, dt, integrator, "sledge")
         self._setup(xml, skis, integrator, energy)
@@ -621,9 +635,10 @@ class SledgeModel(_SegmentedModel):
         b = math.radians(self.setup.edge_angle_deg)
         for s, ski in enumerate(self.skis):
             if bend is None:
-                q = rest_bend_angles(ski)
+                q = rest_bend_angles(ski, self.form.rigid_binding)
             else:
-                q = carved_bend_angles(ski, howe_radius(ski, b) if bend == "howe" else float(bend), b)
+                q = carved_bend_angles(ski, howe_radius(ski, b) if bend == "howe" else float(bend), b,
+                                       self.form.rigid_binding)
             self.set_bend(s, q)
         gam = 0.5 * math.pi - psi                    # sledge x axis -> (sin psi, cos psi, 0)
         d.qpos[0:3] = 0.0
