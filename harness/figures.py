@@ -136,3 +136,71 @@ def plot_before_after(run: str, tracks: dict, survey_xy, path):
     ax.plot(survey_xy[:, 0], survey_xy[:, 1], "+", color="k", ms=7, label="survey")
     slope_plane_axes(ax, f"{run}: track before and after the diagnosed effect")
     return _save(fig, path)
+
+
+def plot_tornado(run: str, rows: list, path, top: int = 20):
+    """Eq. 8 deviation from the default track per model-form entry (largest first), coloured by
+    kind (a modelling choice or a construction estimate), the run-time change written beside."""
+    rows = sorted(rows, key=lambda r: r["max_deviation_m"], reverse=True)[:top][::-1]
+    fig, ax = plt.subplots(figsize=(8.4, 0.32 * len(rows) + 1.4))
+    y = np.arange(len(rows))
+    col = [{"choice": "C0", "estimate": "C1"}.get(r["kind"], "0.6") for r in rows]
+    ax.barh(y, [r["max_deviation_m"] for r in rows], color=col)
+    ax.plot([max(r["max_deviation_gripping_m"], 1e-3) for r in rows], y, "k|", ms=9,
+            label="while both grip")
+    ax.legend(fontsize=7, loc="lower right")
+    for k, r in enumerate(rows):
+        g = r["grip_lost_t_s"]
+        note = f"  dT {r['run_time_change_s']:+.2f} s, grip {'lost %.1f s' % g if g is not None else 'kept'}"
+        ax.text(r["max_deviation_m"], k, note, va="center", fontsize=7)
+    ax.set_yticks(y, [f"{r['name']}: {r['value'][:34]}" for r in rows], fontsize=7)
+    ax.set_xscale("log")
+    ax.set_xlabel("Eq. 8 distance of the default track from the entry's track [m]")
+    ax.set_title(f"{run}: model-form study (blue: modelling choice, orange: construction estimate, "
+                 f"grey: an effect for scale)", fontsize=9)
+    ax.set_xlim(left=max(1e-3, 0.5 * min(r["max_deviation_m"] for r in rows if r["max_deviation_m"] > 0)),
+                right=max(r["max_deviation_m"] for r in rows) * 8)
+    return _save(fig, path)
+
+
+def plot_grip_budget(run: str, cases: dict, path):
+    """The grip budget along runs (``cases``: label -> a model-form job result): the lateral
+    demand (centripetal, gravity's part) against the edges' shear capacity, the ratio and the
+    attack angle over time, and the outside ski's depth along its segments near the end."""
+    fig, axs = plt.subplots(2, 2, figsize=(11, 7.2))
+    ls = ["-", "--", ":"]
+    for k, (label, res) in enumerate(cases.items()):
+        b, t = res["budget"], res["t"]
+        st = ls[k % 3]
+        axs[0, 0].plot(t, b["demand"], st, color="C3", label=f"demand ({label})")
+        axs[0, 0].plot(t, b["capacity"], st, color="C0", label=f"capacity ({label})")
+        if k == 0:
+            axs[0, 0].plot(t, b["centripetal"], st, color="C1", lw=0.8, label="centripetal m v²/R")
+            axs[0, 0].plot(t, b["gravity"], st, color="C2", lw=0.8, label="gravity across the path")
+            axs[0, 0].plot(t, b["capacity_ski"][:, 1], st, color="C9", lw=0.8, label="capacity, outside ski")
+            axs[0, 0].plot(t, b["capacity_ski"][:, 0], st, color="C4", lw=0.8, label="capacity, inside ski")
+        axs[0, 1].plot(t, b["ratio"], st, color="k", label=f"demand / capacity ({label})")
+        axs[0, 1].plot(t, b["utilisation"], st, color="C7", lw=0.8, label=f"shear used / capacity ({label})")
+        axs[1, 0].plot(t, res["attack"], st, color="C5", label=label)
+        n = len(t)
+        for frac, c in ((0.55, "C0"), (0.9, "C3")):
+            i = int(frac * (n - 1))
+            axs[1, 1].plot(np.arange(res["depth"].shape[2]), res["depth"][i, 1] * 1e3, st, marker="o",
+                           ms=3, color=c, label=f"t = {t[i]:.1f} s ({label})")
+    axs[0, 0].set_ylabel("lateral force [N]")
+    axs[0, 0].legend(fontsize=6)
+    axs[0, 1].axhline(1.0, color="0.6", lw=0.8)
+    axs[0, 1].set_ylabel("ratio")
+    axs[0, 1].legend(fontsize=7)
+    axs[1, 0].set_ylabel("attack (skid) angle [deg]")
+    axs[1, 0].axhline(10, color="0.6", lw=0.8)
+    axs[1, 0].axhline(-10, color="0.6", lw=0.8)
+    axs[1, 0].legend(fontsize=7)
+    axs[1, 1].set_xlabel("segment of the outside ski (0 shovel .. 18 tail; 9-12 under the binding)")
+    axs[1, 1].set_ylabel("deepest edge penetration [mm]")
+    axs[1, 1].axvspan(8.5, 12.5, color="0.9")
+    axs[1, 1].legend(fontsize=7)
+    for ax in axs.flat[:3]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{run}: grip budget along the run", fontsize=10)
+    return _save(fig, path)

@@ -203,6 +203,8 @@ def _cmd_check(args) -> int:
 
 def _cmd_bench(args) -> int:
     from . import bench
+    if args.runs and args.what != "model-form":
+        raise UserError(f"bench {args.what} takes --run, not positional runs ({' '.join(args.runs)})")
     if args.what == "contact":
         bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
     elif args.what == "run":
@@ -211,6 +213,13 @@ def _cmd_bench(args) -> int:
         bench.bench_convergence(args.run)
     elif args.what == "fmu":
         bench.bench_fmu(args.run, args.fmu)
+    elif args.what == "model-form":
+        from harness.modelform import DEFAULT_OUT, RUNS, study
+        from .runs import load_run
+        runs = args.runs or list(RUNS)
+        for r in runs:
+            load_run(r)                      # a bad name or file: one clear line before any work
+        study(runs, out=args.out or DEFAULT_OUT, json_path=args.json, workers=args.workers)
     return 0
 
 
@@ -319,10 +328,16 @@ def build_parser() -> argparse.ArgumentParser:
     ch.add_argument("fmu", nargs="+", help="FMU files")
     ch.set_defaults(func=_cmd_check)
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["contact", "run", "convergence", "fmu"],
+    b.add_argument("what", choices=["contact", "run", "convergence", "fmu", "model-form"],
                    help="contact: µs per contact evaluation; run: wall time of a run; "
-                        "convergence: end-point change when the step is halved")
+                        "convergence: end-point change when the step is halved; model-form: every "
+                        "modelling choice and construction estimate moved, one at a time")
+    b.add_argument("runs", nargs="*", metavar="RUN",
+                   help="model-form: the runs (default: WC XT; a shipped name or a run JSON)")
     b.add_argument("--run", default="WC")
+    b.add_argument("--json", help="model-form: write the JSON here")
+    b.add_argument("--out", help="model-form: figure folder (default results/model-form)")
+    b.add_argument("--workers", type=int, help="model-form: parallel simulations (default: one per core)")
     b.add_argument("--fmu", default="build/SledgeOnSnow.fmu", help="container FMU for 'bench fmu'")
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
