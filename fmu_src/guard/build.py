@@ -27,6 +27,7 @@ from pathlib import Path
 
 GUARD_DIR = Path(__file__).resolve().parent
 GUARD_SOURCE = GUARD_DIR / "guard.c"
+FMI_INCLUDE = GUARD_DIR.parent / "include"     # the FMI standard headers, shared with fmu_src/native
 HEADER_NAME = "skifmu_vars.h"
 INNER_SUFFIX = "_pythonfmu"
 
@@ -146,7 +147,7 @@ def compile_guard(header: str, out_path: str | os.PathLike) -> Path:
     with tempfile.TemporaryDirectory(prefix="skifmu_guard_") as tmp:
         (Path(tmp) / HEADER_NAME).write_text(header, encoding="utf-8")
         lib = Path(tmp) / "guard.so"
-        cmd = [cc, *CFLAGS, f"-I{tmp}", f"-I{GUARD_DIR}", "-o", str(lib), str(GUARD_SOURCE), *LIBS]
+        cmd = [cc, *CFLAGS, f"-I{tmp}", f"-I{FMI_INCLUDE}", "-o", str(lib), str(GUARD_SOURCE), *LIBS]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise GuardBuildError(f"compiling the guard failed ({' '.join(cmd)}):\n{r.stdout}{r.stderr}")
