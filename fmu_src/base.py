@@ -15,7 +15,6 @@
 """
 from __future__ import annotations
 
-import gc
 import traceback
 import xml.etree.ElementTree as ET
 
@@ -23,30 +22,27 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from .variables import ENUMERATIONS, UNIT_FACTOR, UNITS, Var
+from .model_xml import fmt as _fmt
+from .model_xml import type_definitions, unit_definitions
+from .variables import Var
 
 _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
               "parameter": Fmi2Causality.parameter}
 _VARIABILITY = {"continuous": Fmi2Variability.continuous, "discrete": Fmi2Variability.discrete,
                 "fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable}
-_SI = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 class FmuInputError(Exception):
     """A parameter or input the physics refuses; its message names the variable."""
 
 
-def _fmt(v) -> str:
-    return repr(float(v)) if isinstance(v, float) else str(v)
-
-
 class SkiFmuSlave(Fmi2Slave):
-    """Base class: subclasses set ``VARIABLES`` (a list of :class:`Var`), ``FEEDTHROUGH`` (outputs
-    depend directly on inputs) and implement ``initialize()`` (build the physics from the
-    parameters, compute the outputs) and ``step(t, h)``; ``compute()`` for feedthrough outputs."""
+    """Base class: subclasses set ``VARIABLES`` (a list of :class:`Var`) and implement
+    ``initialize()`` (build the physics from the parameters, compute the outputs) and
+    ``step(t, h)``. Outputs change in doStep only (no direct feedthrough: the contact FMU, the
+    one feedthrough FMU, is native C, fmu_src/native)."""
 
     VARIABLES: list[Var] = []
-    FEEDTHROUGH = False
     author = "ski-fmu developers"
     license = "MIT"
     version = "0.1.0"
@@ -63,7 +59,6 @@ class SkiFmuSlave(Fmi2Slave):
             self._block = None
         self._buf = self._block.real if self._block is not None else np.zeros(n)
         self._other = {}             # vr -> value of Integer/Enumeration/String variables
-        self._dirty = True
         self._failed = None          # message of a problem that makes the instance unusable
         self._initialized = False
         self._in_init_mode = False
@@ -72,8 +67,6 @@ class SkiFmuSlave(Fmi2Slave):
         self.vr = {}
         for vr, v in enumerate(vars_):
             self._register(vr, v)
-        self.is_input = np.array([v.causality == "input" for v in vars_])
-        self.is_output = np.array([v.causality == "output" for v in vars_])
 
     # ------------------------------------------------------------------ registration
     def _register(self, vr: int, v: Var):
@@ -123,20 +116,10 @@ class SkiFmuSlave(Fmi2Slave):
             # initialisation mode: outputs follow from the parameters (and inputs) set so far; the
             # container reads them before it calls exitInitializationMode (FMI 2.0 sec. 4.2.4)
             self._ensure_initialized()
-        elif self.FEEDTHROUGH and self._initialized and (self._dirty or self._block is not None):
-            # with the guard, a get_real reaching Python means "inputs changed: recompute"
-            gc.disable()
-            try:
-                self._safe(self.compute, discard=True)
-            finally:
-                gc.enable()
         return self._buf[self._index(vrs)].tolist()
 
     def set_real(self, vrs, values):
-        idx = self._index(vrs)
-        self._buf[idx] = values
-        if self.FEEDTHROUGH and np.any(self.is_input[idx]):
-            self._dirty = True
+        self._buf[self._index(vrs)] = values
 
     # ------------------------------------------------------------------ lifecycle
     def enter_initialization_mode(self):
@@ -148,8 +131,6 @@ class SkiFmuSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         self._ensure_initialized()
         self._in_init_mode = False
-        if self._initialized and self.FEEDTHROUGH:
-            self._safe(self.compute, discard=True)     # outputs valid after initialisation
 
     def _parameter_values(self) -> tuple:
         return tuple(self.param(v.name) for v in self.VARIABLES if v.causality == "parameter")
@@ -178,7 +159,6 @@ class SkiFmuSlave(Fmi2Slave):
         guard with its message, or log it when there is no guard. Never raises."""
         try:
             fn()
-            self._dirty = False
             return True
         except FmuInputError as exc:
             msg = str(exc)
@@ -217,9 +197,6 @@ class SkiFmuSlave(Fmi2Slave):
     def step(self, t: float, h: float):
         raise NotImplementedError
 
-    def compute(self):
-        """Recompute feedthrough outputs from the current inputs (FEEDTHROUGH FMUs)."""
-
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self):
         return {"buf": self._buf.tolist(), "other": {str(k): v for k, v in self._other.items()},
@@ -230,7 +207,6 @@ class SkiFmuSlave(Fmi2Slave):
         self._other.update({int(k): v for k, v in state["other"].items()})
         self._initialized = state["initialized"]
         self.set_extra_state(state["extra"])
-        self._dirty = True
 
     def get_extra_state(self):
         return None
@@ -242,27 +218,10 @@ class SkiFmuSlave(Fmi2Slave):
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
         vars_ = self.VARIABLES
-        used = sorted({v.unit for v in vars_ if v.unit})
-        ud = ET.Element("UnitDefinitions")
-        for u in used:
-            base, display = UNITS[u]
-            e = ET.SubElement(ud, "Unit", name=u)
-            attrs = {k: str(base[k]) for k in _SI if k in base}
-            if u in UNIT_FACTOR:
-                attrs["factor"] = repr(UNIT_FACTOR[u])
-            ET.SubElement(e, "BaseUnit", attrs)
-            for dname, factor in display.items():
-                ET.SubElement(e, "DisplayUnit", name=dname, factor=repr(factor))
         pos = list(root).index(root.find("CoSimulation")) + 1
-        root.insert(pos, ud)
-        types = [v.declared_type for v in vars_ if v.declared_type]
-        if types:
-            td = ET.Element("TypeDefinitions")
-            for t in dict.fromkeys(types):
-                st = ET.SubElement(td, "SimpleType", name=t)
-                en = ET.SubElement(st, "Enumeration")
-                for value, name, desc in ENUMERATIONS[t]:
-                    ET.SubElement(en, "Item", name=name, value=str(value), description=desc)
+        root.insert(pos, unit_definitions(vars_))
+        td = type_definitions(vars_, fmi_version=2)
+        if td is not None:
             root.insert(pos + 1, td)
         for sv in root.find("ModelVariables"):
             v = vars_[int(sv.get("valueReference"))]
@@ -285,10 +244,8 @@ class SkiFmuSlave(Fmi2Slave):
         outs = [vr for vr, v in enumerate(vars_) if v.causality == "output"]
         o = ET.SubElement(ms, "Outputs")
         for vr in outs:
-            attrs = {"index": str(index[vr])}
-            if not self.FEEDTHROUGH:
-                attrs["dependencies"] = ""       # computed in doStep only: no direct feedthrough
-            ET.SubElement(o, "Unknown", attrs)
+            # computed in doStep only: no direct feedthrough
+            ET.SubElement(o, "Unknown", {"index": str(index[vr]), "dependencies": ""})
         iu = ET.SubElement(ms, "InitialUnknowns")
         for vr in outs:
             ET.SubElement(iu, "Unknown", {"index": str(index[vr])})

@@ -1,7 +1,10 @@
-"""``ski-fmu build``: SkiSnowContact.fmu, Sledge.fmu, the container SledgeOnSnow.fmu and the SSP.
+"""``ski-fmu build``: the native contact FMUs SkiSnowContact.fmu (FMI 2.0) and SkiSnowContact3.fmu
+(FMI 3.0), Sledge.fmu, the container SledgeOnSnow.fmu and the SSP.
 
-Every variable list comes from :mod:`fmu_src.variables`. The FMUs are built with pythonfmu, then
-the C guard (:mod:`fmu_src.guard`) is put in front of pythonfmu's library (linux64).
+Every variable list comes from :mod:`fmu_src.variables`. The contact FMUs are C, compiled with gcc
+from their own sources (:mod:`fmu_src.native.build`); the Sledge FMU is built with pythonfmu, then
+the C guard (:mod:`fmu_src.guard`) is put in front of pythonfmu's library (linux64). The container
+and the SSP use the FMI 2.0 contact FMU.
 """
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from pathlib import Path
 from . import variables as V
 
 HERE = Path(__file__).resolve().parent
-ADAPTERS = {"SkiSnowContact": ("contact_slave", "contact"), "Sledge": ("sledge_slave", "sledge")}
+ADAPTERS = {"Sledge": ("sledge_slave", "sledge")}         # the pythonfmu FMUs
 
 # The pythonfmu entry script of each FMU, written at build time. pythonfmu 0.7 runs it again at
 # every fmi2Instantiate and takes the deepest Fmi2Slave subclass it defines or imports, so it stays
@@ -47,7 +50,7 @@ def _project_dirs() -> list[Path]:
 
 
 def build_component(name: str, out: Path, guard: bool = True) -> Path:
-    """Build one component FMU (``SkiSnowContact`` or ``Sledge``) into ``out``."""
+    """Build one pythonfmu component FMU (``Sledge``) into ``out``."""
     if name not in ADAPTERS:
         raise ValueError(f"unknown FMU {name!r}: use one of {', '.join(ADAPTERS)}")
     from pythonfmu.builder import FmuBuilder
@@ -67,17 +70,19 @@ def build_component(name: str, out: Path, guard: bool = True) -> Path:
                                    handle_state=True, serialize_state=True)
     if guard:
         from .guard.build import install_guard
-        variables = V.contact_variables() if name == "SkiSnowContact" else V.sledge_variables()
-        install_guard(fmu, variables, feedthrough_outputs=(name == "SkiSnowContact"))
+        install_guard(fmu, V.sledge_variables(), feedthrough_outputs=False)
     return Path(fmu)
 
 
 def build_all(out="build", guard: bool = True, progress=print) -> dict[str, Path]:
+    from .native.build import build_native
     out = Path(out)
     paths = {}
-    for name in ("SkiSnowContact", "Sledge"):
-        progress(f"building {name}.fmu ...")
-        paths[name] = build_component(name, out, guard=guard)
+    for version, name in ((2, "SkiSnowContact"), (3, "SkiSnowContact3")):
+        progress(f"building {name}.fmu (native C, FMI {version}.0) ...")
+        paths[name] = build_native(out, version)
+    progress("building Sledge.fmu (pythonfmu) ...")
+    paths["Sledge"] = build_component("Sledge", out, guard=guard)
     from .system import build_container, build_ssp
     progress("building SledgeOnSnow.fmu (FMPy container) ...")
     paths["SledgeOnSnow"] = build_container(paths["SkiSnowContact"], paths["Sledge"],

@@ -1,4 +1,4 @@
-"""``ski-fmu check FMU...``: compliance and lifecycle checks of FMI 2.0 co-simulation FMUs.
+"""``ski-fmu check FMU...``: compliance and lifecycle checks of FMI 2.0 and 3.0 co-simulation FMUs.
 
 1. ``fmpy validate`` (model description against the standard's rules),
 2. ``fmutool -check`` (fmu-manipulation-toolbox: XSD and semantic checks),
@@ -33,73 +33,84 @@ def check_fmutool(fmu: Path) -> list[str]:
     return problems
 
 
-def _run(fmu_cls, md, unzip, name, step, n_steps):
-    f = fmu_cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=name)
-    f.instantiate(loggingOn=False)
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.exitInitializationMode()
-    return f
+class _Slave:
+    """One co-simulation instance, FMI 2.0 or 3.0 alike: start (instantiate and initialise),
+    outputs, steps, reset, end."""
+
+    def __init__(self, md, unzip, name):
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+        self.fmi3 = md.fmiVersion.startswith("3")
+        cls = FMU3Slave if self.fmi3 else FMU2Slave
+        self.fmu = cls(guid=md.guid, unzipDirectory=unzip,
+                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(loggingOn=False)
+        self.initialise()
+
+    def initialise(self):
+        if self.fmi3:
+            self.fmu.enterInitializationMode(startTime=0.0)
+        else:
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def get(self, vrs):
+        return (self.fmu.getFloat64 if self.fmi3 else self.fmu.getReal)(vrs)
+
+    def run(self, step, n_steps):
+        t = 0.0
+        for _ in range(n_steps):
+            self.fmu.doStep(t, step)
+            t += step
+
+    def end(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
 
 
 def check_lifecycle(fmu: Path) -> list[str]:
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
     problems = []
     md = read_model_description(str(fmu))
     if md.coSimulation is None:
         return ["lifecycle: not a co-simulation FMU"]
     step = md.coSimulation.fixedInternalStepSize if getattr(md.coSimulation, "fixedInternalStepSize", None) \
         else 5e-5
-    outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    outs = [v for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
     vrs = [v.valueReference for v in outs]
     unzip = extract(str(fmu))
     try:
-        a = _run(FMU2Slave, md, unzip, "a", step, N_STEPS)
-        y0 = a.getReal(vrs)
+        a = _Slave(md, unzip, "a")
+        y0 = a.get(vrs)
         bad = [v.name for v, y in zip(outs, y0) if not math.isfinite(y)]
         if bad:
             problems.append(f"lifecycle: outputs not finite after initialisation: {bad[:5]}")
-        t = 0.0
-        for _ in range(N_STEPS):
-            a.doStep(t, step)
-            t += step
-        ya = a.getReal(vrs)
+        a.run(step, N_STEPS)
+        ya = a.get(vrs)
         # a second instance alongside: starts from the same initial outputs, unaffected by a
-        b = _run(FMU2Slave, md, unzip, "b", step, N_STEPS)
-        yb0 = b.getReal(vrs)
-        if yb0 != y0:
+        b = _Slave(md, unzip, "b")
+        if b.get(vrs) != y0:
             problems.append("lifecycle: a second instance does not start where the first did "
                             "(shared state?)")
-        t = 0.0
-        for _ in range(N_STEPS):
-            b.doStep(t, step)
-            t += step
-        if b.getReal(vrs) != ya or a.getReal(vrs) != ya:
+        b.run(step, N_STEPS)
+        if b.get(vrs) != ya or a.get(vrs) != ya:
             problems.append("lifecycle: two instances stepped alike give different outputs "
                             "(shared state?)")
-        b.terminate()
-        b.freeInstance()
+        b.end()
         # reset and rerun
         try:
-            a.reset()
+            a.fmu.reset()
         except Exception as exc:                       # e.g. the FMPy container has no reset
-            problems.append(f"lifecycle: fmi2Reset failed ({exc})")
+            problems.append(f"lifecycle: reset failed ({exc})")
         else:
-            a.setupExperiment(startTime=0.0)
-            a.enterInitializationMode()
-            a.exitInitializationMode()
-            if a.getReal(vrs) != y0:
+            a.initialise()
+            if a.get(vrs) != y0:
                 problems.append("lifecycle: outputs after reset differ from the first initialisation")
-            t = 0.0
-            for _ in range(N_STEPS):
-                a.doStep(t, step)
-                t += step
-            if a.getReal(vrs) != ya:
+            a.run(step, N_STEPS)
+            if a.get(vrs) != ya:
                 problems.append("lifecycle: a rerun after reset differs from the first run")
-        a.terminate()
-        a.freeInstance()
+        a.end()
     except Exception as exc:
         problems.append(f"lifecycle: {type(exc).__name__}: {exc}")
     finally:
@@ -112,11 +123,17 @@ CHECKS = {"validate": check_validate, "fmutool": check_fmutool, "lifecycle": che
 
 def check(fmu, checks=tuple(CHECKS), progress=print) -> list[str]:
     """All problems of one FMU (empty list: compliant)."""
-    from .pythonfmu_fix import warm_up
-    warm_up("sledge")                 # the host loads the numba kernels itself, before any FMU
+    from fmpy import read_model_description
     fmu = Path(fmu)
     if not fmu.is_file():
         return [f"{fmu}: no such file"]
+    try:
+        tool = read_model_description(str(fmu), validate=False).generationTool or ""
+    except Exception:             # not an FMU at all: the checks below say why
+        tool = ""
+    if not tool.endswith("(fmu_src/native)"):
+        from .pythonfmu_fix import warm_up
+        warm_up("sledge")         # a pythonfmu FMU inside: the host loads the numba kernels first
     problems = []
     for name in checks:
         found = CHECKS[name](fmu)

@@ -5,7 +5,9 @@ here, the C guard is generated from here and the tests check against it. Naming 
 ``structured``: k = 1 (left), 2 (right), i = 0..18.
 
 Value references are the positions in each FMU's list (pythonfmu numbers variables 0, 1, 2, ... in
-registration order, and the adapters register exactly this list in this order).
+registration order, and the adapters register exactly this list in this order; the native contact
+FMU's generator, fmu_src/native/build.py, writes its modelDescription.xml files and its C table
+from the same list).
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ WXYZ = ("w", "x", "y", "z")
 class Var:
     name: str
     type: str                  # "Real" | "Integer" | "Enumeration" | "String"
-    causality: str             # "input" | "output" | "parameter"
+    causality: str             # "input" | "output" | "parameter" | "independent"
     variability: str           # "continuous" | "discrete" | "fixed" | "tunable"
     start: object = None       # start value (inputs, parameters), in SI
     unit: str | None = None
@@ -64,22 +66,42 @@ def _seg(k: int, i: int) -> str:
     return f"ski[{k}].seg[{i}]"
 
 
-def pose_variables(causality: str) -> list[Var]:
+def pose_variables(causality: str, start=None) -> list[Var]:
     """Segment poses and velocities in the slope frame S: the contact FMU's inputs, the sledge
-    FMU's outputs (same names). Ordered ski, segment, quantity, component."""
+    FMU's outputs (same names). Ordered ski, segment, quantity, component. ``start``: optional
+    start values, shape (2, 19, 13) in the same order (pos 3, quat 4, vel 3, omega 3)."""
     out = []
     for k in (1, 2):
         for i in range(N_SEG):
             s = _seg(k, i)
-            out += [Var(f"{s}.pos.{c}", "Real", causality, "continuous",
-                        unit="m", description="origin (base centre) of the segment in S") for c in XYZ]
-            out += [Var(f"{s}.quat.{c}", "Real", causality, "continuous", unit="1",
-                        description="unit quaternion segment-to-S (w, x, y, z)") for c in WXYZ]
-            out += [Var(f"{s}.vel.{c}", "Real", causality, "continuous", unit="m/s",
-                        description="velocity of the segment origin in S") for c in XYZ]
-            out += [Var(f"{s}.omega.{c}", "Real", causality, "continuous", unit="rad/s",
-                        description="angular velocity of the segment in S") for c in XYZ]
+            st = (lambda j: None) if start is None else (lambda j, row=start[k - 1][i]: float(row[j]))
+            out += [Var(f"{s}.pos.{c}", "Real", causality, "continuous", start=st(j),
+                        unit="m", description="origin (base centre) of the segment in S")
+                    for j, c in enumerate(XYZ)]
+            out += [Var(f"{s}.quat.{c}", "Real", causality, "continuous", start=st(3 + j), unit="1",
+                        description="unit quaternion segment-to-S (w, x, y, z)") for j, c in enumerate(WXYZ)]
+            out += [Var(f"{s}.vel.{c}", "Real", causality, "continuous", start=st(7 + j), unit="m/s",
+                        description="velocity of the segment origin in S") for j, c in enumerate(XYZ)]
+            out += [Var(f"{s}.omega.{c}", "Real", causality, "continuous", start=st(10 + j), unit="rad/s",
+                        description="angular velocity of the segment in S") for j, c in enumerate(XYZ)]
     return out
+
+
+def default_contact_pose():
+    """Start values of the contact FMU's pose inputs, shape (2, 19, 13): two WC skis straight on
+    their left edges, touching the snow, 0.30 m apart (outputs are valid from the start)."""
+    import math
+
+    import numpy as np
+
+    from ski_fmu import load_ski
+    from ski_fmu.geometry import straight_pose
+    ski = load_ski("WC")
+    p = np.zeros((N_SKIS, N_SEG, 13))
+    for s, x in enumerate((-0.15, 0.15)):
+        pos, quat = straight_pose(ski, 0.0, math.radians(35.0), origin=(x, 0.0))
+        p[s, :, 0:3], p[s, :, 3:7] = pos, quat
+    return p
 
 
 def load_variables(causality: str) -> list[Var]:
@@ -126,7 +148,9 @@ def _ski_parameters() -> list[Var]:
 
 
 def contact_variables() -> list[Var]:
-    """SkiSnowContact.fmu: poses in, forces out, snow parameters."""
+    """SkiSnowContact.fmu / SkiSnowContact3.fmu: poses in, forces out, snow parameters; the
+    independent variable ``time`` last (FMI 3.0 needs one; its value reference comes after all
+    the others so that they are today's)."""
     diag = []
     for k in (1, 2):
         diag += [Var(f"ski[{k}].seg[{i}].depth", "Real", "output", "continuous", unit="m",
@@ -135,8 +159,9 @@ def contact_variables() -> list[Var]:
         diag += [Var(f"ski[{k}].{q}", "Real", "output", "continuous", unit="N", description=d)
                  for q, d in (("Fn", "total normal force"), ("Fs", "magnitude of the summed shear force"),
                               ("Ff", "magnitude of the summed friction force"))]
-    return [*_snow_parameters(), *_ski_parameters(), *pose_variables("input"),
-            *load_variables("output"), *diag]
+    time = Var("time", "Real", "independent", "continuous", unit="s", description="simulation time")
+    return [*_snow_parameters(), *_ski_parameters(), *pose_variables("input", default_contact_pose()),
+            *load_variables("output"), *diag, time]
 
 
 def sledge_variables() -> list[Var]:

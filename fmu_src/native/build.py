@@ -1,0 +1,543 @@
+"""Builds the native contact FMUs: ``SkiSnowContact.fmu`` (FMI 2.0) and ``SkiSnowContact3.fmu``
+(FMI 3.0), Model Exchange and Co-Simulation, from one model source.
+
+From the one variable table (``fmu_src.variables.contact_variables``) it writes, at build time:
+
+* ``variables.h`` / ``variables.c``: the C table of every variable (value reference, type,
+  causality, variability, bounds, the slot of its value in ``ModelData``, the name) and the start
+  values, read by ``cosimulation.c`` and ``model.c``;
+* ``modelDescription.xml`` for FMI 2.0 and for FMI 3.0 (units, display units, the enumeration,
+  ModelStructure with the exact dependencies of the kernel);
+
+so that the XML and the C cannot disagree. The FMU's ``sources/`` hold every file needed (the FMI
+layer of this folder, the generated table, the kernel ``ski_fmu/csrc``, the FMI headers), and the
+binary is compiled from exactly those files with gcc. ``resources/`` holds the shipped skis.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+from .. import variables as V
+from ..model_xml import fmt, type_definitions, unit_definitions
+
+HERE = Path(__file__).resolve().parent
+FMI_INCLUDE = HERE.parent / "include"
+MODEL_IDENTIFIER = "SkiSnowContact"
+FMU_NAMES = {2: "SkiSnowContact.fmu", 3: "SkiSnowContact3.fmu"}
+PLATFORM_DIRS = {2: "linux64", 3: "x86_64-linux"}       # FMI 2.0 / 3.0 names of linux x86-64
+DEFAULT_STEP = 5e-5      # s, the communication step of the sledge system (fmu_src.build)
+
+# the FMI layer (this folder) and the kernel (ski_fmu/csrc) that go into sources/
+LAYER_FILES = ["config.h", "model.h", "model.c", "cosimulation.c", "ski_json.h", "ski_json.c"]
+KERNEL_FILES = ["ski_contact.h", "ski_contact.c", "ski_kernel.inc"]
+GENERATED = ["variables.h", "variables.c"]
+FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
+               3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
+
+# gcc, the only compiler here, with the flags the Python package's kernel is built with
+# (setup.py's GCC_FLAGS, copied: an installed package has no setup.py; a test keeps the two
+# alike), so that the FMU's forces equal the in-process ContactModel's to the bit; hidden
+# visibility: only the fmi2*/fmi3* functions (FMI2_Export / FMI3_Export) are exported
+KERNEL_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off",
+                "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+CFLAGS = [*KERNEL_FLAGS, "-fPIC", "-shared", "-fvisibility=hidden"]
+LDFLAGS = ["-lm", "-Wl,--no-undefined"]
+
+DESCRIPTION = ("Ski-snow contact of Moessner et al. (Eq. 1-7): segment poses and velocities in, "
+               "snow forces and torques out, slope frame S (x across, y down the fall line, z up); "
+               "native C, no states, outputs direct feedthrough of the inputs")
+
+
+class NativeBuildError(RuntimeError):
+    """The native FMU could not be generated, compiled or packed."""
+
+
+# ---------------------------------------------------------------------------------- the table
+
+KERNEL_ARRAYS = {"pos": 3, "quat": 4, "vel": 3, "omega": 3}          # ski_contact.h layouts
+SEGMENT_OUTPUTS = {"force": 0, "torque": 3, "depth": 6}              # seg[..][SKC_N_SEG_OUT]
+TOTALS = {"Fn": 0, "Fs": 1, "Ff": 2}
+COMPONENTS = {"x": 0, "y": 1, "z": 2}
+QUAT_COMPONENTS = {"w": 0, "x": 1, "y": 2, "z": 3}
+N_SEG_OUT = 7            # SKC_N_SEG_OUT
+N_TOTALS = 3             # SKC_N_TOTALS
+SEGMENT = re.compile(r"ski\[(\d)\]\.seg\[(\d+)\]\.(\w+)(?:\.(\w))?$")
+TOTAL = re.compile(r"ski\[(\d)\]\.(Fn|Fs|Ff)$")
+TYPE_CODE = {"Real": "T_FLOAT64", "Integer": "T_INT32", "Enumeration": "T_ENUMERATION",
+             "String": "T_STRING"}
+CAUSALITY_CODE = {"parameter": "C_PARAMETER", "input": "C_INPUT", "output": "C_OUTPUT",
+                  "independent": "C_INDEPENDENT"}
+VARIABILITY_CODE = {"fixed": "V_FIXED", "tunable": "V_TUNABLE", "continuous": "V_CONTINUOUS"}
+
+
+def _kernel_offsets(n_skis: int, n_seg: int) -> dict[str, int]:
+    """Start slot of each kernel array in ModelData.real: the inputs pos, quat, vel, omega, then
+    the outputs seg (force 3, torque 3, depth per segment) and totals (Fn, Fs, Ff per ski)."""
+    off, at = {}, 0
+    for name, width in KERNEL_ARRAYS.items():
+        off[name] = at
+        at += n_skis * n_seg * width
+    off["seg"] = at
+    at += n_skis * n_seg * N_SEG_OUT
+    off["totals"] = at
+    at += n_skis * N_TOTALS
+    off["end"] = at
+    return off
+
+
+def slots(variables) -> list[int]:
+    """The slot of each variable's value: Float64 pose inputs and load outputs at their place in
+    the kernel's arrays, then the Real parameters; Integer/Enumeration and String variables
+    numbered in their own stores. Checks that the kernel arrays are covered exactly once."""
+    off = _kernel_offsets(V.N_SKIS, V.N_SEG)
+    out, next_real, next_int, next_str = [], off["end"], 0, 0
+    for v in variables:
+        m, t = SEGMENT.match(v.name), TOTAL.match(v.name)
+        if v.causality == "independent":
+            out.append(0)                       # the time is kept by the instance (model.c)
+        elif m and m.group(3) in KERNEL_ARRAYS:
+            s, i, q, c = int(m.group(1)) - 1, int(m.group(2)), m.group(3), m.group(4)
+            comp = (QUAT_COMPONENTS if q == "quat" else COMPONENTS)[c]
+            out.append(off[q] + (s * V.N_SEG + i) * KERNEL_ARRAYS[q] + comp)
+        elif m and m.group(3) in SEGMENT_OUTPUTS:
+            s, i, q, c = int(m.group(1)) - 1, int(m.group(2)), m.group(3), m.group(4)
+            out.append(off["seg"] + (s * V.N_SEG + i) * N_SEG_OUT + SEGMENT_OUTPUTS[q]
+                       + (COMPONENTS[c] if c else 0))
+        elif t:
+            out.append(off["totals"] + (int(t.group(1)) - 1) * N_TOTALS + TOTALS[t.group(2)])
+        elif v.type == "Real":
+            if v.causality != "parameter":
+                raise NativeBuildError(f"{v.name}: a Real {v.causality} the contact kernel has no "
+                                       "place for")
+            out.append(next_real)
+            next_real += 1
+        elif v.type in ("Integer", "Enumeration"):
+            out.append(next_int)
+            next_int += 1
+        else:
+            out.append(next_str)
+            next_str += 1
+    kernel = sorted(s for s, v in zip(out, variables) if v.type == "Real" and s < off["end"]
+                    and v.causality != "independent")
+    if kernel != list(range(off["end"])):
+        raise NativeBuildError("the pose inputs and load outputs do not cover the kernel's arrays "
+                               "exactly once")
+    return out
+
+
+def _c_name(name: str) -> str:
+    if not re.fullmatch(r"[A-Za-z_]\w*", name):
+        raise NativeBuildError(f"{name}: not a C identifier")
+    return name
+
+
+def _c_string(s: str) -> str:
+    if not s.isascii() or any(ch in s for ch in '"\\?') or not s.isprintable():
+        raise NativeBuildError(f"{s!r}: only printable ASCII without quotes, backslashes or '?' "
+                               "goes into the generated C")
+    return f'"{s}"'
+
+
+def _c_double(x) -> str:
+    r = repr(float(x))
+    return r if any(ch in r for ch in ".en") else r + ".0"
+
+
+def shipped_skis() -> dict[str, Path]:
+    """The shipped ski files (resources/<name>.json): name -> path."""
+    import ski_fmu
+    root = Path(ski_fmu.__file__).resolve().parent / "data" / "skis"
+    return {p.stem: p for p in sorted(root.glob("*.json"))}
+
+
+def kernel_dir() -> Path:
+    import ski_fmu
+    return Path(ski_fmu.__file__).resolve().parent / "csrc"
+
+
+def generate_table(variables) -> tuple[str, str]:
+    """(variables.h, variables.c) of the variable table, with the instantiation token (a hash
+    of the table: a new table is a new token)."""
+    from ski_fmu.contact import STEP_WIDTH, Snow
+    sl = slots(variables)
+    off = _kernel_offsets(V.N_SKIS, V.N_SEG)
+    n_real = max([s + 1 for s, v in zip(sl, variables) if v.type == "Real"] + [off["end"]])
+    n_int = sum(v.type in ("Integer", "Enumeration") for v in variables)
+    n_str = sum(v.type == "String" for v in variables)
+    named = [(vr, v) for vr, v in enumerate(variables) if not (SEGMENT.match(v.name)
+                                                                 or TOTAL.match(v.name))]
+    rows, starts = [], [0.0] * n_real
+    int_starts, str_starts = [0] * n_int, [""] * n_str
+    for vr, (v, s) in enumerate(zip(variables, sl)):
+        bounds = []
+        lo = v.min if v.min is not None and v.type != "String" else None
+        hi = v.max if v.max is not None and v.type != "String" else None
+        if lo is not None:
+            bounds.append("B_MIN")
+            if v.min_exclusive:
+                bounds.append("B_MIN_EXCLUSIVE")
+        if hi is not None:
+            bounds.append("B_MAX")
+        rows.append(f"    {{{TYPE_CODE[v.type]}, {CAUSALITY_CODE[v.causality]}, "
+                    f"{VARIABILITY_CODE[v.variability]}, {' | '.join(bounds) or '0'}, {s}, "
+                    f"{_c_double(lo or 0.0)}, {_c_double(hi or 0.0)}, {_c_string(v.name)}}}, "
+                    f"/* {vr} */")
+        if v.start is not None:
+            if v.type == "Real":
+                starts[s] = float(v.start)
+            elif v.type == "String":
+                str_starts[s] = str(v.start)
+            else:
+                int_starts[s] = int(v.start)
+    skis = list(shipped_skis())
+    macros = [f"#define SLOT_{k.upper()} {o}" for k, o in off.items() if k != "end"]
+    macros[macros.index(f"#define SLOT_SEG {off['seg']}")] += \
+        "            /* [2][19][7]: force 3, torque 3, depth */"
+    for vr, v in named:
+        if v.causality != "independent":
+            macros.append(f"#define SLOT_{_c_name(v.name).upper()} {sl[vr]}")
+    enum = [f"    vr_{_c_name(v.name)} = {vr}," for vr, v in named]
+    table_c = "\n".join([
+        "const VariableInfo VARIABLES[N_VARIABLES] = {", *rows, "};", "",
+        "const double FLOAT64_START[N_FLOAT64_SLOTS] = {",
+        *[f"    {_c_double(x)}, /* {i} */" for i, x in enumerate(starts)], "};", "",
+        "const int INT_START[N_INT_SLOTS] = {" + ", ".join(map(str, int_starts)) + "};", "",
+        "const char *const STRING_START[N_STRING_SLOTS] = {"
+        + ", ".join(map(_c_string, str_starts)) + "};", "",
+        "const char *const SHIPPED_SKIS[N_SHIPPED_SKIS] = {" + ", ".join(map(_c_string, skis))
+        + "};", ""])
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "ski-fmu/" + MODEL_IDENTIFIER + "/"
+                                 + hashlib.sha256(table_c.encode()).hexdigest())) + "}"
+    header = "\n".join([
+        "/*",
+        " * variables.h -- GENERATED by fmu_src/native/build.py from the variable table",
+        " * fmu_src/variables.py (with modelDescription.xml); do not edit: ski-fmu build writes it",
+        " * again. The table itself (VARIABLES, start values) is in variables.c.",
+        " */",
+        "#ifndef VARIABLES_H", "#define VARIABLES_H", "",
+        f'#define INSTANTIATION_TOKEN "{token}"', "",
+        f"#define N_VARIABLES {len(variables)}",
+        f"#define N_FLOAT64_SLOTS {n_real}",
+        f"#define N_INT_SLOTS {n_int}",
+        f"#define N_STRING_SLOTS {n_str}",
+        f"#define N_SHIPPED_SKIS {len(skis)}", "",
+        "/* where the kernel's arrays (ski_contact.h layouts) and the named variables sit in",
+        " * ModelData.real / .ints / .strings */",
+        *macros, "",
+        "/* the contact parameters the FMU does not expose: ski_fmu.contact's values */",
+        f"#define V_MU {_c_double(Snow.__dataclass_fields__['v_mu'].default)}"
+        "             /* m/s, Snow.v_mu: smooth friction crossing */",
+        f"#define STEP_WIDTH {_c_double(STEP_WIDTH)}"
+        "        /* m, ski_fmu.contact.STEP_WIDTH (the hardness step is off) */", "",
+        "/* value references of the named variables; ski[k].seg[i].* and ski[k].F* are found in",
+        " * VARIABLES by their slots */",
+        "typedef enum {", *enum, "    vr_end_of_named_variables", "} ValueReference;", "",
+        "#endif /* VARIABLES_H */", ""])
+    source = "\n".join([
+        "/*",
+        " * variables.c -- GENERATED by fmu_src/native/build.py from the variable table",
+        " * fmu_src/variables.py; do not edit. Value reference = index in VARIABLES.",
+        " */",
+        '#include "model.h"', "", table_c])
+    return header, source
+
+
+# ---------------------------------------------------------------------------- ModelStructure
+
+def output_dependencies(variables) -> dict[int, list[int]]:
+    """The inputs (value references) each output depends on, exactly as the kernel computes:
+
+    * the running surface of segment i is the Hermite curve through the centres of segments
+      i-1, i, i+1 with their x axes, so its sub-segments' edges depend on their pos and quat;
+    * the hypoplastic frontal maximum (Eq. 4) of a sub-segment is the deepest edge in front of
+      it on the same ski: through it the force of seg[i] depends on the pos and quat of every
+      segment in front, seg[0] .. seg[i+1] (the elastic law needs only i-1 .. i+1; the law is a
+      parameter, the structure is for both);
+    * the velocities of seg[i]'s points come from its own vel and omega only;
+    * depth of seg[i]: pos and quat of i-1 .. i+1; the totals: every input of the ski.
+    """
+    names = {v.name: vr for vr, v in enumerate(variables)}
+
+    def inputs(k, segs, quantities):
+        return [names[f"ski[{k}].seg[{i}].{q}.{c}"] for i in segs for q in quantities
+                for c in (V.WXYZ if q == "quat" else V.XYZ)]
+
+    last = V.N_SEG - 1
+    deps = {}
+    for vr, v in enumerate(variables):
+        if v.causality != "output":
+            continue
+        m, t = SEGMENT.match(v.name), TOTAL.match(v.name)
+        if m:
+            k, i, q = int(m.group(1)), int(m.group(2)), m.group(3)
+            if q == "depth":
+                d = inputs(k, range(max(0, i - 1), min(i + 1, last) + 1), ("pos", "quat"))
+            else:
+                d = (inputs(k, range(0, min(i + 1, last) + 1), ("pos", "quat"))
+                     + inputs(k, [i], ("vel", "omega")))
+        elif t:
+            d = inputs(int(t.group(1)), range(V.N_SEG), KERNEL_ARRAYS)
+        else:
+            raise NativeBuildError(f"{v.name}: an output whose dependencies are not known")
+        deps[vr] = sorted(d)
+    return deps
+
+
+# ------------------------------------------------------------------------ modelDescription
+
+def _capabilities(fmi_version: int) -> dict[str, str]:
+    common = {"modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false"}
+    if fmi_version == 2:
+        common.update(canNotUseMemoryManagementFunctions="false", canGetAndSetFMUstate="true",
+                      canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    else:
+        common.update(canGetAndSetFMUState="true", canSerializeFMUState="true",
+                      providesDirectionalDerivatives="false", providesAdjointDerivatives="false")
+    return common
+
+
+def _variable_attributes(v, vr: int) -> dict[str, str]:
+    a = {"name": v.name, "valueReference": str(vr)}
+    if v.description:
+        a["description"] = v.description
+    a["causality"] = v.causality
+    a["variability"] = v.variability
+    return a
+
+
+def _value_attributes(v) -> dict[str, str]:
+    a = {}
+    if v.type == "Enumeration":
+        a["declaredType"] = v.declared_type
+    if v.start is not None and v.type != "String":
+        a["start"] = fmt(float(v.start)) if v.type == "Real" else str(int(v.start))
+    if v.unit:
+        a["unit"] = v.unit
+    if v.display_unit:
+        a["displayUnit"] = v.display_unit
+    if v.type != "String":
+        if v.min is not None:
+            a["min"] = fmt(float(v.min)) if v.type == "Real" else str(int(v.min))
+        if v.max is not None:
+            a["max"] = fmt(float(v.max)) if v.type == "Real" else str(int(v.max))
+    return a
+
+
+FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
+             "String": "String"}
+
+
+def fmi_variables(variables, fmi_version: int):
+    """The variables a version's model description declares: FMI 2.0 leaves out the independent
+    time (optional there; FMI Library, libcosim's XML reader, logs an error for it), which the
+    table puts last so that every other value reference is the same in both versions."""
+    if fmi_version == 3:
+        return list(variables)
+    if any(v.causality == "independent" for v in variables[:-1]):
+        raise NativeBuildError("the independent variable must be the table's last")
+    return [v for v in variables if v.causality != "independent"]
+
+
+def model_description(variables, fmi_version: int, token: str) -> bytes:
+    """modelDescription.xml of FMI version 2 or 3 from the variable table."""
+    variables = fmi_variables(variables, fmi_version)
+    root = ET.Element("fmiModelDescription")
+    root.set("fmiVersion", "2.0" if fmi_version == 2 else "3.0")
+    root.set("modelName", MODEL_IDENTIFIER)
+    root.set("guid" if fmi_version == 2 else "instantiationToken", token)
+    root.set("description", DESCRIPTION)
+    root.set("author", "ski-fmu developers")
+    root.set("version", "0.1.0")
+    root.set("license", "MIT")
+    root.set("generationTool", "ski-fmu build (fmu_src/native)")
+    root.set("variableNamingConvention", "structured")
+    if fmi_version == 2:
+        root.set("numberOfEventIndicators", "0")
+    sources = SOURCE_FILES[fmi_version]
+    me = ET.SubElement(root, "ModelExchange", _capabilities(fmi_version))
+    cs = ET.SubElement(root, "CoSimulation", _capabilities(fmi_version))
+    cs.set("canHandleVariableCommunicationStepSize", "true")
+    if fmi_version == 2:
+        me.set("completedIntegratorStepNotNeeded", "true")
+        cs.set("canInterpolateInputs", "false")
+        cs.set("maxOutputDerivativeOrder", "0")
+        cs.set("canRunAsynchronuously", "false")
+        for el in (me, cs):
+            files = ET.SubElement(el, "SourceFiles")
+            for f in sources:
+                ET.SubElement(files, "File", name=f)
+    else:
+        me.set("needsCompletedIntegratorStep", "false")
+        cs.set("maxOutputDerivativeOrder", "0")
+        cs.set("providesIntermediateUpdate", "false")
+        cs.set("canReturnEarlyAfterIntermediateUpdate", "false")
+        cs.set("hasEventMode", "false")
+    root.append(unit_definitions(variables))
+    td = type_definitions(variables, fmi_version)
+    if td is not None:
+        root.append(td)
+    cats = ET.SubElement(root, "LogCategories")
+    for name, desc in (("logStatusError", "errors (always logged, also with logging off)"),
+                       ("logStatusWarning", "warnings"),
+                       ("logEvents", "what the FMU does: skis read")):
+        ET.SubElement(cats, "Category", name=name, description=desc)
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="1.0",
+                  stepSize=repr(DEFAULT_STEP))
+    mv = ET.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(variables):
+        if fmi_version == 2:
+            sv = ET.SubElement(mv, "ScalarVariable", _variable_attributes(v, vr))
+            el = ET.SubElement(sv, "Integer" if v.type == "Integer" else v.type,
+                               _value_attributes(v))
+            if v.type == "String" and v.start is not None:
+                el.set("start", str(v.start))
+        else:
+            el = ET.SubElement(mv, FMI3_TYPE[v.type], {**_variable_attributes(v, vr),
+                                                      **_value_attributes(v)})
+            if v.type == "String" and v.start is not None:
+                ET.SubElement(el, "Start", value=str(v.start))
+    ms = ET.SubElement(root, "ModelStructure")
+    ms.append(ET.Comment(" force/torque of ski[k].seg[i]: pos, quat of ski[k].seg[0..i+1] (the "
+                         "hypoplastic frontal maximum looks at every segment in front), vel, omega "
+                         "of ski[k].seg[i]; depth: pos, quat of seg[i-1..i+1]; Fn, Fs, Ff: all "
+                         "inputs of the ski "))
+    deps = output_dependencies(variables)
+    if fmi_version == 2:
+        outs = ET.SubElement(ms, "Outputs")
+        for vr, d in deps.items():
+            ET.SubElement(outs, "Unknown", index=str(vr + 1),
+                          dependencies=" ".join(str(x + 1) for x in d))
+        init = ET.SubElement(ms, "InitialUnknowns")
+        for vr in deps:
+            ET.SubElement(init, "Unknown", index=str(vr + 1))
+    else:
+        for vr, d in deps.items():
+            ET.SubElement(ms, "Output", valueReference=str(vr),
+                          dependencies=" ".join(map(str, d)))
+        for vr in deps:
+            ET.SubElement(ms, "InitialUnknown", valueReference=str(vr))
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+C_SOURCES = ["cosimulation.c", "model.c", "variables.c", "ski_json.c", "ski_contact.c"]
+SOURCE_FILES = {v: [f"fmi{v}Functions.c", *C_SOURCES] for v in (2, 3)}
+
+
+def build_description() -> bytes:
+    """sources/buildDescription.xml (FMI 3.0): ONE SourceFileSet (FMPy's source build reads only
+    the first); no preprocessor definitions are needed (each FMI version has its own
+    fmiNFunctions.c, and the functions carry no prefix unless the importer defines one)."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=MODEL_IDENTIFIER,
+                       description="C99, libc and libm only")
+    fs = ET.SubElement(bc, "SourceFileSet", language="C99")
+    for f in SOURCE_FILES[3]:
+        ET.SubElement(fs, "SourceFile", name=f)
+    ET.SubElement(bc, "Library", name="m", external="true",
+                  description="the C math library (part of the C library on Windows and macOS)")
+    ET.indent(root, space="  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+# ---------------------------------------------------------------------------- lint, compile
+
+def lint(path: Path) -> list[str]:
+    """The Reference-FMUs' source rules: ASCII only, no tabs, no trailing white space, no CR."""
+    problems = []
+    for n, line in enumerate(path.read_bytes().split(b"\n"), 1):
+        if any(b > 127 for b in line):
+            problems.append(f"{path.name}:{n}: non-ASCII character")
+        if b"\t" in line:
+            problems.append(f"{path.name}:{n}: tab")
+        if b"\r" in line:
+            problems.append(f"{path.name}:{n}: carriage return")
+        if line.rstrip() != line:
+            problems.append(f"{path.name}:{n}: white space at the end of the line")
+    return problems
+
+
+def compiler() -> str:
+    cc = os.environ.get("CC", "gcc")
+    if shutil.which(cc) is None:
+        raise NativeBuildError(f"{cc} not found: building the native contact FMUs needs gcc (the "
+                               "only compiler used and tested here; set CC to use another)")
+    return cc
+
+
+def compile_binary(sources: Path, out: Path, fmi_version: int) -> Path:
+    """Compile the FMU's sources/ (exactly the files the FMU lists) into the shared library."""
+    cmd = [compiler(), *CFLAGS, f"-I{sources}", "-o", str(out),
+           *[str(sources / f) for f in SOURCE_FILES[fmi_version]], *LDFLAGS]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise NativeBuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{res.stderr}")
+    return out
+
+
+def _check_platform():
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        raise NativeBuildError(f"the native FMU binary is built for linux x86-64 only (this is "
+                               f"{platform.system()} {platform.machine()}); compile it from the "
+                               "FMU's sources/ on other platforms")
+
+
+def stage_sources(dest: Path, fmi_version: int, header: str, source: str) -> list[Path]:
+    """Write sources/ for one FMI version; returns our files (the ones the lint covers)."""
+    dest.mkdir(parents=True)
+    ours = []
+    for f in LAYER_FILES + [f"fmi{fmi_version}Functions.c"]:
+        ours.append(Path(shutil.copy(HERE / f, dest / f)))
+    for f in KERNEL_FILES:
+        ours.append(Path(shutil.copy(kernel_dir() / f, dest / f)))
+    for name, text in zip(GENERATED, (header, source)):
+        (dest / name).write_text(text, encoding="ascii")
+        ours.append(dest / name)
+    for f in FMI_HEADERS[fmi_version]:
+        shutil.copy(FMI_INCLUDE / f, dest / f)
+    if fmi_version == 3:
+        (dest / "buildDescription.xml").write_bytes(build_description())
+    return ours
+
+
+def build_native(out, fmi_version: int) -> Path:
+    """Build SkiSnowContact.fmu (fmi_version 2) or SkiSnowContact3.fmu (3) into ``out``."""
+    if fmi_version not in FMU_NAMES:
+        raise NativeBuildError(f"FMI version {fmi_version!r}: use 2 or 3")
+    _check_platform()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    variables = V.contact_variables()
+    header, source = generate_table(variables)
+    token = re.search(r'INSTANTIATION_TOKEN "(\{[^"]+\})"', header).group(1)
+    with tempfile.TemporaryDirectory(prefix="skifmu_native_") as tmp:
+        root = Path(tmp) / "fmu"
+        ours = stage_sources(root / "sources", fmi_version, header, source)
+        problems = [p for f in ours for p in lint(f)]
+        if problems:
+            raise NativeBuildError("source lint: " + "; ".join(problems[:10]))
+        binary = root / "binaries" / PLATFORM_DIRS[fmi_version] / f"{MODEL_IDENTIFIER}.so"
+        binary.parent.mkdir(parents=True)
+        compile_binary(root / "sources", binary, fmi_version)
+        (root / "modelDescription.xml").write_bytes(model_description(variables, fmi_version,
+                                                                      token))
+        (root / "resources").mkdir()
+        for name, path in shipped_skis().items():
+            shutil.copy(path, root / "resources" / f"{name}.json")
+        fmu = out / FMU_NAMES[fmi_version]
+        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(root.rglob("*")):
+                if f.is_file():
+                    z.write(f, f.relative_to(root).as_posix())
+    return fmu

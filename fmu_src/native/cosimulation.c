@@ -1,0 +1,669 @@
+/*
+ * cosimulation.c -- the FMI plumbing shared by fmi2Functions.c and fmi3Functions.c, written
+ * once and free of the FMI version: instances, logging, the checks of every get and set against
+ * the generated variable table, the (stateless) step, FMU state. See model.h.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "model.h"
+
+#define MESSAGE_MAX (2 * STRING_MAX_LEN)  /* a message may quote a path of STRING_MAX_LEN */
+#define STATE_MAGIC 0x536b4653UL          /* "SkFS": tells an FMU state from stray memory */
+
+/* ------------------------------------------------------------------------------ logging */
+
+static void logMessage(const LogTarget *log, Status status, const char *category,
+                       const char *message, va_list args)
+{
+    char buf[MESSAGE_MAX];
+    if (log->emit == NULL || log->logger == NULL)
+        return;
+    vsnprintf(buf, sizeof buf, message, args);
+    log->emit(log, status, category, buf);
+}
+
+/* Errors are always logged, also with logging off: a host that turned logging off still
+ * learns which variable or file was refused (the FMI status alone does not say). */
+void logError(ModelInstance *comp, const char *message, ...)
+{
+    va_list args;
+    if (comp == NULL)
+        return;
+    va_start(args, message);
+    logMessage(&comp->log, Error, "logStatusError", message, args);
+    va_end(args);
+}
+
+void logWarning(ModelInstance *comp, const char *message, ...)
+{
+    va_list args;
+    if (comp == NULL || !comp->logWarnings)
+        return;
+    va_start(args, message);
+    logMessage(&comp->log, Warning, "logStatusWarning", message, args);
+    va_end(args);
+}
+
+void logEvent(ModelInstance *comp, const char *message, ...)
+{
+    va_list args;
+    if (comp == NULL || !comp->logEvents)
+        return;
+    va_start(args, message);
+    logMessage(&comp->log, OK, "logEvents", message, args);
+    va_end(args);
+}
+
+/* the shortest of %.15g .. %.17g that reads back as x (so 0.1 prints as 0.1) */
+const char *formatNumber(char *buf, size_t size, double x)
+{
+    int digits;
+    if (isnan(x)) {
+        snprintf(buf, size, "nan");
+        return buf;
+    }
+    if (isinf(x)) {
+        snprintf(buf, size, x > 0 ? "inf" : "-inf");
+        return buf;
+    }
+    for (digits = 15; digits < 17; digits++) {
+        snprintf(buf, size, "%.*g", digits, x);
+        if (strtod(buf, NULL) == x)
+            return buf;
+    }
+    snprintf(buf, size, "%.17g", x);
+    return buf;
+}
+
+const char *stateName(ModelState state)
+{
+    switch (state) {
+    case StartAndEnd: return "the start-and-end state";
+    case Instantiated: return "the instantiated state";
+    case InitializationMode: return "initialization mode";
+    case EventMode: return "event mode";
+    case ContinuousTimeMode: return "continuous-time mode";
+    case StepMode: return "step mode";
+    case Terminated: return "the terminated state";
+    case ErrorState: return "the error state (after an error: reset, set an FMU state or free)";
+    default: return "an unknown state";
+    }
+}
+
+Status failWith(ModelInstance *comp, const char *f, const char *message, ...)
+{
+    char buf[MESSAGE_MAX];
+    va_list args;
+    va_start(args, message);
+    vsnprintf(buf, sizeof buf, message, args);
+    va_end(args);
+    logError(comp, "%s: %s", f, buf);
+    comp->state = ErrorState;
+    return Error;
+}
+
+bool allowedState(ModelInstance *comp, int allowed, const char *f)
+{
+    if ((int)comp->state & allowed)
+        return true;
+    failWith(comp, f, "not allowed in %s", stateName(comp->state));
+    return false;
+}
+
+/* ---------------------------------------------------------------------------- instances */
+
+static char *copyString(allocateMemoryType allocateMemory, const char *s)
+{
+    size_t n = strlen(s) + 1;
+    char *copy = (char *)allocateMemory(n, 1);
+    if (copy != NULL)
+        memcpy(copy, s, n);
+    return copy;
+}
+
+/* a message before the instance exists */
+static void setupError(const LogTarget *log, const char *message)
+{
+    if (log->emit != NULL && log->logger != NULL)
+        log->emit(log, Error, "logStatusError", message);
+}
+
+ModelInstance *createModelInstance(const InstanceSetup *setup)
+{
+    ModelInstance *comp;
+    LogTarget log = setup->log;
+    allocateMemoryType allocateMemory = setup->allocateMemory;
+    freeMemoryType freeMemory = setup->freeMemory;
+    char buf[MESSAGE_MAX];
+    if (allocateMemory == NULL || freeMemory == NULL) {
+        allocateMemory = calloc;
+        freeMemory = free;
+    }
+    log.instanceName = setup->instanceName != NULL ? setup->instanceName : "?";
+    if (setup->instanceName == NULL) {
+        setupError(&log, "Instantiate: instanceName is NULL");
+        return NULL;
+    }
+    if (setup->instantiationToken == NULL
+            || strcmp(setup->instantiationToken, INSTANTIATION_TOKEN) != 0) {
+        snprintf(buf, sizeof buf, "Instantiate: instantiation token %s is not this FMU's %s "
+                 "(a modelDescription.xml of another build?)",
+                 setup->instantiationToken != NULL ? setup->instantiationToken : "(NULL)",
+                 INSTANTIATION_TOKEN);
+        setupError(&log, buf);
+        return NULL;
+    }
+    comp = (ModelInstance *)allocateMemory(1, sizeof(ModelInstance));
+    if (comp == NULL) {
+        setupError(&log, "Instantiate: out of memory");
+        return NULL;
+    }
+    comp->allocateMemory = allocateMemory;
+    comp->freeMemory = freeMemory;
+    comp->instanceName = copyString(allocateMemory, setup->instanceName);
+    comp->resourcePath = setup->resourcePath != NULL
+                         ? copyString(allocateMemory, setup->resourcePath) : NULL;
+    if (comp->instanceName == NULL || (setup->resourcePath != NULL && comp->resourcePath == NULL)) {
+        setupError(&log, "Instantiate: out of memory");
+        freeModelInstance(comp);
+        return NULL;
+    }
+    comp->log = setup->log;
+    comp->log.instanceName = comp->instanceName;
+    comp->type = setup->type;
+    comp->nVariables = setup->nVariables;
+    comp->logEvents = setup->loggingOn;
+    comp->logWarnings = setup->loggingOn;
+    comp->state = Instantiated;
+    comp->startTime = 0.0;
+    comp->stopTime = INFINITY;
+    comp->time = 0.0;
+    comp->physics.model = NULL;
+    comp->physics.size = 0;
+    setStartValues(comp);
+    return comp;
+}
+
+void freeModelInstance(ModelInstance *comp)
+{
+    freeMemoryType freeMemory;
+    if (comp == NULL)
+        return;
+    freeMemory = comp->freeMemory;
+    freeModelPhysics(comp);
+    if (comp->instanceName != NULL)
+        freeMemory(comp->instanceName);
+    if (comp->resourcePath != NULL)
+        freeMemory(comp->resourcePath);
+    freeMemory(comp);
+}
+
+/* back to the instantiated state with the start values; the kernel's model is kept (it is
+ * rebuilt only if the skis or n_sub change) */
+Status reset(ModelInstance *comp)
+{
+    comp->state = Instantiated;
+    comp->startTime = 0.0;
+    comp->stopTime = INFINITY;
+    comp->time = 0.0;
+    setStartValues(comp);
+    return OK;
+}
+
+Status setDebugLogging(ModelInstance *comp, const char *f, bool loggingOn, size_t nCategories,
+                       const char *const categories[])
+{
+    size_t i;
+    if (nCategories == 0) {
+        comp->logEvents = loggingOn;
+        comp->logWarnings = loggingOn;
+        return OK;
+    }
+    if (categories == NULL)
+        return failWith(comp, f, "nCategories = %lu but categories is NULL",
+                        (unsigned long)nCategories);
+    for (i = 0; i < nCategories; i++) {
+        if (categories[i] == NULL)
+            return failWith(comp, f, "categories[%lu] is NULL", (unsigned long)i);
+        if (strcmp(categories[i], "logEvents") == 0)
+            comp->logEvents = loggingOn;
+        else if (strcmp(categories[i], "logStatusWarning") == 0)
+            comp->logWarnings = loggingOn;
+        else if (strcmp(categories[i], "logStatusError") != 0)  /* errors stay on, see above */
+            return failWith(comp, f, "unknown log category '%s' (this FMU has logEvents, "
+                            "logStatusWarning and logStatusError)", categories[i]);
+    }
+    return OK;
+}
+
+/* ------------------------------------------------------------------ variables: the checks */
+
+static const char *typeName(int type)
+{
+    switch (type) {
+    case T_FLOAT64: return "Float64";
+    case T_INT32: return "Int32";
+    case T_ENUMERATION: return "Enumeration";
+    case T_STRING: return "String";
+    default: return "?";
+    }
+}
+
+/* the variable of vr if it exists and has one of the types in typeMask (bits 1 << T_*) */
+static const VariableInfo *lookup(ModelInstance *comp, const char *f, unsigned int vr,
+                                  int typeMask)
+{
+    const VariableInfo *v;
+    if (vr >= comp->nVariables) {
+        failWith(comp, f, "unknown value reference %u", vr);
+        return NULL;
+    }
+    v = &VARIABLES[vr];
+    if (!((1 << v->type) & typeMask)) {
+        failWith(comp, f, "%s (value reference %u) is a %s variable", v->name, vr,
+                 typeName(v->type));
+        return NULL;
+    }
+    return v;
+}
+
+static bool arguments(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
+                      const void *value)
+{
+    if (vr == NULL || value == NULL) {
+        failWith(comp, f, "nvr = %lu but the value reference or value array is NULL",
+                 (unsigned long)nvr);
+        return false;
+    }
+    return true;
+}
+
+/* May v be set now? Inputs in every mode before termination, fixed parameters only until
+ * initialization ends (FMI 2.0 section 4.2.4, FMI 3.0 section 2.4.7.4). */
+static bool settable(ModelInstance *comp, const char *f, const VariableInfo *v)
+{
+    switch (v->causality) {
+    case C_OUTPUT:
+        failWith(comp, f, "%s is an output and cannot be set", v->name);
+        return false;
+    case C_INDEPENDENT:
+        failWith(comp, f, "%s is the independent variable and cannot be set", v->name);
+        return false;
+    case C_PARAMETER:
+        if (v->variability == V_FIXED
+                && !(comp->state & (Instantiated | InitializationMode))) {
+            /* "%.4s" of f: fmi2 or fmi3, so the message names the version's function */
+            failWith(comp, f, "fixed parameter %s cannot be set in %s (only before "
+                     "%.4sExitInitializationMode)", v->name, stateName(comp->state), f);
+            return false;
+        }
+        return true;
+    default:
+        return true;
+    }
+}
+
+static bool inBounds(ModelInstance *comp, const char *f, const VariableInfo *v, double x)
+{
+    char a[32], b[32];
+    if (!isfinite(x)) {
+        failWith(comp, f, "%s = %s is not finite", v->name, formatNumber(a, sizeof a, x));
+        return false;
+    }
+    if ((v->bounds & B_MIN) && ((v->bounds & B_MIN_EXCLUSIVE) ? !(x > v->min) : x < v->min)) {
+        failWith(comp, f, "%s = %s is below its minimum %s%s", v->name,
+                 formatNumber(a, sizeof a, x), formatNumber(b, sizeof b, v->min),
+                 (v->bounds & B_MIN_EXCLUSIVE) ? " (exclusive)" : "");
+        return false;
+    }
+    if ((v->bounds & B_MAX) && x > v->max) {
+        failWith(comp, f, "%s = %s is above its maximum %s", v->name,
+                 formatNumber(a, sizeof a, x), formatNumber(b, sizeof b, v->max));
+        return false;
+    }
+    return true;
+}
+
+/* outputs follow the inputs (direct feedthrough): computed on the first get after a set */
+static Status outputsUpToDate(ModelInstance *comp)
+{
+    Status status;
+    if (!comp->isDirtyValues)
+        return OK;
+    status = calculateValues(comp);
+    if (status > Warning)
+        comp->state = ErrorState;
+    return status;
+}
+
+/* ------------------------------------------------------------- variables: get and set */
+
+Status getFloat64Values(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
+                        double value[])
+{
+    Status status = OK;
+    size_t i;
+    if (nvr == 0)
+        return OK;
+    if (!arguments(comp, f, vr, nvr, value))
+        return Error;
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_FLOAT64);
+        if (v == NULL)
+            return Error;
+        if (v->causality == C_OUTPUT && comp->isDirtyValues) {
+            status = outputsUpToDate(comp);
+            if (status > Warning)
+                return status;
+        }
+        value[i] = getFloat64(comp, vr[i]);
+    }
+    return status;
+}
+
+Status setFloat64Values(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
+                        const double value[])
+{
+    size_t i;
+    if (nvr == 0)
+        return OK;
+    if (!arguments(comp, f, vr, nvr, value))
+        return Error;
+    /* all or nothing: every value is checked before the first is stored */
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_FLOAT64);
+        if (v == NULL || !settable(comp, f, v) || !inBounds(comp, f, v, value[i]))
+            return Error;
+    }
+    for (i = 0; i < nvr; i++)
+        setFloat64(comp, vr[i], value[i]);
+    comp->isDirtyValues = true;
+    return OK;
+}
+
+Status getIntValues(ModelInstance *comp, const char *f, int typeMask, const unsigned int vr[],
+                    size_t nvr, int value[])
+{
+    size_t i;
+    if (nvr == 0)
+        return OK;
+    if (!arguments(comp, f, vr, nvr, value))
+        return Error;
+    for (i = 0; i < nvr; i++) {
+        if (lookup(comp, f, vr[i], typeMask) == NULL)
+            return Error;
+        value[i] = getInt(comp, vr[i]);
+    }
+    return OK;
+}
+
+Status setIntValues(ModelInstance *comp, const char *f, int typeMask, const unsigned int vr[],
+                    size_t nvr, const int value[])
+{
+    size_t i;
+    if (nvr == 0)
+        return OK;
+    if (!arguments(comp, f, vr, nvr, value))
+        return Error;
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = lookup(comp, f, vr[i], typeMask);
+        if (v == NULL || !settable(comp, f, v) || !inBounds(comp, f, v, (double)value[i]))
+            return Error;
+    }
+    for (i = 0; i < nvr; i++)
+        setInt(comp, vr[i], value[i]);
+    comp->isDirtyValues = true;
+    return OK;
+}
+
+Status getStringValues(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
+                       const char *value[])
+{
+    size_t i;
+    if (nvr == 0)
+        return OK;
+    if (!arguments(comp, f, vr, nvr, value))
+        return Error;
+    for (i = 0; i < nvr; i++) {
+        if (lookup(comp, f, vr[i], 1 << T_STRING) == NULL)
+            return Error;
+        value[i] = getString(comp, vr[i]);
+    }
+    return OK;
+}
+
+Status setStringValues(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
+                       const char *const value[])
+{
+    size_t i;
+    if (nvr == 0)
+        return OK;
+    if (!arguments(comp, f, vr, nvr, value))
+        return Error;
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_STRING);
+        if (v == NULL || !settable(comp, f, v))
+            return Error;
+        if (value[i] == NULL)
+            return failWith(comp, f, "the value for %s is a NULL pointer", v->name);
+        if (strlen(value[i]) >= STRING_MAX_LEN)
+            return failWith(comp, f, "the value for %s is %lu characters long; at most %d are "
+                            "accepted", v->name, (unsigned long)strlen(value[i]),
+                            STRING_MAX_LEN - 1);
+    }
+    for (i = 0; i < nvr; i++)
+        setString(comp, vr[i], value[i]);
+    comp->isDirtyValues = true;
+    return OK;
+}
+
+Status noVariablesOfType(ModelInstance *comp, const char *f, const char *type,
+                         const unsigned int vr[], size_t nvr)
+{
+    if (nvr == 0)
+        return OK;
+    if (vr == NULL)
+        return failWith(comp, f, "nvr = %lu but the value reference array is NULL",
+                        (unsigned long)nvr);
+    if (vr[0] >= comp->nVariables)
+        return failWith(comp, f, "unknown value reference %u", vr[0]);
+    return failWith(comp, f, "this FMU has no %s variables (%s, value reference %u, is a %s "
+                    "variable)", type, VARIABLES[vr[0]].name, vr[0],
+                    typeName(VARIABLES[vr[0]].type));
+}
+
+/* ------------------------------------------------------------------- initialization, step */
+
+/* outputs valid from the end of initialization on, not only after the first step */
+Status exitInitialization(ModelInstance *comp, const char *f)
+{
+    Status status = outputsUpToDate(comp);
+    if (status > Warning)
+        logError(comp, "%s: the outputs cannot be computed (see the message before)", f);
+    return status;
+}
+
+/* The contact has no state: a step of the held inputs leaves the outputs as they are for these
+ * inputs, so a step computes them (if an input changed) and advances the time. */
+Status doStep(ModelInstance *comp, const char *f, double currentCommunicationPoint,
+              double communicationStepSize)
+{
+    char a[32];
+    if (!isfinite(currentCommunicationPoint))
+        return failWith(comp, f, "currentCommunicationPoint = %s is not finite",
+                        formatNumber(a, sizeof a, currentCommunicationPoint));
+    if (!(communicationStepSize >= 0.0) || !isfinite(communicationStepSize))
+        return failWith(comp, f, "communicationStepSize = %s must be finite and >= 0",
+                        formatNumber(a, sizeof a, communicationStepSize));
+    if (outputsUpToDate(comp) > Warning)
+        return Error;
+    comp->time = currentCommunicationPoint + communicationStepSize;
+    return OK;
+}
+
+Status directionalDerivative(ModelInstance *comp, const char *f, const unsigned int unknowns[],
+                             size_t nUnknowns, const unsigned int knowns[], size_t nKnowns,
+                             const double seed[], double sensitivity[])
+{
+    size_t i;
+    if (nUnknowns == 0)
+        return OK;
+    if (unknowns == NULL || sensitivity == NULL || (nKnowns > 0 && (knowns == NULL
+                                                                    || seed == NULL)))
+        return failWith(comp, f, "a value reference, seed or sensitivity array is NULL");
+    for (i = 0; i < nUnknowns; i++) {
+        const VariableInfo *v = lookup(comp, f, unknowns[i], 1 << T_FLOAT64);
+        if (v == NULL)
+            return Error;
+        if (v->causality != C_OUTPUT)
+            return failWith(comp, f, "unknown %s is not an output", v->name);
+    }
+    for (i = 0; i < nKnowns; i++) {
+        const VariableInfo *v = lookup(comp, f, knowns[i], 1 << T_FLOAT64);
+        if (v == NULL)
+            return Error;
+        if (v->causality != C_INPUT)
+            return failWith(comp, f, "known %s is not an input", v->name);
+    }
+    if (outputsUpToDate(comp) > Warning)
+        return Error;
+    if (getDirectionalDerivative(comp, unknowns, nUnknowns, knowns, nKnowns, seed,
+                                 sensitivity) != OK) {
+        comp->state = ErrorState;
+        return Error;
+    }
+    return OK;
+}
+
+/* --------------------------------------------------------------------------- FMU state */
+
+/* An FMU state: the mode, the time and ModelData (plain data), nothing the host owns. A
+ * serialised state is this block as it is: it can be read back by the same build only (the
+ * instantiation token is checked). */
+typedef struct {
+    unsigned long magic;
+    unsigned long size;
+    char token[sizeof INSTANTIATION_TOKEN];
+    InterfaceType type;
+    ModelState state;
+    double startTime, stopTime, time;
+    bool isDirtyValues;
+    ModelData modelData;
+} FMUStateData;
+
+Status getFMUState(ModelInstance *comp, void **state)
+{
+    FMUStateData *s = (FMUStateData *)*state;
+    if (s == NULL) {                /* else a state of this instance to overwrite (FMI) */
+        s = (FMUStateData *)comp->allocateMemory(1, sizeof(FMUStateData));
+        if (s == NULL) {
+            logError(comp, "GetFMUState: out of memory");
+            return Error;
+        }
+    }
+    s->magic = STATE_MAGIC;
+    s->size = sizeof(FMUStateData);
+    memcpy(s->token, INSTANTIATION_TOKEN, sizeof INSTANTIATION_TOKEN);
+    s->type = comp->type;
+    s->state = comp->state;
+    s->startTime = comp->startTime;
+    s->stopTime = comp->stopTime;
+    s->time = comp->time;
+    s->isDirtyValues = comp->isDirtyValues;
+    memcpy(&s->modelData, &comp->modelData, sizeof(ModelData));
+    *state = s;
+    return OK;
+}
+
+static bool isState(const FMUStateData *s)
+{
+    return s != NULL && s->magic == STATE_MAGIC && s->size == sizeof(FMUStateData)
+           && memcmp(s->token, INSTANTIATION_TOKEN, sizeof INSTANTIATION_TOKEN) == 0;
+}
+
+/* The kernel's model is rebuilt by the next calculateValues if the restored skis or n_sub
+ * differ from what it was built from. */
+Status setFMUState(ModelInstance *comp, const void *state)
+{
+    const FMUStateData *s = (const FMUStateData *)state;
+    if (!isState(s)) {
+        logError(comp, "SetFMUState: not an FMU state of this FMU");
+        comp->state = ErrorState;
+        return Error;
+    }
+    if (s->type != comp->type) {
+        logError(comp, "SetFMUState: the state is of a %s instance",
+                 s->type == ModelExchange ? "Model Exchange" : "Co-Simulation");
+        comp->state = ErrorState;
+        return Error;
+    }
+    comp->state = s->state;
+    comp->startTime = s->startTime;
+    comp->stopTime = s->stopTime;
+    comp->time = s->time;
+    comp->isDirtyValues = s->isDirtyValues;
+    memcpy(&comp->modelData, &s->modelData, sizeof(ModelData));
+    return OK;
+}
+
+Status freeFMUState(ModelInstance *comp, void **state)
+{
+    if (state == NULL)
+        return OK;
+    if (*state != NULL) {
+        ((FMUStateData *)*state)->magic = 0;
+        comp->freeMemory(*state);
+    }
+    *state = NULL;
+    return OK;
+}
+
+size_t serializedFMUStateSize(void)
+{
+    return sizeof(FMUStateData);
+}
+
+Status serializeFMUState(ModelInstance *comp, const void *state, unsigned char *buf,
+                         size_t size)
+{
+    if (!isState((const FMUStateData *)state)) {
+        logError(comp, "SerializeFMUState: not an FMU state of this FMU");
+        return Error;
+    }
+    if (buf == NULL || size < sizeof(FMUStateData)) {
+        logError(comp, "SerializeFMUState: the buffer holds %lu bytes, the state needs %lu",
+                 (unsigned long)size, (unsigned long)sizeof(FMUStateData));
+        return Error;
+    }
+    memcpy(buf, state, sizeof(FMUStateData));
+    return OK;
+}
+
+Status deserializeFMUState(ModelInstance *comp, const unsigned char *buf, size_t size,
+                           void **state)
+{
+    FMUStateData *s;
+    if (buf == NULL || size != sizeof(FMUStateData)) {
+        logError(comp, "DeserializeFMUState: %lu bytes are not a state of this FMU (one has "
+                 "%lu)", (unsigned long)size, (unsigned long)sizeof(FMUStateData));
+        return Error;
+    }
+    s = (FMUStateData *)comp->allocateMemory(1, sizeof(FMUStateData));
+    if (s == NULL) {
+        logError(comp, "DeserializeFMUState: out of memory");
+        return Error;
+    }
+    memcpy(s, buf, sizeof(FMUStateData));
+    if (!isState(s)) {
+        comp->freeMemory(s);
+        logError(comp, "DeserializeFMUState: the bytes are not a state of this build of the "
+                 "FMU (another instantiation token)");
+        return Error;
+    }
+    *state = s;
+    return OK;
+}
