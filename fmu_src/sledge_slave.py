@@ -26,7 +26,6 @@ OUT0 = _NAMES["sledge.pos.x"]                  # sledge.pos(3), sledge.vel(3), t
 
 class Sledge(SkiFmuSlave):
     VARIABLES = VARIABLES
-    FEEDTHROUGH = False
     description = ("Rigid sledge on two segmented skis (MuJoCo): snow forces in, segment poses and "
                    "velocities out, slope frame S; the reference point is the right ski's seg[10]")
 
@@ -52,8 +51,11 @@ class Sledge(SkiFmuSlave):
             raise FmuInputError(f"ski_left/ski_right/sledge: {exc}") from None
         contact = self.contact_model(self.mbs.skis)
         start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"))
+        # a segment whose base centre is deeper than the ski is thick plus half its width: the run
+        # has diverged (the engine checks the edge depth against the thickness, DESIGN 5)
         self._depth_limit = np.stack([s.thickness + 0.25 * (s.width_front + s.width_rear)
                                       for s in self.mbs.skis])
+        self._lowest_z = -self._depth_limit
         self.mbs.step1()
         self._length = 0.0
         self._last_xy = self.mbs.data.xpos[self.mbs.ref_body, 0:2].copy()
@@ -81,21 +83,20 @@ class Sledge(SkiFmuSlave):
         mbs = self.mbs
         n = max(1, int(round(h / mbs.dt)))
         L = self._load
+        # the loads are finite: the C guard refuses a non-finite value at fmi2SetReal
         self._force[...] = L[..., 0:3]
         self._torque[...] = L[..., 3:6]
-        if not np.all(np.isfinite(L)):
-            raise FmuInputError("snow forces/torques are not finite")
         for _ in range(n):
             mbs.apply_forces(self._force, self._torque)
             mbs.step2()
             mbs.step1()
-        if not np.all(np.isfinite(mbs.data.qpos)):
+        # the checks of every step are the cheap forms (a sum is NaN if any element is; one
+        # comparison): a coupled step is a few tens of microseconds, a numpy reduction several
+        if not math.isfinite(mbs.data.qpos.sum()):
             raise FmuInputError(f"the multibody state diverged (NaN) at t = {t + h:.6g} s; reduce dt")
         self._export()
-        # a segment whose base centre is deeper than the ski is thick plus half its width: the run
-        # has diverged (the engine checks the edge depth against the thickness, DESIGN 5)
-        over = -self._pose[..., 2] - self._depth_limit
-        if np.any(over > 0):
+        if (self._pose[..., 2] < self._lowest_z).any():
+            over = -self._pose[..., 2] - self._depth_limit
             s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
             raise FmuInputError(f"the simulation diverged at t = {t + h:.6g} s: ski[{s_ + 1}].seg[{i_}] "
                                 f"is {-self._pose[s_, i_, 2] * 1e3:.1f} mm below the snow; reduce dt or "
