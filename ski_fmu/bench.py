@@ -5,6 +5,7 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -150,18 +151,87 @@ def bench_convergence(run: str = "WC") -> dict:
     return out
 
 
-def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu") -> dict:
-    """The WC run through the container FMU against the in-process engine: wall times, µs per
-    co-simulation step, and the largest track difference."""
+def _pose_file(md, path) -> None:
+    """The input of fmu_src/native/bench.c: the token, the parameters' value references, the demo
+    carving pose as the FMU's 494 inputs, the outputs to read back (loads, then the totals)."""
+    from .demo import carving_pose, demo_model
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    _, skis = demo_model()
+    pose = np.concatenate(carving_pose(skis), axis=-1).ravel()
+    inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    outs = [f"ski[{k}].seg[{i}].{q}.{c}" for k in (1, 2) for i in range(19) for q in ("force", "torque")
+            for c in "xyz"] + [f"ski[{k}].{t}" for k in (1, 2) for t in ("Fn", "Fs", "Ff")]
+    params = ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n", "law", "n_sub")
+    lines = [f"TOKEN {md.guid}", "PARAMS " + " ".join(str(vr[n]) for n in params)]
+    lines += [f"IN {r} {float(x)!r}" for r, x in zip(inputs, pose)]
+    lines += [f"OUT {vr[n]}" for n in outs]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def bench_native(contact_fmu="build/SkiSnowContact.fmu", repeat: int = 2000, cycles: int = 1000) -> dict:
+    """The native contact FMU (FMI 2.0 CS) against its kernel alone, side by side in one plain C
+    process (fmu_src/native/bench.c, compiled with the FMU's own sources and flags): µs per
+    set poses + doStep + get loads, per set + get (the ME pattern), per skc_evaluate, and the
+    resident memory after ``cycles`` instantiate/initialise/free cycles."""
+    import json
+    import tempfile
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from fmu_src.native import build as nb
+    contact_fmu = Path(contact_fmu)
+    if not contact_fmu.is_file():
+        raise FileNotFoundError(f"{contact_fmu} not found: run 'ski-fmu build' first")
+    with tempfile.TemporaryDirectory(prefix="skifmu_bench_") as tmp:
+        unzip, exe = Path(tmp) / "fmu", Path(tmp) / "bench"
+        with zipfile.ZipFile(contact_fmu) as z:
+            z.extractall(unzip)
+        src = unzip / "sources"
+        cmd = [nb.compiler(), *nb.KERNEL_FLAGS, f"-I{src}", "-o", str(exe), str(nb.HERE / "bench.c"),
+               str(src / "ski_contact.c"), str(src / "ski_json.c"), "-lm", "-ldl"]
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        _pose_file(read_model_description(str(contact_fmu)), Path(tmp) / "pose.txt")
+        out = subprocess.run([str(exe), str(unzip), str(Path(tmp) / "pose.txt"), str(repeat), str(cycles)],
+                             check=True, capture_output=True, text=True)
+    return json.loads(out.stdout)
+
+
+def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu", json_path=None, rounds: int = 2) -> dict:
+    """The native contact FMU against its kernel alone (bench_native), then the WC run through the
+    container FMU against the in-process engine, taking turns for ``rounds`` rounds (the best wall
+    time of each, so that a busy machine slows both alike): wall times, µs per co-simulation step,
+    the largest track difference. Prints the figures and writes them as JSON (``json_path``,
+    default results/bench-fmu.json)."""
+    import json
+
     from fmu_src.run import max_track_difference, simulate_via_fmu
     from .engine import simulate
-    eng = simulate(run, progress=False)
-    res = simulate_via_fmu(run, fmu=fmu)
+    native = bench_native(Path(fmu).with_name("SkiSnowContact.fmu"))
+    print(f"native contact FMU (plain C host, demo carving pose, medians of 15 batches): kernel alone "
+          f"{native['kernel_us']:.1f} µs, set poses + doStep + get loads {native['fmu_cs_us']:.1f} µs "
+          f"({native['fmu_cs_us'] / native['kernel_us']:.2f}x), set + get {native['fmu_me_us']:.1f} µs "
+          f"({native['fmu_me_us'] / native['kernel_us']:.2f}x); same forces: {native['same_forces']}; "
+          f"{native['cycles']} instantiate/free cycles: resident memory {native['rss_before_kb']} -> "
+          f"{native['rss_after_kb']} kB")
+    engines, containers = [], []
+    for _ in range(rounds):
+        engines.append(simulate(run, progress=False))
+        containers.append(simulate_via_fmu(run, fmu=fmu))
+    eng = min(engines, key=lambda r: r.wall_time)
+    res = min(containers, key=lambda r: r.wall_time)
     steps = res.run_time / eng.config.dt
     diff = max_track_difference(eng.t, eng.ref, res.t, res.ref)
-    print(f"{run} hypoplastic: engine {eng.wall_time:.2f} s wall, container FMU {res.wall_time:.2f} s wall "
-          f"({res.wall_time / eng.wall_time:.2f}x; {res.wall_time / steps * 1e6:.0f} µs per co-simulation "
-          f"step incl. start-up); running time {eng.run_time:.4f} s vs {res.run_time:.4f} s; "
-          f"largest track difference {100 * diff:.3f} cm")
-    return {"engine_wall_s": eng.wall_time, "fmu_wall_s": res.wall_time, "ratio": res.wall_time / eng.wall_time,
-            "us_per_step": res.wall_time / steps * 1e6, "max_track_difference_m": diff}
+    print(f"{run} hypoplastic, best of {rounds} taking turns: engine {eng.wall_time:.2f} s wall, container FMU "
+          f"{res.wall_time:.2f} s wall ({res.wall_time / eng.wall_time:.2f}x; {res.wall_time / steps * 1e6:.0f} µs "
+          f"per co-simulation step incl. start-up); running time {eng.run_time:.4f} s vs {res.run_time:.4f} s; "
+          f"largest track difference {1e3 * diff:.3f} mm")
+    figures = {"native": native, "engine_wall_s": eng.wall_time, "fmu_wall_s": res.wall_time,
+               "engine_walls_s": [r.wall_time for r in engines], "fmu_walls_s": [r.wall_time for r in containers],
+               "ratio": res.wall_time / eng.wall_time, "us_per_step": res.wall_time / steps * 1e6,
+               "max_track_difference_m": diff}
+    path = Path(json_path or Path("results") / "bench-fmu.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(figures, indent=2))
+    print(f"figures written to {path}")
+    return figures

@@ -212,7 +212,7 @@ def _cmd_bench(args) -> int:
     elif args.what == "convergence":
         bench.bench_convergence(args.run)
     elif args.what == "fmu":
-        bench.bench_fmu(args.run, args.fmu)
+        bench.bench_fmu(args.run, args.fmu, json_path=args.json)
     elif args.what == "model-form":
         from harness.modelform import DEFAULT_OUT, RUNS, study
         from .runs import load_run
@@ -321,7 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="skip the truth-evidence fit after each library case (about 10 simulations)")
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
-    bu = sub.add_parser("build", help="build SkiSnowContact.fmu, Sledge.fmu, SledgeOnSnow.fmu and .ssp")
+    bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "
+                                      "SledgeOnSnow.fmu and .ssp")
     bu.add_argument("--out", default="build", help="output folder (default: build)")
     bu.set_defaults(func=_cmd_build)
     ch = sub.add_parser("check", help="FMU compliance: fmpy validate, fmutool -check, lifecycle")
@@ -335,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("runs", nargs="*", metavar="RUN",
                    help="model-form: the runs (default: WC XT; a shipped name or a run JSON)")
     b.add_argument("--run", default="WC")
-    b.add_argument("--json", help="model-form: write the JSON here")
+    b.add_argument("--json", help="model-form, fmu: write the JSON here")
     b.add_argument("--out", help="model-form: figure folder (default results/model-form)")
     b.add_argument("--workers", type=int, help="model-form: parallel simulations (default: one per core)")
     b.add_argument("--fmu", default="build/SledgeOnSnow.fmu", help="container FMU for 'bench fmu'")

@@ -342,10 +342,22 @@ static Status outputsUpToDate(ModelInstance *comp)
 
 /* ------------------------------------------------------------- variables: get and set */
 
+/* The pose inputs are most of every call: their check (a known Float64 input without bounds,
+ * a finite value) is one test each; anything else takes the full check with its message. */
+static bool plainInput(ModelInstance *comp, unsigned int vr, double x)
+{
+    const VariableInfo *v;
+    if (vr >= comp->nVariables)
+        return false;
+    v = &VARIABLES[vr];
+    return v->type == T_FLOAT64 && v->causality == C_INPUT && v->bounds == 0 && isfinite(x);
+}
+
 Status getFloat64Values(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
                         double value[])
 {
     Status status = OK;
+    bool outputs = false;
     size_t i;
     if (nvr == 0)
         return OK;
@@ -355,13 +367,14 @@ Status getFloat64Values(ModelInstance *comp, const char *f, const unsigned int v
         const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_FLOAT64);
         if (v == NULL)
             return Error;
-        if (v->causality == C_OUTPUT && comp->isDirtyValues) {
-            status = outputsUpToDate(comp);
-            if (status > Warning)
-                return status;
-        }
-        value[i] = getFloat64(comp, vr[i]);
+        outputs = outputs || v->causality == C_OUTPUT;
     }
+    if (outputs) {
+        status = outputsUpToDate(comp);
+        if (status > Warning)
+            return status;
+    }
+    getFloat64(comp, vr, nvr, value);
     return status;
 }
 
@@ -375,12 +388,14 @@ Status setFloat64Values(ModelInstance *comp, const char *f, const unsigned int v
         return Error;
     /* all or nothing: every value is checked before the first is stored */
     for (i = 0; i < nvr; i++) {
-        const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_FLOAT64);
+        const VariableInfo *v;
+        if (plainInput(comp, vr[i], value[i]))
+            continue;
+        v = lookup(comp, f, vr[i], 1 << T_FLOAT64);
         if (v == NULL || !settable(comp, f, v) || !inBounds(comp, f, v, value[i]))
             return Error;
     }
-    for (i = 0; i < nvr; i++)
-        setFloat64(comp, vr[i], value[i]);
+    setFloat64(comp, vr, nvr, value);
     comp->isDirtyValues = true;
     return OK;
 }

@@ -34,16 +34,18 @@ void setStartValues(ModelInstance *comp)
 
 /* ------------------------------------------------------------------- storage by reference */
 
-double getFloat64(ModelInstance *comp, unsigned int vr)
+void getFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, double value[])
 {
-    if (vr == vr_time)
-        return comp->time;
-    return M(real)[VARIABLES[vr].slot];
+    size_t i;
+    for (i = 0; i < nvr; i++)
+        value[i] = vr[i] == vr_time ? comp->time : M(real)[VARIABLES[vr[i]].slot];
 }
 
-void setFloat64(ModelInstance *comp, unsigned int vr, double value)
+void setFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, const double value[])
 {
-    M(real)[VARIABLES[vr].slot] = value;
+    size_t i;
+    for (i = 0; i < nvr; i++)
+        M(real)[VARIABLES[vr[i]].slot] = value[i];
 }
 
 int getInt(ModelInstance *comp, unsigned int vr)

@@ -181,8 +181,10 @@ void setStartValues(ModelInstance *comp);
 /* the outputs from the inputs and parameters (loads the skis and builds the kernel's model
  * when they changed); an Error is logged with its message */
 Status calculateValues(ModelInstance *comp);
-double getFloat64(ModelInstance *comp, unsigned int vr);
-void setFloat64(ModelInstance *comp, unsigned int vr, double value);
+/* Float64 values by value reference, many at once (a call moves every pose or load: one
+ * call, not one per value); the references are checked already */
+void getFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, double value[]);
+void setFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, const double value[]);
 int getInt(ModelInstance *comp, unsigned int vr);
 void setInt(ModelInstance *comp, unsigned int vr, int value);
 const char *getString(ModelInstance *comp, unsigned int vr);

@@ -1,0 +1,262 @@
+/*
+ * bench.c -- side-by-side timing of the native contact FMU (FMI 2.0 Co-Simulation) against its
+ * kernel alone, in one plain C process (no Python), for `ski-fmu bench fmu`:
+ *
+ *   bench FMU_DIR POSE_FILE REPEAT CYCLES
+ *
+ * FMU_DIR: an extracted SkiSnowContact.fmu; POSE_FILE (written by ski_fmu/bench.py): "TOKEN t",
+ * "PARAMS" and the value references of H .. c_n, law, n_sub, then "IN vr value" of the 494 pose
+ * inputs (the FMU's order, 13 per segment) and "OUT vr" of the outputs read back (the forces
+ * and torques, then the totals Fn, Fs, Ff of each ski). Compiled by the bench with the FMU's own sources/
+ * (ski_contact.c, ski_json.c) and the FMU's compiler flags, so that the "kernel alone" figure
+ * is the same code as inside the FMU. Prints one JSON object:
+ *   kernel_us       skc_evaluate of the pose
+ *   fmu_cs_us       fmi2SetReal(494 poses) + fmi2DoStep + fmi2GetReal(228 loads + 6 totals)
+ *   fmu_me_us       fmi2SetReal + fmi2GetReal (no step: the Model Exchange pattern)
+ *   rss_growth_kb   resident memory added by CYCLES instantiate/initialise/free cycles
+ * Times are medians of 15 batches of REPEAT calls, the kernel and the FMU batches alternating
+ * (so a busy machine slows both alike).
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi2Functions.h"
+#include "ski_contact.h"
+#include "ski_json.h"
+
+#define N_BATCHES 15
+#define MAX_VARS 4096
+#define N_SKIS 2
+
+typedef struct {
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setup;
+    fmi2EnterInitializationModeTYPE *enterInit;
+    fmi2ExitInitializationModeTYPE *exitInit;
+    fmi2SetRealTYPE *setReal;
+    fmi2GetRealTYPE *getReal;
+    fmi2GetIntegerTYPE *getInteger;
+    fmi2DoStepTYPE *doStep;
+} Api;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                   fmi2String category, fmi2String message, ...)
+{
+    (void)env;
+    (void)category;
+    if (status >= fmi2Warning)
+        fprintf(stderr, "[%s %d] %s\n", name, (int)status, message);
+}
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double median(double *v, int n)
+{
+    qsort(v, n, sizeof *v, cmp);
+    return v[n / 2];
+}
+
+static long rss_kb(void)
+{
+    long pages = 0, resident = 0;
+    FILE *f = fopen("/proc/self/statm", "r");
+    if (f == NULL)
+        return -1;
+    if (fscanf(f, "%ld %ld", &pages, &resident) != 2)
+        resident = -1;
+    fclose(f);
+    return resident * 4;             /* 4 KiB pages on linux x86-64 */
+}
+
+static void *symbol(void *lib, const char *name)
+{
+    void *p = dlsym(lib, name);
+    if (p == NULL) {
+        fprintf(stderr, "bench: %s not found\n", name);
+        exit(2);
+    }
+    return p;
+}
+
+/* one FMU instance in step mode */
+static fmi2Component start(const Api *api, const char *token, const char *uri,
+                           const fmi2CallbackFunctions *cb)
+{
+    fmi2Component c = api->instantiate("bench", fmi2CoSimulation, token, uri, cb, fmi2False,
+                                       fmi2False);
+    if (c == NULL || api->setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) != fmi2OK
+            || api->enterInit(c) != fmi2OK || api->exitInit(c) != fmi2OK) {
+        fprintf(stderr, "bench: the FMU did not start\n");
+        exit(1);
+    }
+    return c;
+}
+
+int main(int argc, char **argv)
+{
+    char path[4096], uri[4200], token[128], msg[SKI_JSON_MESSAGE_MAX];
+    static unsigned int vrIn[MAX_VARS], vrOut[MAX_VARS];
+    static double in[MAX_VARS], out[MAX_VARS];
+    double pos[N_SKIS * 19 * 3], quat[N_SKIS * 19 * 4], vel[N_SKIS * 19 * 3];
+    double omega[N_SKIS * 19 * 3], seg[N_SKIS * 19 * SKC_N_SEG_OUT];
+    double totals[N_SKIS * SKC_N_TOTALS];
+    double tk[N_BATCHES], tcs[N_BATCHES], tme[N_BATCHES];
+    const char *shipped[1] = {"WC"};
+    size_t nIn = 0, nOut = 0;
+    int repeat, cycles, b, r, i;
+    long rss0, rss1;
+    unsigned int vrPar[7], vrInt[2];
+    double par[7];
+    int ints[2];
+    skc_ski skis[N_SKIS];
+    skc_model *model;
+    skc_params p;
+    skc_inputs kin;
+    skc_outputs kout;
+    skc_error err;
+    Api api;
+    fmi2CallbackFunctions cb;
+    fmi2Component c;
+    FILE *f;
+    void *lib;
+    if (argc != 5) {
+        fprintf(stderr, "usage: bench FMU_DIR POSE_FILE REPEAT CYCLES\n");
+        return 2;
+    }
+    repeat = atoi(argv[3]);
+    cycles = atoi(argv[4]);
+    snprintf(path, sizeof path, "%s/binaries/linux64/SkiSnowContact.so", argv[1]);
+    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (lib == NULL) {
+        fprintf(stderr, "bench: %s\n", dlerror());
+        return 1;
+    }
+    /* POSIX: a void * from dlsym converts to a function pointer */
+    *(void **)&api.instantiate = symbol(lib, "fmi2Instantiate");
+    *(void **)&api.freeInstance = symbol(lib, "fmi2FreeInstance");
+    *(void **)&api.setup = symbol(lib, "fmi2SetupExperiment");
+    *(void **)&api.enterInit = symbol(lib, "fmi2EnterInitializationMode");
+    *(void **)&api.exitInit = symbol(lib, "fmi2ExitInitializationMode");
+    *(void **)&api.setReal = symbol(lib, "fmi2SetReal");
+    *(void **)&api.getReal = symbol(lib, "fmi2GetReal");
+    *(void **)&api.getInteger = symbol(lib, "fmi2GetInteger");
+    *(void **)&api.doStep = symbol(lib, "fmi2DoStep");
+
+    /* the pose file: the token, the parameters' value references (H, p_star, mu, v_star,
+       e1_ratio, e2_ratio, c_n; law, n_sub), the inputs with their values, the outputs */
+    f = fopen(argv[2], "r");
+    if (f == NULL || fscanf(f, " TOKEN %127s PARAMS %u %u %u %u %u %u %u %u %u", token,
+                            &vrPar[0], &vrPar[1], &vrPar[2], &vrPar[3], &vrPar[4], &vrPar[5],
+                            &vrPar[6], &vrInt[0], &vrInt[1]) != 10) {
+        fprintf(stderr, "bench: cannot read %s\n", argv[2]);
+        return 1;
+    }
+    while (nIn < MAX_VARS && fscanf(f, " IN %u %lf", &vrIn[nIn], &in[nIn]) == 2)
+        nIn++;
+    while (nOut < MAX_VARS && fscanf(f, " OUT %u", &vrOut[nOut]) == 1)
+        nOut++;
+    fclose(f);
+    if (nIn != N_SKIS * 19 * 13) {
+        fprintf(stderr, "bench: %lu pose inputs in %s, expected %d\n", (unsigned long)nIn,
+                argv[2], N_SKIS * 19 * 13);
+        return 1;
+    }
+    snprintf(uri, sizeof uri, "file://%s/resources", argv[1]);
+    memset(&cb, 0, sizeof cb);
+    cb.logger = logger;
+    cb.allocateMemory = calloc;
+    cb.freeMemory = free;
+    c = start(&api, token, uri, &cb);
+
+    /* the kernel alone, with the FMU's parameters and skis */
+    api.getReal(c, vrPar, 7, par);
+    api.getInteger(c, vrInt, 2, ints);
+    snprintf(path, sizeof path, "%s/resources/", argv[1]);
+    for (i = 0; i < N_SKIS; i++)
+        if (ski_json_load("WC", path, shipped, 1, &skis[i], msg, sizeof msg) != 0) {
+            fprintf(stderr, "bench: %s\n", msg);
+            return 1;
+        }
+    if (skc_model_create(N_SKIS, ints[1], skis, &model, &err) != SKC_OK) {
+        fprintf(stderr, "bench: skc_model_create failed\n");
+        return 1;
+    }
+    memset(&p, 0, sizeof p);
+    p.H = par[0];
+    p.p_star = par[1];
+    p.mu = par[2];
+    p.v_star = par[3];
+    p.v_mu = 0.01;
+    p.e1_ratio = par[4];
+    p.e2_ratio = par[5];
+    p.c_n = par[6];
+    p.step_width = 0.5;
+    p.law = ints[0];
+    for (i = 0; i < N_SKIS * 19; i++) {    /* the FMU's input order: pos, quat, vel, omega */
+        memcpy(pos + 3 * i, in + 13 * i, 3 * sizeof(double));
+        memcpy(quat + 4 * i, in + 13 * i + 3, 4 * sizeof(double));
+        memcpy(vel + 3 * i, in + 13 * i + 7, 3 * sizeof(double));
+        memcpy(omega + 3 * i, in + 13 * i + 10, 3 * sizeof(double));
+    }
+    kin.pos = pos;
+    kin.quat = quat;
+    kin.vel = vel;
+    kin.omega = omega;
+    kout.seg = seg;
+    kout.totals = totals;
+    kout.sub = NULL;
+
+    for (b = 0; b < N_BATCHES; b++) {
+        double t0 = now();
+        for (r = 0; r < repeat; r++)
+            skc_evaluate(model, &p, &kin, &kout, &err);
+        tk[b] = (now() - t0) / repeat * 1e6;
+        t0 = now();
+        for (r = 0; r < repeat; r++) {
+            api.setReal(c, vrIn, nIn, in);
+            api.doStep(c, 0.0, 5e-5, fmi2True);
+            api.getReal(c, vrOut, nOut, out);
+        }
+        tcs[b] = (now() - t0) / repeat * 1e6;
+        t0 = now();
+        for (r = 0; r < repeat; r++) {
+            api.setReal(c, vrIn, nIn, in);
+            api.getReal(c, vrOut, nOut, out);
+        }
+        tme[b] = (now() - t0) / repeat * 1e6;
+    }
+    /* the FMU's forces are the kernel's: the first force and the right ski's Fn */
+    fprintf(stderr, "bench: Fn kernel %.17g fmu %.17g\n", totals[3], out[nOut - 3]);
+    api.freeInstance(c);
+
+    for (i = 0; i < 10; i++)        /* warm-up: the allocator's pools reach their size */
+        api.freeInstance(start(&api, token, uri, &cb));
+    rss0 = rss_kb();
+    for (i = 0; i < cycles; i++)
+        api.freeInstance(start(&api, token, uri, &cb));
+    rss1 = rss_kb();
+    skc_model_free(model);
+    printf("{\"kernel_us\": %.3f, \"fmu_cs_us\": %.3f, \"fmu_me_us\": %.3f, \"n_inputs\": %lu, "
+           "\"n_outputs\": %lu, \"same_forces\": %s, \"cycles\": %d, \"rss_before_kb\": %ld, "
+           "\"rss_after_kb\": %ld, \"rss_growth_kb\": %ld}\n", median(tk, N_BATCHES),
+           median(tcs, N_BATCHES), median(tme, N_BATCHES), (unsigned long)nIn,
+           (unsigned long)nOut, totals[3] == out[nOut - 3] ? "true" : "false", cycles, rss0,
+           rss1, rss1 - rss0);
+    return 0;
+}
