@@ -3,8 +3,10 @@
  * the sub-segment layout, checks and messages. The kernel itself is in ski_kernel.inc.
  * See ski_contact.h for the API, the array layouts, units and the memory model.
  *
- * C99, libm only. Compile e.g. gcc -std=c99 -O2 -Wall -Wextra -Wpedantic -Werror (add
- * -ffp-contract=off on targets with FMA for bit-for-bit agreement with the numba oracle).
+ * C99, libm only. Compile e.g. gcc -std=c99 -O2 -Wall -Wextra -Wpedantic -Werror; add
+ * -ffp-contract=off on targets with FMA (for bit-for-bit agreement with the numba oracle) and,
+ * for speed, -fno-math-errno -fno-trapping-math (they let -O2 vectorise the loops over the
+ * sub-segments and change no result; setup.py builds the Python package's library so).
  */
 #include "ski_contact.h"
 

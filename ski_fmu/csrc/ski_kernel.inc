@@ -20,7 +20,7 @@
  * independently of each other; pass 2, ski_forces(): depths() runs front to tail (the frontal
  * maximum of Eq. 4 needs the sub-segments in front), loads() applies the pressure law and
  * computes the forces of each sub-segment independently, sums() adds them up per segment and
- * per ski in the oracle's order and writes the detail rows.
+ * per ski in the oracle's order, and detail() writes the detail rows if they are wanted.
  */
 
 #ifndef SKC_KNAME
@@ -232,24 +232,34 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
 
 /* Pass 2a, one ski, front to tail: edge depth e_bar (DESIGN 4.2) and, for the hypoplastic law,
  * e_max - e_bar with e_max the deepest edge among the sub-segments in front (Eq. 4): the only
- * part of pass 2 that is not independent per sub-segment. */
-static void SKC_KNAME(depths)(int hypo, size_t n_j, const double *restrict w_ez,
-                              double *restrict s_eb, double *restrict s_D,
-                              double *restrict s_emax)
+ * part of pass 2 that is not independent per sub-segment. Also which segments have an
+ * unloading sub-segment (ramp[i]) or a flat one (flat[i]), for the choice of loads(). */
+static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *restrict w_ez,
+                                         const double *restrict w_sb, double *restrict s_eb,
+                                         double *restrict s_D, double *restrict s_emax,
+                                         int *ramp, int *flat)
 {
     double emax_run = 0.0;          /* deepest edge among the sub-segments in front (Eq. 4) */
-    size_t j;
-    for (j = 0; j < n_j; j++) {
-        const double ez = w_ez[j];
-        const double eb = ez < 0.0 ? -ez : 0.0;
-        double D = 0.0;             /* e_max - e_bar: > 0 on the unloading branch */
-        if (hypo && emax_run - eb > DEPTH_TOL)
-            D = emax_run - eb;
-        s_emax[j] = emax_run;
-        if (eb > emax_run)
-            emax_run = eb;
-        s_eb[j] = eb;
-        s_D[j] = D;
+    int i, k;
+    for (i = 0; i < N_SEG; i++) {
+        int unloads = 0, flats = 0;
+        for (k = 0; k < n_sub; k++) {
+            const size_t j = (size_t)(i * n_sub + k);
+            const double ez = w_ez[j];
+            const double eb = ez < 0.0 ? -ez : 0.0;
+            double D = 0.0;         /* e_max - e_bar: > 0 on the unloading branch */
+            if (hypo && emax_run - eb > DEPTH_TOL)
+                D = emax_run - eb;
+            s_emax[j] = emax_run;
+            if (eb > emax_run)
+                emax_run = eb;
+            s_eb[j] = eb;
+            s_D[j] = D;
+            unloads |= D > 0.0;
+            flats |= !(w_sb[j] > SIN_BETA_FLAT);
+        }
+        ramp[i] = unloads;
+        flat[i] = flats;
     }
 }
 
@@ -260,11 +270,13 @@ static void SKC_KNAME(depths)(int hypo, size_t n_j, const double *restrict w_ez,
  * law is computed and the result selected, so that the loop has no control flow and is
  * vectorised in blocks of LANES like pass 1 (a block may run into the next segment, which
  * overwrites those j again, or into the padding).
- * `general` is a constant at each call (the function is always inlined): 0 is the common case
- * (edged base, loading or the elastic law, the snow uniform, the default forms), which needs
- * neither the unloading ramp, nor the flat base, nor the snow factor, nor the form blends; 1 is
- * everything. Both give the same numbers where the common case applies. */
-static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int general,
+ * `ramp` and `full` are constants at each call (the function is always inlined): with both 0,
+ * the common case (edged base, loading or the elastic law, the snow uniform, the default forms)
+ * needs neither the unloading ramp, nor the flat base, nor the snow factor, nor the form blends;
+ * ramp = 1 adds the unloading ramp (Eq. 4), full = 1 everything. Each gives the same numbers
+ * where it applies. */
+static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ramp,
+                                        const int full,
                                         size_t j0, int n_sub, const double *p0,
                                         const double *v0, const double *om,
                                         const double *restrict g_width,
@@ -312,7 +324,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ge
         double Hl = H, pl = p_star, u1, u2, inv_sb, u_lo, dG, Fp, dM, cop, sig_bar;
         double sc, sig_c, sig_max, qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
         double vex, vey, vez, vqx, vqy, vqz, Fn, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy;
-        if (general) {              /* local H and p* (snow varying along y; factor 1 if off) */
+        if (full) {                 /* local H and p* (snow varying along y; factor 1 if off) */
             const double fac = snow_factor(ey, grad, y0, step_rel, step_y, inv_step_w);
             Hl = H * fac;
             pl = p_star * fac;
@@ -326,7 +338,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ge
         inv_sb = 1.0 / sb;
         sig_max = eb * inv_sb < w ? eb * inv_sb : w;
         u_lo = eb - sig_max * sb;
-        if (general) {
+        if (ramp || full) {
             dG = G_int(eb, u1, u2, k_ramp, r1, D) - G_int(u_lo, u1, u2, k_ramp, r1, D);
             dM = M_int(eb, u1, u2, k_ramp, r1, D) - M_int(u_lo, u1, u2, k_ramp, r1, D);
         } else {
@@ -338,7 +350,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ge
         sig_bar = dG > 0.0 ? cop : 0.0;
         sc = (eb - u1) * inv_sb;            /* loaded (p > 0) width along the base */
         sig_c = eb > u1 ? (sc < sig_max ? sc : sig_max) : 0.0;
-        if (general) {
+        if (full) {
             /* flat base: uniform depth across the width (Eq. 2, 4) */
             const double pt = eb > u2 ? eb : (eb > u1 ? k_ramp * ((1.0 - r1) * eb - r1 * D)
                                                        : 0.0);
@@ -375,7 +387,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ge
         nx = -gy;                           /* z x g: lateral direction in the snow plane */
         ny = gx;
         vl = vex * nx + vey * ny;
-        if (general) {
+        if (full) {
             const double hm = 0.5 * sig_max;
             const double vl_mid = (vex + hm * (wy * sb - wz * upy)) * nx
                                   + (vey + hm * (wz * upx - wx * sb)) * ny;
@@ -407,13 +419,14 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ge
     }
 }
 
-/* loads() of segment i with the rows of the work space (general as in loads) */
-static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, const int general,
+/* loads() of segment i with the rows of the work space (ramp, full as in loads) */
+static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, const int ramp,
+                                                const int full,
                                                 int i, int n_sub, const double *pos,
                                                 const double *vel, const double *omega,
                                                 const double *geo, double *w, size_t st)
 {
-    SKC_KNAME(loads)(kc, general, (size_t)i * (size_t)n_sub, n_sub, pos + 3 * i, vel + 3 * i,
+    SKC_KNAME(loads)(kc, ramp, full, (size_t)i * (size_t)n_sub, n_sub, pos + 3 * i, vel + 3 * i,
                      omega + 3 * i, geo + G_WIDTH * st, geo + G_LEN * st, w + W_EX * st,
                      w + W_EY * st, w + W_EZ * st, w + W_UPX * st, w + W_UPY * st,
                      w + W_SIN_BETA * st, w + W_GX * st, w + W_GY * st, w + S_EB * st,
@@ -423,56 +436,35 @@ static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, cons
                      w + S_QZ * st);
 }
 
-/* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments, and
- * the detail rows (if sub is not NULL). */
-static void SKC_KNAME(sums)(int n_sub, size_t stride, const double *work, double *seg,
-                            double *totals, double *sub)
+/* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments */
+static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *work,
+                                       double *seg, double *totals)
 {
+    const double *s_eb = work + S_EB * stride, *s_fn = work + S_FN * stride;
+    const double *s_sx = work + S_SX * stride, *s_sy = work + S_SY * stride;
+    const double *s_ffx = work + S_FFX * stride, *s_ffy = work + S_FFY * stride;
+    const double *s_tx = work + S_TX * stride, *s_ty = work + S_TY * stride;
+    const double *s_tz = work + S_TZ * stride;
     double Fn_tot = 0.0, sfx = 0.0, sfy = 0.0, ffx_tot = 0.0, ffy_tot = 0.0;
     int i, k;
     for (i = 0; i < N_SEG; i++) {
         double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0, dmax = 0.0;
         for (k = 0; k < n_sub; k++) {
             const size_t j = (size_t)(i * n_sub + k);
-            const double eb = work[S_EB * stride + j];
-            const double Fn = work[S_FN * stride + j];
-            const double sx = work[S_SX * stride + j], sy = work[S_SY * stride + j];
-            const double ffx = work[S_FFX * stride + j], ffy = work[S_FFY * stride + j];
-            if (eb > dmax)
-                dmax = eb;
+            const double Fn = s_fn[j], sx = s_sx[j], sy = s_sy[j], ffx = s_ffx[j];
+            const double ffy = s_ffy[j];
+            dmax = s_eb[j] > dmax ? s_eb[j] : dmax;
             fx += sx + ffx;
             fy += sy + ffy;
             fz += Fn;
-            tx += work[S_TX * stride + j];
-            ty += work[S_TY * stride + j];
-            tz += work[S_TZ * stride + j];
+            tx += s_tx[j];
+            ty += s_ty[j];
+            tz += s_tz[j];
             Fn_tot += Fn;
             sfx += sx;
             sfy += sy;
             ffx_tot += ffx;
             ffy_tot += ffy;
-            if (sub != NULL) {
-                double *row = sub + j * SKC_N_FIELDS;
-                const double sb = work[W_SIN_BETA * stride + j];
-                row[SKC_F_EDGE_DEPTH] = eb;
-                row[SKC_F_E_MAX] = work[S_EMAX * stride + j];
-                row[SKC_F_UNLOADING] = work[S_D * stride + j] > 0.0 ? 1.0 : 0.0;
-                row[SKC_F_SIN_BETA] = sb > 1.0 ? 1.0 : sb;
-                row[SKC_F_NORMAL] = Fn;
-                row[SKC_F_V_LAT] = work[S_VL * stride + j];
-                row[SKC_F_SHEAR] = sx;
-                row[SKC_F_SHEAR + 1] = sy;
-                row[SKC_F_SHEAR + 2] = 0.0;
-                row[SKC_F_FRICTION] = ffx;
-                row[SKC_F_FRICTION + 1] = ffy;
-                row[SKC_F_FRICTION + 2] = 0.0;
-                row[SKC_F_POINT] = work[S_QX * stride + j];
-                row[SKC_F_POINT + 1] = work[S_QY * stride + j];
-                row[SKC_F_POINT + 2] = work[S_QZ * stride + j];
-                row[SKC_F_EDGE_POINT] = work[W_EX * stride + j];
-                row[SKC_F_EDGE_POINT + 1] = work[W_EY * stride + j];
-                row[SKC_F_EDGE_POINT + 2] = work[W_EZ * stride + j];
-            }
         }
         seg[SKC_N_SEG_OUT * i] = fx;
         seg[SKC_N_SEG_OUT * i + 1] = fy;
@@ -487,9 +479,38 @@ static void SKC_KNAME(sums)(int n_sub, size_t stride, const double *work, double
     totals[2] = sqrt(ffx_tot * ffx_tot + ffy_tot * ffy_tot);
 }
 
+/* The detail rows of one ski, sub[j][SKC_F_*], from the work rows */
+static void SKC_KNAME(detail)(size_t n_j, size_t stride, const double *work, double *sub)
+{
+    size_t j;
+    for (j = 0; j < n_j; j++) {
+        double *row = sub + j * SKC_N_FIELDS;
+        const double sb = work[W_SIN_BETA * stride + j];
+        row[SKC_F_EDGE_DEPTH] = work[S_EB * stride + j];
+        row[SKC_F_E_MAX] = work[S_EMAX * stride + j];
+        row[SKC_F_UNLOADING] = work[S_D * stride + j] > 0.0 ? 1.0 : 0.0;
+        row[SKC_F_SIN_BETA] = sb > 1.0 ? 1.0 : sb;
+        row[SKC_F_NORMAL] = work[S_FN * stride + j];
+        row[SKC_F_V_LAT] = work[S_VL * stride + j];
+        row[SKC_F_SHEAR] = work[S_SX * stride + j];
+        row[SKC_F_SHEAR + 1] = work[S_SY * stride + j];
+        row[SKC_F_SHEAR + 2] = 0.0;
+        row[SKC_F_FRICTION] = work[S_FFX * stride + j];
+        row[SKC_F_FRICTION + 1] = work[S_FFY * stride + j];
+        row[SKC_F_FRICTION + 2] = 0.0;
+        row[SKC_F_POINT] = work[S_QX * stride + j];
+        row[SKC_F_POINT + 1] = work[S_QY * stride + j];
+        row[SKC_F_POINT + 2] = work[S_QZ * stride + j];
+        row[SKC_F_EDGE_POINT] = work[W_EX * stride + j];
+        row[SKC_F_EDGE_POINT + 1] = work[W_EY * stride + j];
+        row[SKC_F_EDGE_POINT + 2] = work[W_EZ * stride + j];
+    }
+}
+
 /* Pass 2, one ski (pass 1 done): pos, vel, omega, seg, totals, sub point at the ski's block;
- * sub may be NULL (no detail rows). A segment takes the common-case loads() when none of its
- * sub-segments is unloading or flat and the model has no snow variation and the default forms. */
+ * sub may be NULL (no detail rows). Each segment takes the simplest loads() that covers it:
+ * the common case, with the unloading ramp if one of its sub-segments unloads, everything if
+ * one is flat or the model has snow variation or other forms. */
 static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const double *pos,
                                           const double *vel, const double *omega,
                                           const double *geo, double *work, int n_sub,
@@ -498,20 +519,20 @@ static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const doub
 {
     const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
     const size_t st = stride;
-    const int any_general = kc->vary || kc->centroid != 0.0 || kc->shear_mid != 0.0;
-    int i, k;
-    SKC_KNAME(depths)(kc->hypo, n_j, work + W_EZ * st, work + S_EB * st, work + S_D * st,
-                      work + S_EMAX * st);
+    const int any_full = kc->vary || kc->centroid != 0.0 || kc->shear_mid != 0.0;
+    int ramp[N_SEG], flat[N_SEG];
+    int i;
+    SKC_KNAME(depths)(kc->hypo, n_sub, work + W_EZ * st, work + W_SIN_BETA * st,
+                      work + S_EB * st, work + S_D * st, work + S_EMAX * st, ramp, flat);
     for (i = 0; i < N_SEG; i++) {
-        const double *D = work + S_D * st + (size_t)i * (size_t)n_sub;
-        const double *sb = work + W_SIN_BETA * st + (size_t)i * (size_t)n_sub;
-        int general = any_general;
-        for (k = 0; k < n_sub && !general; k++)
-            general = D[k] > 0.0 || !(sb[k] > SIN_BETA_FLAT);
-        if (general)
-            SKC_KNAME(segment_loads)(kc, 1, i, n_sub, pos, vel, omega, geo, work, st);
+        if (any_full || flat[i])
+            SKC_KNAME(segment_loads)(kc, 1, 1, i, n_sub, pos, vel, omega, geo, work, st);
+        else if (ramp[i])
+            SKC_KNAME(segment_loads)(kc, 1, 0, i, n_sub, pos, vel, omega, geo, work, st);
         else
-            SKC_KNAME(segment_loads)(kc, 0, i, n_sub, pos, vel, omega, geo, work, st);
+            SKC_KNAME(segment_loads)(kc, 0, 0, i, n_sub, pos, vel, omega, geo, work, st);
     }
-    SKC_KNAME(sums)(n_sub, stride, work, seg, totals, sub);
+    SKC_KNAME(sums)(n_sub, stride, work, seg, totals);
+    if (sub != NULL)
+        SKC_KNAME(detail)(n_j, stride, work, sub);
 }
