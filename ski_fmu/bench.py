@@ -171,8 +171,9 @@ def _pose_file(md, path) -> None:
 def bench_native(contact_fmu="build/SkiSnowContact.fmu", repeat: int = 2000, cycles: int = 1000) -> dict:
     """The native contact FMU (FMI 2.0 CS) against its kernel alone, side by side in one plain C
     process (fmu_src/native/bench.c, compiled with the FMU's own sources and flags): µs per
-    set poses + doStep + get loads, per set + get (the ME pattern), per skc_evaluate, and the
-    resident memory after ``cycles`` instantiate/initialise/free cycles."""
+    set poses + doStep + get loads (also with one call per value, as FMPy's container makes
+    them), per set + get (the ME pattern), per skc_evaluate, and the resident memory after
+    ``cycles`` instantiate/initialise/free cycles."""
     import json
     import tempfile
     import zipfile
@@ -211,7 +212,9 @@ def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu", json_path=No
     print(f"native contact FMU (plain C host, demo carving pose, medians of 15 batches): kernel alone "
           f"{native['kernel_us']:.1f} µs, set poses + doStep + get loads {native['fmu_cs_us']:.1f} µs "
           f"({native['fmu_cs_us'] / native['kernel_us']:.2f}x), set + get {native['fmu_me_us']:.1f} µs "
-          f"({native['fmu_me_us'] / native['kernel_us']:.2f}x); same forces: {native['same_forces']}; "
+          f"({native['fmu_me_us'] / native['kernel_us']:.2f}x), one call per value as FMPy's container "
+          f"{native['fmu_scalar_us']:.1f} µs ({native['fmu_scalar_us'] / native['kernel_us']:.2f}x); "
+          f"same forces: {native['same_forces']}; "
           f"{native['cycles']} instantiate/free cycles: resident memory {native['rss_before_kb']} -> "
           f"{native['rss_after_kb']} kB")
     engines, containers = [], []

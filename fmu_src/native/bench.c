@@ -6,13 +6,14 @@
  *
  * FMU_DIR: an extracted SkiSnowContact.fmu; POSE_FILE (written by ski_fmu/bench.py): "TOKEN t",
  * "PARAMS" and the value references of H .. c_n, law, n_sub, then "IN vr value" of the 494 pose
- * inputs (the FMU's order, 13 per segment) and "OUT vr" of the outputs read back (the forces
- * and torques, then the totals Fn, Fs, Ff of each ski). Compiled by the bench with the FMU's own sources/
- * (ski_contact.c, ski_json.c) and the FMU's compiler flags, so that the "kernel alone" figure
- * is the same code as inside the FMU. Prints one JSON object:
+ * inputs (the FMU's order, 13 per segment) and "OUT vr" of the outputs read back (the forces and
+ * torques, then the totals Fn, Fs, Ff of each ski). Compiled by the bench with the FMU's own
+ * sources/ (ski_contact.c, ski_json.c) and the FMU's compiler flags, so that the "kernel alone"
+ * figure is the same code as inside the FMU. Prints one JSON object:
  *   kernel_us       skc_evaluate of the pose
  *   fmu_cs_us       fmi2SetReal(494 poses) + fmi2DoStep + fmi2GetReal(228 loads + 6 totals)
  *   fmu_me_us       fmi2SetReal + fmi2GetReal (no step: the Model Exchange pattern)
+ *   fmu_scalar_us   the CS pattern with one call per value (as FMPy's container FMU connects)
  *   rss_growth_kb   resident memory added by CYCLES instantiate/initialise/free cycles
  * Times are medians of 15 batches of REPEAT calls, the kernel and the FMU batches alternating
  * (so a busy machine slows both alike).
@@ -116,10 +117,10 @@ int main(int argc, char **argv)
     double pos[N_SKIS * 19 * 3], quat[N_SKIS * 19 * 4], vel[N_SKIS * 19 * 3];
     double omega[N_SKIS * 19 * 3], seg[N_SKIS * 19 * SKC_N_SEG_OUT];
     double totals[N_SKIS * SKC_N_TOTALS];
-    double tk[N_BATCHES], tcs[N_BATCHES], tme[N_BATCHES];
+    double tk[N_BATCHES], tcs[N_BATCHES], tme[N_BATCHES], tsc[N_BATCHES];
     const char *shipped[1] = {"WC"};
     size_t nIn = 0, nOut = 0;
-    int repeat, cycles, b, r, i;
+    int repeat, cycles, b, r, i, j;
     long rss0, rss1;
     unsigned int vrPar[7], vrInt[2];
     double par[7];
@@ -240,6 +241,15 @@ int main(int argc, char **argv)
             api.getReal(c, vrOut, nOut, out);
         }
         tme[b] = (now() - t0) / repeat * 1e6;
+        t0 = now();
+        for (r = 0; r < repeat; r++) {
+            for (j = 0; j < (int)nIn; j++)
+                api.setReal(c, vrIn + j, 1, in + j);
+            api.doStep(c, 0.0, 5e-5, fmi2True);
+            for (j = 0; j < (int)nOut; j++)
+                api.getReal(c, vrOut + j, 1, out + j);
+        }
+        tsc[b] = (now() - t0) / repeat * 1e6;
     }
     /* the FMU's forces are the kernel's: the first force and the right ski's Fn */
     fprintf(stderr, "bench: Fn kernel %.17g fmu %.17g\n", totals[3], out[nOut - 3]);
@@ -252,10 +262,12 @@ int main(int argc, char **argv)
         api.freeInstance(start(&api, token, uri, &cb));
     rss1 = rss_kb();
     skc_model_free(model);
-    printf("{\"kernel_us\": %.3f, \"fmu_cs_us\": %.3f, \"fmu_me_us\": %.3f, \"n_inputs\": %lu, "
+    printf("{\"kernel_us\": %.3f, \"fmu_cs_us\": %.3f, \"fmu_me_us\": %.3f, "
+           "\"fmu_scalar_us\": %.3f, \"n_inputs\": %lu, "
            "\"n_outputs\": %lu, \"same_forces\": %s, \"cycles\": %d, \"rss_before_kb\": %ld, "
            "\"rss_after_kb\": %ld, \"rss_growth_kb\": %ld}\n", median(tk, N_BATCHES),
-           median(tcs, N_BATCHES), median(tme, N_BATCHES), (unsigned long)nIn,
+           median(tcs, N_BATCHES), median(tme, N_BATCHES), median(tsc, N_BATCHES),
+           (unsigned long)nIn,
            (unsigned long)nOut, totals[3] == out[nOut - 3] ? "true" : "false", cycles, rss0,
            rss1, rss1 - rss0);
     return 0;

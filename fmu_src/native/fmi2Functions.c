@@ -29,10 +29,11 @@
 #define INTEGER_TYPES ((1 << T_INT32) | (1 << T_ENUMERATION))  /* fmi2Integer carries both */
 
 /* the instance of c if it exists and may call function F (its name) now; else the function
- * returns fmi2Error */
+ * returns fmi2Error (the mode test is inline: it runs on every call, and FMPy's container FMU
+ * makes one call per connected value) */
 #define BEGIN(F, MASK)                                                                         \
     ModelInstance *comp = (ModelInstance *)c;                                                  \
-    if (comp == NULL || !allowedState(comp, (MASK), F))                                       \
+    if (comp == NULL || (!((int)comp->state & (MASK)) && !allowedState(comp, (MASK), F)))      \
         return fmi2Error;
 
 /* ------------------------------------------------------------------------------ callbacks */
@@ -371,7 +372,8 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
     return fmi2OK;
 }
 
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation)
 {

@@ -28,7 +28,7 @@
 /* the instance if it exists and may call function F (its name) now; else fmi3Error */
 #define BEGIN(F, MASK)                                                                         \
     ModelInstance *comp = (ModelInstance *)instance;                                           \
-    if (comp == NULL || !allowedState(comp, (MASK), F))                                        \
+    if (comp == NULL || (!((int)comp->state & (MASK)) && !allowedState(comp, (MASK), F)))      \
         return fmi3Error;
 
 #define BEGIN_IF(F, MASK, TYPE)                                                                \
