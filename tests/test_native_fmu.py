@@ -20,7 +20,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 
-from fmi_helpers import Log
+from fmi_helpers import Log, status_of
 from fmu_src import variables as V
 from fmu_src.check import check_fmutool, check_lifecycle, check_validate
 from fmu_src.native import build as NB
@@ -71,6 +71,8 @@ class Contact:
             cls = FMU3Model if me else FMU3Slave
             self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
                            instanceName=name)
+            self.log = Log()
+            self.records = self.log.records
             self.fmu.instantiate(loggingOn=logging_on, logMessage=fmi3LogMessageCallback(self._log3))
         self.me = me
 
@@ -78,14 +80,17 @@ class Contact:
         self.records.append((status, category.decode(), message.decode()))
 
     def messages(self, status=None):
-        return [m for s, _, m in self.records if status is None or s == status]
+        return self.log.messages(status)
 
-    def init(self):
+    def enter_init(self):
         if self.version == 2:
             self.fmu.setupExperiment(startTime=0.0)
             self.fmu.enterInitializationMode()
         else:
             self.fmu.enterInitializationMode(startTime=0.0)
+
+    def init(self):
+        self.enter_init()
         self.fmu.exitInitializationMode()
         return self
 
@@ -107,14 +112,6 @@ class Contact:
 
     def free(self):
         self.fmu.freeInstance()
-
-
-def status_of(call, *args):
-    try:
-        call(*args)
-    except FMICallException as e:
-        return e.status
-    return OK
 
 
 # ---------------------------------------------------------------------------------- poses
@@ -483,11 +480,7 @@ def test_quaternions_and_cross_parameter_checks(native, version):
     # parameters fine one by one but not together: refused when initialisation ends
     c = Contact(native, version)
     c.set([VR["e1_ratio"], VR["e2_ratio"]], [0.95, 0.9])
-    if version == 2:
-        c.fmu.setupExperiment(startTime=0.0)
-        c.fmu.enterInitializationMode()
-    else:
-        c.fmu.enterInitializationMode(startTime=0.0)
+    c.enter_init()
     assert status_of(c.fmu.exitInitializationMode) == ERROR
     assert any("parameter e1_ratio = 0.95" in m for m in c.messages(ERROR))
     c.free()
@@ -550,11 +543,7 @@ def test_unknown_or_malformed_ski_files_are_refused_naming_file_and_field(native
     for value, expected in cases:
         c = Contact(native, version)
         c.set_string([VR["ski_right"]], [value])
-        if version == 2:
-            c.fmu.setupExperiment(startTime=0.0)
-            c.fmu.enterInitializationMode()
-        else:
-            c.fmu.enterInitializationMode(startTime=0.0)
+        c.enter_init()
         assert status_of(c.fmu.exitInitializationMode) == ERROR
         msgs = c.messages(ERROR)
         assert msgs and msgs[0].startswith("ski_right: ") and expected in msgs[0], (expected, msgs)

@@ -26,37 +26,23 @@ static void logMessage(const LogTarget *log, Status status, const char *category
     log->emit(log, status, category, buf);
 }
 
-/* Errors are always logged, also with logging off: a host that turned logging off still
- * learns which variable or file was refused (the FMI status alone does not say). */
-void logError(ModelInstance *comp, const char *message, ...)
-{
-    va_list args;
-    if (comp == NULL)
-        return;
-    va_start(args, message);
-    logMessage(&comp->log, Error, "logStatusError", message, args);
-    va_end(args);
-}
+/* The three levels: errors are always logged, also with logging off, so that a host that turned
+ * logging off still learns which variable or file was refused (the FMI status alone does not
+ * say); warnings and events follow the logging switches. */
+#define LOG_FUNCTION(NAME, ON, STATUS, CATEGORY)                                               \
+    void NAME(ModelInstance *comp, const char *message, ...)                                   \
+    {                                                                                          \
+        va_list args;                                                                          \
+        if (comp == NULL || !(ON))                                                             \
+            return;                                                                            \
+        va_start(args, message);                                                               \
+        logMessage(&comp->log, STATUS, CATEGORY, message, args);                               \
+        va_end(args);                                                                          \
+    }
 
-void logWarning(ModelInstance *comp, const char *message, ...)
-{
-    va_list args;
-    if (comp == NULL || !comp->logWarnings)
-        return;
-    va_start(args, message);
-    logMessage(&comp->log, Warning, "logStatusWarning", message, args);
-    va_end(args);
-}
-
-void logEvent(ModelInstance *comp, const char *message, ...)
-{
-    va_list args;
-    if (comp == NULL || !comp->logEvents)
-        return;
-    va_start(args, message);
-    logMessage(&comp->log, OK, "logEvents", message, args);
-    va_end(args);
-}
+LOG_FUNCTION(logError, true, Error, "logStatusError")
+LOG_FUNCTION(logWarning, comp->logWarnings, Warning, "logStatusWarning")
+LOG_FUNCTION(logEvent, comp->logEvents, OK, "logEvents")
 
 /* the shortest of %.15g .. %.17g that reads back as x (so 0.1 prints as 0.1) */
 const char *formatNumber(char *buf, size_t size, double x)
@@ -282,6 +268,13 @@ static bool arguments(ModelInstance *comp, const char *f, const unsigned int vr[
     return true;
 }
 
+/* the start of every get and set: nothing to do for nvr = 0, an Error for NULL arrays */
+#define BEGIN_VALUES()                                                                         \
+    if (nvr == 0)                                                                              \
+        return OK;                                                                             \
+    if (!arguments(comp, f, vr, nvr, value))                                                   \
+        return Error;
+
 /* May v be set now? Inputs in every mode before termination, fixed parameters only until
  * initialization ends (FMI 2.0 section 4.2.4, FMI 3.0 section 2.4.7.4). */
 static bool settable(ModelInstance *comp, const char *f, const VariableInfo *v)
@@ -359,10 +352,7 @@ Status getFloat64Values(ModelInstance *comp, const char *f, const unsigned int v
     Status status = OK;
     bool outputs = false;
     size_t i;
-    if (nvr == 0)
-        return OK;
-    if (!arguments(comp, f, vr, nvr, value))
-        return Error;
+    BEGIN_VALUES()
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_FLOAT64);
         if (v == NULL)
@@ -382,10 +372,7 @@ Status setFloat64Values(ModelInstance *comp, const char *f, const unsigned int v
                         const double value[])
 {
     size_t i;
-    if (nvr == 0)
-        return OK;
-    if (!arguments(comp, f, vr, nvr, value))
-        return Error;
+    BEGIN_VALUES()
     /* all or nothing: every value is checked before the first is stored */
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v;
@@ -404,10 +391,7 @@ Status getIntValues(ModelInstance *comp, const char *f, int typeMask, const unsi
                     size_t nvr, int value[])
 {
     size_t i;
-    if (nvr == 0)
-        return OK;
-    if (!arguments(comp, f, vr, nvr, value))
-        return Error;
+    BEGIN_VALUES()
     for (i = 0; i < nvr; i++) {
         if (lookup(comp, f, vr[i], typeMask) == NULL)
             return Error;
@@ -420,10 +404,7 @@ Status setIntValues(ModelInstance *comp, const char *f, int typeMask, const unsi
                     size_t nvr, const int value[])
 {
     size_t i;
-    if (nvr == 0)
-        return OK;
-    if (!arguments(comp, f, vr, nvr, value))
-        return Error;
+    BEGIN_VALUES()
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = lookup(comp, f, vr[i], typeMask);
         if (v == NULL || !settable(comp, f, v) || !inBounds(comp, f, v, (double)value[i]))
@@ -439,10 +420,7 @@ Status getStringValues(ModelInstance *comp, const char *f, const unsigned int vr
                        const char *value[])
 {
     size_t i;
-    if (nvr == 0)
-        return OK;
-    if (!arguments(comp, f, vr, nvr, value))
-        return Error;
+    BEGIN_VALUES()
     for (i = 0; i < nvr; i++) {
         if (lookup(comp, f, vr[i], 1 << T_STRING) == NULL)
             return Error;
@@ -455,10 +433,7 @@ Status setStringValues(ModelInstance *comp, const char *f, const unsigned int vr
                        const char *const value[])
 {
     size_t i;
-    if (nvr == 0)
-        return OK;
-    if (!arguments(comp, f, vr, nvr, value))
-        return Error;
+    BEGIN_VALUES()
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = lookup(comp, f, vr[i], 1 << T_STRING);
         if (v == NULL || !settable(comp, f, v))
@@ -570,9 +545,17 @@ typedef struct {
     ModelData modelData;
 } FMUStateData;
 
-Status getFMUState(ModelInstance *comp, void **state)
+/* the instance's fields an FMU state holds besides ModelData, listed once for both directions */
+#define STATE_FIELDS(COPY) COPY(state) COPY(startTime) COPY(stopTime) COPY(time) COPY(isDirtyValues)
+#define TO_STATE(field) s->field = comp->field;
+#define FROM_STATE(field) comp->field = s->field;
+
+Status getFMUState(ModelInstance *comp, const char *f, void **state)
 {
-    FMUStateData *s = (FMUStateData *)*state;
+    FMUStateData *s;
+    if (state == NULL)
+        return failWith(comp, f, "the FMU state pointer is NULL");
+    s = (FMUStateData *)*state;
     if (s == NULL) {                /* else a state of this instance to overwrite (FMI) */
         s = (FMUStateData *)comp->allocateMemory(1, sizeof(FMUStateData));
         if (s == NULL) {
@@ -584,11 +567,7 @@ Status getFMUState(ModelInstance *comp, void **state)
     s->size = sizeof(FMUStateData);
     memcpy(s->token, INSTANTIATION_TOKEN, sizeof INSTANTIATION_TOKEN);
     s->type = comp->type;
-    s->state = comp->state;
-    s->startTime = comp->startTime;
-    s->stopTime = comp->stopTime;
-    s->time = comp->time;
-    s->isDirtyValues = comp->isDirtyValues;
+    STATE_FIELDS(TO_STATE)
     memcpy(&s->modelData, &comp->modelData, sizeof(ModelData));
     *state = s;
     return OK;
@@ -616,11 +595,7 @@ Status setFMUState(ModelInstance *comp, const void *state)
         comp->state = ErrorState;
         return Error;
     }
-    comp->state = s->state;
-    comp->startTime = s->startTime;
-    comp->stopTime = s->stopTime;
-    comp->time = s->time;
-    comp->isDirtyValues = s->isDirtyValues;
+    STATE_FIELDS(FROM_STATE)
     memcpy(&comp->modelData, &s->modelData, sizeof(ModelData));
     return OK;
 }
@@ -637,9 +612,12 @@ Status freeFMUState(ModelInstance *comp, void **state)
     return OK;
 }
 
-size_t serializedFMUStateSize(void)
+Status serializedFMUStateSize(ModelInstance *comp, const char *f, size_t *size)
 {
-    return sizeof(FMUStateData);
+    if (size == NULL)
+        return failWith(comp, f, "size is NULL");
+    *size = sizeof(FMUStateData);
+    return OK;
 }
 
 Status serializeFMUState(ModelInstance *comp, const void *state, unsigned char *buf,
@@ -658,10 +636,12 @@ Status serializeFMUState(ModelInstance *comp, const void *state, unsigned char *
     return OK;
 }
 
-Status deserializeFMUState(ModelInstance *comp, const unsigned char *buf, size_t size,
-                           void **state)
+Status deserializeFMUState(ModelInstance *comp, const char *f, const unsigned char *buf,
+                           size_t size, void **state)
 {
     FMUStateData *s;
+    if (state == NULL)
+        return failWith(comp, f, "the FMU state pointer is NULL");
     if (buf == NULL || size != sizeof(FMUStateData)) {
         logError(comp, "DeserializeFMUState: %lu bytes are not a state of this FMU (one has "
                  "%lu)", (unsigned long)size, (unsigned long)sizeof(FMUStateData));

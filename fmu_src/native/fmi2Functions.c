@@ -269,9 +269,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     BEGIN("fmi2GetFMUstate", MASK_GET_STATE)
-    if (FMUstate == NULL)
-        return (fmi2Status)failWith(comp, "fmi2GetFMUstate", "FMUstate is NULL");
-    return (fmi2Status)getFMUState(comp, FMUstate);
+    return (fmi2Status)getFMUState(comp, "fmi2GetFMUstate", FMUstate);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
@@ -290,10 +288,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 {
     BEGIN("fmi2SerializedFMUstateSize", ALIVE)
     UNUSED(FMUstate);
-    if (size == NULL)
-        return (fmi2Status)failWith(comp, "fmi2SerializedFMUstateSize", "size is NULL");
-    *size = serializedFMUStateSize();
-    return fmi2OK;
+    return (fmi2Status)serializedFMUStateSize(comp, "fmi2SerializedFMUstateSize", size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
@@ -308,9 +303,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    size_t size, fmi2FMUstate *FMUstate)
 {
     BEGIN("fmi2DeSerializeFMUstate", ALIVE)
-    if (FMUstate == NULL)
-        return (fmi2Status)failWith(comp, "fmi2DeSerializeFMUstate", "FMUstate is NULL");
-    return (fmi2Status)deserializeFMUState(comp, (const unsigned char *)serializedState, size,
+    return (fmi2Status)deserializeFMUState(comp, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size,
                                            FMUstate);
 }
 
@@ -489,13 +482,31 @@ fmi2Status fmi2CancelStep(fmi2Component c)
                                 "fmi2Pending: there is no step to cancel");
 }
 
+/* The status inquiries: asynchronous steps (fmi2Pending) never happen, so of the status kinds
+ * only the last successful time and "terminated" (never) have an answer. */
+static fmi2Status noStatus(fmi2Component c, const char *f)
+{
+    BEGIN_CS(f, ALIVE)
+    return (fmi2Status)failWith(comp, f, "no such status: fmi2DoStep never returns fmi2Pending "
+                                "(canRunAsynchronuously is false)");
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    BEGIN_CS("fmi2GetStatus", ALIVE)
-    UNUSED(s);
-    UNUSED(value);
-    return (fmi2Status)failWith(comp, "fmi2GetStatus", "fmi2DoStep never returns fmi2Pending "
-                                "(canRunAsynchronuously is false)");
+    UNUSED(s), UNUSED(value);
+    return noStatus(c, "fmi2GetStatus");
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{
+    UNUSED(s), UNUSED(value);
+    return noStatus(c, "fmi2GetIntegerStatus");
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
+    UNUSED(s), UNUSED(value);
+    return noStatus(c, "fmi2GetStringStatus");
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
@@ -508,29 +519,11 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    BEGIN_CS("fmi2GetIntegerStatus", ALIVE)
-    UNUSED(s);
-    UNUSED(value);
-    return (fmi2Status)failWith(comp, "fmi2GetIntegerStatus", "no integer status is defined");
-}
-
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     BEGIN_CS("fmi2GetBooleanStatus", ALIVE)
     if (s != fmi2Terminated || value == NULL)
-        return (fmi2Status)failWith(comp, "fmi2GetBooleanStatus", "only fmi2Terminated is "
-                                    "available, into a non-NULL value");
+        return noStatus(c, "fmi2GetBooleanStatus");
     *value = fmi2False;             /* the contact never asks to end the simulation */
     return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    BEGIN_CS("fmi2GetStringStatus", ALIVE)
-    UNUSED(s);
-    UNUSED(value);
-    return (fmi2Status)failWith(comp, "fmi2GetStringStatus", "no string status is defined "
-                                "(fmi2DoStep never returns fmi2Pending)");
 }

@@ -433,9 +433,7 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     BEGIN("fmi3GetFMUState", MASK_GET_STATE)
-    if (FMUState == NULL)
-        return (fmi3Status)failWith(comp, "fmi3GetFMUState", "FMUState is NULL");
-    return (fmi3Status)getFMUState(comp, FMUState);
+    return (fmi3Status)getFMUState(comp, "fmi3GetFMUState", FMUState);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
@@ -455,10 +453,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 {
     BEGIN("fmi3SerializedFMUStateSize", ALIVE)
     UNUSED(FMUState);
-    if (size == NULL)
-        return (fmi3Status)failWith(comp, "fmi3SerializedFMUStateSize", "size is NULL");
-    *size = serializedFMUStateSize();
-    return fmi3OK;
+    return (fmi3Status)serializedFMUStateSize(comp, "fmi3SerializedFMUStateSize", size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
@@ -472,9 +467,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                    size_t size, fmi3FMUState *FMUState)
 {
     BEGIN("fmi3DeserializeFMUState", ALIVE)
-    if (FMUState == NULL)
-        return (fmi3Status)failWith(comp, "fmi3DeserializeFMUState", "FMUState is NULL");
-    return (fmi3Status)deserializeFMUState(comp, serializedState, size, FMUState);
+    return (fmi3Status)deserializeFMUState(comp, "fmi3DeserializeFMUState", serializedState, size, FMUState);
 }
 
 /* ---------------------------------------------------------------------------- derivatives */
@@ -536,10 +529,7 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
                                   size_t nvr, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(intervals);
-    UNUSED(qualifiers);
+    UNUSED(vr), UNUSED(nvr), UNUSED(intervals), UNUSED(qualifiers);
     return noClocks(instance, "fmi3GetIntervalDecimal");
 }
 
@@ -548,39 +538,28 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
                                    fmi3UInt64 resolutions[],
                                    fmi3IntervalQualifier qualifiers[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(counters);
-    UNUSED(resolutions);
-    UNUSED(qualifiers);
+    UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions), UNUSED(qualifiers);
     return noClocks(instance, "fmi3GetIntervalFraction");
 }
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                size_t nvr, fmi3Float64 shifts[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(shifts);
+    UNUSED(vr), UNUSED(nvr), UNUSED(shifts);
     return noClocks(instance, "fmi3GetShiftDecimal");
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                 size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(counters);
-    UNUSED(resolutions);
+    UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions);
     return noClocks(instance, "fmi3GetShiftFraction");
 }
 
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                   size_t nvr, const fmi3Float64 intervals[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(intervals);
+    UNUSED(vr), UNUSED(nvr), UNUSED(intervals);
     return noClocks(instance, "fmi3SetIntervalDecimal");
 }
 
@@ -588,19 +567,14 @@ fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
                                    size_t nvr, const fmi3UInt64 counters[],
                                    const fmi3UInt64 resolutions[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(counters);
-    UNUSED(resolutions);
+    UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions);
     return noClocks(instance, "fmi3SetIntervalFraction");
 }
 
 fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                size_t nvr, const fmi3Float64 shifts[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(shifts);
+    UNUSED(vr), UNUSED(nvr), UNUSED(shifts);
     return noClocks(instance, "fmi3SetShiftDecimal");
 }
 
@@ -608,18 +582,14 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
                                 size_t nvr, const fmi3UInt64 counters[],
                                 const fmi3UInt64 resolutions[])
 {
-    UNUSED(vr);
-    UNUSED(nvr);
-    UNUSED(counters);
-    UNUSED(resolutions);
+    UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions);
     return noClocks(instance, "fmi3SetShiftFraction");
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    UNUSED(clockReference);
-    UNUSED(activationTime);
+    UNUSED(clockReference), UNUSED(activationTime);
     return noClocks(instance, "fmi3ActivateModelPartition");
 }
 

@@ -167,14 +167,14 @@ Status directionalDerivative(ModelInstance *comp, const char *f, const unsigned 
                              const double seed[], double sensitivity[]);
 
 /* FMU state: one block allocated with the instance's allocator */
-Status getFMUState(ModelInstance *comp, void **state);
+Status getFMUState(ModelInstance *comp, const char *f, void **state);
 Status setFMUState(ModelInstance *comp, const void *state);
 Status freeFMUState(ModelInstance *comp, void **state);
-size_t serializedFMUStateSize(void);
+Status serializedFMUStateSize(ModelInstance *comp, const char *f, size_t *size);
 Status serializeFMUState(ModelInstance *comp, const void *state, unsigned char *buf,
                          size_t size);
-Status deserializeFMUState(ModelInstance *comp, const unsigned char *buf, size_t size,
-                           void **state);
+Status deserializeFMUState(ModelInstance *comp, const char *f, const unsigned char *buf,
+                           size_t size, void **state);
 
 /* ------------------------------------------------------------------------ model.c (hooks) */
 void setStartValues(ModelInstance *comp);
