@@ -666,3 +666,83 @@ def test_bench_host_runs(built):
     r = bench_native(built["SkiSnowContact"], repeat=20, cycles=50)
     assert r["same_forces"] is True and r["n_inputs"] == 494 and r["rss_growth_kb"] <= 64
     assert r["kernel_us"] > 0 and r["fmu_cs_us"] > 0
+
+
+TANGENT_STUB = r"""
+/* test stand-in for the kernel's future skc_evaluate_tangent: central differences of
+   skc_evaluate along in_dot (the real one will be a forward-mode tangent of the kernel) */
+#include <stdlib.h>
+#include <string.h>
+#include "ski_contact.h"
+skc_status skc_evaluate_tangent(skc_model *model, const skc_params *par, const skc_inputs *in,
+                                const skc_inputs *in_dot, skc_outputs *out, skc_outputs *out_dot,
+                                skc_error *err)
+{
+    enum { N3 = 2 * 19 * 3, N4 = 2 * 19 * 4, NS = 2 * 19 * SKC_N_SEG_OUT, NT = 2 * SKC_N_TOTALS };
+    const double h = 1e-7;
+    double x[2][N3 * 3 + N4], seg[2][NS], tot[2][NT];
+    int k, i;
+    for (k = 0; k < 2; k++) {
+        double s = k == 0 ? h : -h;
+        skc_inputs p;
+        skc_outputs o;
+        skc_status st;
+        for (i = 0; i < N3; i++) {
+            x[k][i] = in->pos[i] + s * in_dot->pos[i];
+            x[k][N3 + i] = in->vel[i] + s * in_dot->vel[i];
+            x[k][2 * N3 + i] = in->omega[i] + s * in_dot->omega[i];
+        }
+        for (i = 0; i < N4; i++)
+            x[k][3 * N3 + i] = in->quat[i] + s * in_dot->quat[i];
+        p.pos = x[k]; p.vel = x[k] + N3; p.omega = x[k] + 2 * N3; p.quat = x[k] + 3 * N3;
+        o.seg = seg[k]; o.totals = tot[k]; o.sub = NULL;
+        if ((st = skc_evaluate(model, par, &p, &o, err)) != SKC_OK)
+            return st;
+    }
+    for (i = 0; i < NS; i++)
+        out_dot->seg[i] = (seg[0][i] - seg[1][i]) / (2 * h);
+    for (i = 0; i < NT; i++)
+        out_dot->totals[i] = (tot[0][i] - tot[1][i]) / (2 * h);
+    return skc_evaluate(model, par, in, out, err);
+}
+"""
+
+
+def test_directional_derivative_plumbing_with_a_stand_in_tangent(native, tmp_path):
+    """Wiring the directional derivatives is a small step: the sources compiled with
+    PROVIDES_DIRECTIONAL_DERIVATIVE and a stand-in skc_evaluate_tangent (differences of
+    skc_evaluate) give fmi2GetDirectionalDerivative equal to differences of the FMU's outputs,
+    so the seed and sensitivity mapping onto the kernel's layout is right."""
+    unzip, md, _ = native[2]
+    copy = tmp_path / "fmu"
+    shutil.copytree(unzip, copy)
+    src = copy / "sources"
+    (src / "tangent_stub.c").write_text(TANGENT_STUB)
+    (src / "tangent_stub.h").write_text(
+        '#include "ski_contact.h"\nskc_status skc_evaluate_tangent(skc_model *, const skc_params *, '
+        'const skc_inputs *, const skc_inputs *, skc_outputs *, skc_outputs *, skc_error *);\n')
+    lib = copy / "binaries" / "linux64" / "SkiSnowContact.so"
+    subprocess.run(["gcc", *NB.KERNEL_FLAGS, "-fPIC", "-shared", "-DPROVIDES_DIRECTIONAL_DERIVATIVE",
+                    "-include", str(src / "tangent_stub.h"), f"-I{src}", "-o", str(lib),
+                    *[str(src / f) for f in NB.SOURCE_FILES[2]], str(src / "tangent_stub.c"), "-lm"],
+                   check=True)
+    pose = random_pose(np.random.default_rng(8), [load_ski("WC")] * 2, skid=True)
+    c = Contact({2: (str(copy), md, None)}, 2).init()
+    x = as_inputs(pose)
+    c.set(INPUTS, x)
+    knowns = [VR["ski[2].seg[9].pos.z"], VR["ski[2].seg[9].vel.x"], VR["ski[2].seg[3].quat.x"]]
+    seed = [1.0, 0.5, -0.2]
+    unknowns = [VR["ski[2].seg[9].force.z"], VR["ski[2].seg[12].torque.x"], VR["ski[2].Fn"]]
+    dd = np.array(c.fmu.getDirectionalDerivative(unknowns, knowns, seed))
+    h = 1e-7
+    y = []
+    for s in (h, -h):
+        xs = x.copy()
+        for k, d in zip(knowns, seed):
+            xs[INPUTS.index(k)] += s * d
+        c.set(INPUTS, xs)
+        y.append(c.get(unknowns))
+    fd = (y[0] - y[1]) / (2 * h)
+    assert np.abs(fd).max() > 1.0
+    np.testing.assert_allclose(dd, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+    c.free()

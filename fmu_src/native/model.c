@@ -225,6 +225,8 @@ Status getDirectionalDerivative(ModelInstance *comp, const unsigned int unknowns
     skc_outputs out, dout;
     skc_error err;
     size_t i;
+    if ((!M(skisLoaded) && loadSkis(comp) != OK) || buildPhysics(comp) != OK)
+        return Error;               /* e.g. after an FMU state of other skis */
     memset(inDot, 0, sizeof inDot);
     for (i = 0; i < nKnowns; i++)
         inDot[VARIABLES[knowns[i]].slot - SLOT_POS] += seed[i];
