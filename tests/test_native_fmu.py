@@ -746,3 +746,27 @@ def test_directional_derivative_plumbing_with_a_stand_in_tangent(native, tmp_pat
     assert np.abs(fd).max() > 1.0
     np.testing.assert_allclose(dd, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
     c.free()
+
+
+def test_ski_reader_takes_what_json_allows(native, tmp_path):
+    """Numbers written long (more digits than a double holds, an exponent at the end), escapes
+    in keys and white space do not matter: the same skis, the same forces."""
+    d = json.loads((REPO / "ski_fmu" / "data" / "skis" / "WC.json").read_text())
+    w = repr(d["segments"][4]["width_rear_m"])
+    assert w.startswith("0.")
+    d["segments"][4]["width_rear_m"] = "PLACEHOLDER"
+    literal = "0." + "0" * 70 + w[2:] + "e70"          # the same number, over 64 characters
+    text = json.dumps(d, separators=(",", " :  ")).replace('"PLACEHOLDER"', literal)
+    p = tmp_path / "long.json"
+    p.write_text(text.replace('"length_m"', '"\\u006cength_m"'))   # an escaped key
+    assert load_ski(p).width_rear[4] == load_ski("WC").width_rear[4]
+    pose = random_pose(np.random.default_rng(11), [load_ski("WC")] * 2, skid=False)
+    forces = []
+    for ski in ("WC", str(p)):
+        c = Contact(native, 2)
+        c.set_string([VR["ski_left"], VR["ski_right"]], [ski, ski])
+        c.init()
+        c.set(INPUTS, as_inputs(pose))
+        forces.append(c.get(LOADS))
+        c.free()
+    np.testing.assert_array_equal(forces[0], forces[1])

@@ -20,6 +20,8 @@
 #define MAX_DEPTH 256                 /* nesting limit, so the recursion stays shallow */
 #define MAX_KEY 64                    /* longest key compared (ours are short and ASCII) */
 #define SHOWN_CHARS 60                /* how much of an offending value a message quotes */
+#define NUMBER_CHARS 64               /* a number's text up to this long is read without malloc */
+#define FIRST_READ 8192               /* the first read of a file (a ski file is about 7 kB) */
 #define N_FIELDS 3
 
 static const char *const FIELDS[N_FIELDS] = {"length_m", "width_front_m", "width_rear_m"};
@@ -367,24 +369,29 @@ static const char *shown(const Parser *p, size_t i, char *buf, size_t size)
  * LC_NUMERIC: a host running with a decimal comma would read "0.15" as 0). */
 static double read_number(const Parser *p, size_t i)
 {
-    char buf[64];
+    char small[NUMBER_CHARS];
+    char *buf = small;
     size_t n = value_end(p, i) - i, k;
     const char *point = localeconv()->decimal_point;
+    double v;
     if (starts(p, i, "NaN"))
         return NAN;
     if (starts(p, i, "Infinity"))
         return INFINITY;
     if (starts(p, i, "-Infinity"))
         return -INFINITY;
-    if (n >= sizeof buf - 4)        /* absurdly long digits: the value is huge or tiny anyway */
-        n = sizeof buf - 5;
+    if (n >= sizeof small && (buf = (char *)malloc(n + 1)) == NULL)
+        return NAN;                 /* out of memory: refused as "must be finite" */
     memcpy(buf, p->text + i, n);
     buf[n] = '\0';
     if (point != NULL && point[0] != '\0' && point[0] != '.')
         for (k = 0; k < n; k++)
             if (buf[k] == '.')
                 buf[k] = point[0];
-    return strtod(buf, NULL);       /* overflow gives HUGE_VAL: "must be finite", as Python */
+    v = strtod(buf, NULL);          /* overflow gives HUGE_VAL: "must be finite", as Python */
+    if (buf != small)
+        free(buf);
+    return v;
 }
 
 /* ski_fmu.ski.check_number(..., positive=True) */
@@ -467,7 +474,7 @@ int ski_json_parse(const char *text, size_t len, const char *where, skc_ski *ski
 static int read_file(FILE *file, const char *where, char **text, size_t *len, char *msg,
                      size_t size)
 {
-    size_t cap = 8192, n = 0;
+    size_t cap = FIRST_READ, n = 0;
     char *buf = (char *)malloc(cap);
     while (buf != NULL) {
         size_t got = fread(buf + n, 1, cap - n, file);
