@@ -261,9 +261,11 @@ static size_t decode_string(const Parser *p, size_t i, char *out, size_t size)
         if (c == '\\') {
             char e = p->text[i + 1];
             if (e == 'u') {
-                unsigned long code = strtoul((char[5]){p->text[i + 2], p->text[i + 3],
-                                                       p->text[i + 4], p->text[i + 5], '\0'},
-                                             NULL, 16);
+                char hex[5];
+                unsigned long code;
+                memcpy(hex, p->text + i + 2, 4);
+                hex[4] = '\0';
+                code = strtoul(hex, NULL, 16);
                 c = code < 0x80 ? (char)code : '?';
                 i += 6;
             } else {
