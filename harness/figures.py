@@ -188,7 +188,9 @@ def plot_grip_budget(run: str, cases: dict, path):
             axs[1, 1].plot(np.arange(res["depth"].shape[2]), res["depth"][i, 1] * 1e3, st, marker="o",
                            ms=3, color=c, label=f"t = {t[i]:.1f} s ({label})")
     axs[0, 0].set_ylabel("lateral force [N]")
-    axs[0, 0].legend(fontsize=6)
+    top = max(float(np.max(res["budget"]["capacity"])) for res in cases.values())
+    axs[0, 0].set_ylim(top=1.55 * top)                        # room for the legend above the curves
+    axs[0, 0].legend(fontsize=6, ncol=2, loc="upper left")
     axs[0, 1].axhline(1.0, color="0.6", lw=0.8)
     axs[0, 1].set_ylabel("ratio")
     axs[0, 1].legend(fontsize=7)

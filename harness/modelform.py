@@ -228,23 +228,57 @@ def _compare(default: dict, other: dict) -> dict:
             "diverged": s["diverged"], "wall_time_s": s["wall_time_s"]}
 
 
+REFIT_FORM = ModelForm(binding="plate", damping_scale=5.0)     # the largest quiet alternative
+REFIT_SPACING_M = 2.0
+REFIT_OFFSETS_DEG = (-4.0, -2.0, 2.0, 4.0)
+
+
+def refit_gap(run_name: str, form: ModelForm = REFIT_FORM, report=None) -> dict:
+    """What a snow fit makes of a model-form gap: a noise-free survey (a point every 2 m and the
+    run time) of the run simulated with ``form`` at the paper's snow, fitted with the default
+    model in H and p* (harness.fit, its coarse fit settings and priors), then with an edge-angle
+    offset of each of REFIT_OFFSETS_DEG added and the snow refitted. Returns Eq. 8, RMS, snow and
+    tension of each fit."""
+    from .fit import fit_snow
+    from .synth import sample_along
+    from .tracks import Track
+    other = simulate(run_name, form=form, progress=False)
+    s_end = track_length(other.ref)[-1]
+    xy, _ = sample_along(other.ref, other.t, np.arange(1.0, s_end, REFIT_SPACING_M))
+    survey = Track(xy=xy, meta={"run": run_name, "run_time_s": other.run_time})
+
+    def row(f):
+        return {"H_N_mm3": f.H / 1e9, "p_star_kPa": f.p_star / 1e3, "max_deviation_m": f.max_deviation,
+                "rms_m": f.rms, "tension_sigma": f.tension, "n_sims": f.n_sims}
+    base = fit_snow(run_name, survey, "hypoplastic", report=report)
+    out = {"form": form.changes(), "survey_points": len(xy), "snow_only": row(base), "edge_angle_offset": {}}
+    for d in REFIT_OFFSETS_DEG:
+        f = fit_snow(run_name, survey, "hypoplastic", effects={"edge_angle_offset": d},
+                     start=(base.H, base.p_star), max_sims=10, report=report)
+        out["edge_angle_offset"][f"{d:+g}"] = row(f)
+    return out
+
+
 def study(runs=RUNS, out=DEFAULT_OUT, json_path=None, workers=None, progress=None, log=print,
-          select=None) -> dict:
+          select=None, refit=False) -> dict:
     """Run the study for ``runs``; returns (and writes) the JSON document and the figures.
-    ``select``: names of entries to keep (default: all), e.g. for tests."""
+    ``select``: names of entries to keep (default: all), e.g. for tests; ``refit``: also run
+    :func:`refit_gap` per run (about 56 coarse simulations a run)."""
     from . import figures
     t0 = time.perf_counter()
     out = Path(out)
     ents = [e for e in entries() if select is None or e.name in select]
-    n = len(runs) * (len(ents) + 1)
+    n = len(runs) * (len(ents) + 1 + (56 if refit else 0))
     results: dict = {}
     with JobRunner(workers, total=n, desc="model-form runs", progress=progress) as jobs:
         futs = {(r, None): jobs.submit(_entry_job, r, None, label=f"{r} default") for r in runs}
         for r in runs:
             for i, e in enumerate(ents):
                 futs[(r, i)] = jobs.submit(_entry_job, r, e, label=f"{r} {e.name}")
+        refits = {r: jobs.submit(refit_gap, r, label=f"{r} refit") for r in runs} if refit else {}
         for key, f in futs.items():
             results[key] = f.result()
+        refits = {r: f.result() for r, f in refits.items()}
     doc = {"command": "ski-fmu bench model-form", "snow": "the paper's fitted snow, Table 1's v0",
            "settings": {"dt_s": EngineConfig().dt, "n_sub": EngineConfig().n_sub,
                         "integrator": EngineConfig().integrator},
@@ -263,6 +297,9 @@ def study(runs=RUNS, out=DEFAULT_OUT, json_path=None, workers=None, progress=Non
         figs["grip"] = figures.plot_grip_budget(r, {"default": base, **extra}, out / f"grip_budget_{r}.png")
         doc["runs"][r]["figures"] = {k: str(v) for k, v in figs.items()}
         _print_table(r, base["summary"], tops, log)
+        if r in refits:
+            doc["runs"][r]["refit"] = refits[r]
+            _print_refit(r, refits[r], log)
     doc["wall_time_s"] = time.perf_counter() - t0
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
@@ -275,6 +312,15 @@ def _json_default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
     raise TypeError(type(o).__name__)
+
+
+def _print_refit(run, rf, log):
+    f = rf["snow_only"]
+    log(f"{run}: a survey of {rf['form']} fitted with the default in H, p*: Eq. 8 {f['max_deviation_m']:.2f} m, "
+        f"RMS {f['rms_m']:.2f} m at H {f['H_N_mm3']:.2f} N/mm^3, p* {f['p_star_kPa']:.0f} kPa "
+        f"(tension {f['tension_sigma']['H']:+.1f} / {f['tension_sigma']['p_star']:+.1f} sd)")
+    for d, g in rf["edge_angle_offset"].items():
+        log(f"   with an edge-angle offset of {d} deg: Eq. 8 {g['max_deviation_m']:.2f} m, RMS {g['rms_m']:.2f} m")
 
 
 def _print_table(run, base, rows, log):

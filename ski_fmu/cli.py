@@ -219,7 +219,8 @@ def _cmd_bench(args) -> int:
         runs = args.runs or list(RUNS)
         for r in runs:
             load_run(r)                      # a bad name or file: one clear line before any work
-        study(runs, out=args.out or DEFAULT_OUT, json_path=args.json, workers=args.workers)
+        study(runs, out=args.out or DEFAULT_OUT, json_path=args.json, workers=args.workers,
+              refit=args.refit)
     return 0
 
 
@@ -339,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", help="model-form, fmu: write the JSON here")
     b.add_argument("--out", help="model-form: figure folder (default results/model-form)")
     b.add_argument("--workers", type=int, help="model-form: parallel simulations (default: one per core)")
+    b.add_argument("--refit", action="store_true",
+                   help="model-form: also fit the default's snow (and an edge-angle offset) to a survey "
+                        "of the bending-plate model (about 5 more minutes)")
     b.add_argument("--fmu", default="build/SledgeOnSnow.fmu", help="container FMU for 'bench fmu'")
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)

@@ -35,7 +35,10 @@ The binding segments (``ski.binding_segments``, 9..12) are bodies without joints
 sledge body: exactly rigid to it (no soft weld equality constraint, no extra DOF, no constraint
 solve; the plate stiffens the ski there anyway, DESIGN 3). The paper's spherical boot joint, toe
 bracket and sliding heel are not modelled. 2 x 15 flexible joints x 2 hinges + the free sledge =
-66 DOF; the ski file's binding mass stays on the binding segments.
+66 DOF; the ski file's binding mass stays on the binding segments. The block is a chord of the
+carved arc (sagitta 0.3-0.4 mm against 1-1.5 mm edge depths), so the ski's middle rides off the
+snow; ``ModelForm(binding="plate")`` (ski_fmu.modelform) lets the ski bend under the boot with
+its roll held, ``"toe"`` holds seg[10] only (the model-form study, README).
 A joint spring stands for the beam between the centres of the segments it joins (k = EI /
 spacing). Next to the block the held segment's half of that cell is rigid, so the two joints
 bordering the block get k = EI / (l/2) (twice the file's value for equal segments; damping alike;
