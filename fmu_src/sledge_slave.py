@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import mujoco
+import numba
 import numpy as np
 from pythonfmu import DefaultExperiment
 
@@ -22,6 +23,22 @@ _NAMES = {v.name: vr for vr, v in enumerate(VARIABLES)}
 LOAD0 = _NAMES["ski[1].seg[0].force.x"]
 POSE0 = _NAMES["ski[1].seg[0].pos.x"]
 OUT0 = _NAMES["sledge.pos.x"]                  # sledge.pos(3), sledge.vel(3), track.x, track.y, speed, length
+
+
+DEPTH_CHECK_STEPS = 20        # multibody steps between the divergence checks (1 ms at 5e-5 s)
+
+
+@numba.njit(cache=True)
+def _pack_pose(pos, quat, vel, omega, P):
+    """The segment state into the pose outputs (n, 19, 13): one call instead of four copies."""
+    for s in range(P.shape[0]):
+        for i in range(P.shape[1]):
+            for c in range(3):
+                P[s, i, c] = pos[s, i, c]
+                P[s, i, 7 + c] = vel[s, i, c]
+                P[s, i, 10 + c] = omega[s, i, c]
+            for c in range(4):
+                P[s, i, 3 + c] = quat[s, i, c]
 
 
 class Sledge(SkiFmuSlave):
@@ -38,6 +55,10 @@ class Sledge(SkiFmuSlave):
         self.mbs = None
         self._force = np.zeros((2, 19, 3))
         self._torque = np.zeros((2, 19, 3))
+        # views made once: a step is tens of microseconds, making a view costs a few tenths
+        self._load_parts = (self._load[..., 0:3], self._load[..., 3:6])
+        self._pose_z = self._pose[..., 2]
+        self._steps = 0
 
     def initialize(self):
         from ski_fmu.engine import start_state
@@ -56,6 +77,7 @@ class Sledge(SkiFmuSlave):
         self._depth_limit = np.stack([s.thickness + 0.25 * (s.width_front + s.width_rear)
                                       for s in self.mbs.skis])
         self._lowest_z = -self._depth_limit
+        self._dt = self.mbs.dt          # a property reading MuJoCo's options
         self.mbs.step1()
         self._length = 0.0
         self._last_xy = self.mbs.data.xpos[self.mbs.ref_body, 0:2].copy()
@@ -63,9 +85,9 @@ class Sledge(SkiFmuSlave):
 
     def _export(self):
         mbs = self.mbs
-        pos, quat, vel, omega = mbs.segment_state()
-        P = self._pose
-        P[..., 0:3], P[..., 3:7], P[..., 7:10], P[..., 10:13] = pos, quat, vel, omega
+        state = mbs.segment_state()
+        _pack_pose(*state, self._pose)
+        vel = state[2]
         d = mbs.data
         xy = d.xpos[mbs.ref_body, 0:2]
         self._length += math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
@@ -81,24 +103,31 @@ class Sledge(SkiFmuSlave):
 
     def step(self, t, h):
         mbs = self.mbs
-        n = max(1, int(round(h / mbs.dt)))
-        L = self._load
+        n = max(1, int(round(h / self._dt)))
+        force, torque = self._force, self._torque
         # the loads are finite: the C guard refuses a non-finite value at fmi2SetReal
-        self._force[...] = L[..., 0:3]
-        self._torque[...] = L[..., 3:6]
+        force[...], torque[...] = self._load_parts
         for _ in range(n):
-            mbs.apply_forces(self._force, self._torque)
+            mbs.apply_forces(force, torque)
             mbs.step2()
             mbs.step1()
-        # the checks of every step are the cheap forms (a sum is NaN if any element is; one
-        # comparison): a coupled step is a few tens of microseconds, a numpy reduction several
-        if not math.isfinite(mbs.data.qpos.sum()):
-            raise FmuInputError(f"the multibody state diverged (NaN) at t = {t + h:.6g} s; reduce dt")
         self._export()
-        if (self._pose[..., 2] < self._lowest_z).any():
+        # divergence: a NaN anywhere in the state reaches the reference point within a step (the
+        # joints couple every body), and the travelled length keeps it, so that one number is the
+        # check; the depth check (a numpy comparison, several microseconds against a coupled step
+        # of a few tens) runs every DEPTH_CHECK_STEPS steps, as the engine's every check_interval
+        if not math.isfinite(self._length):
+            raise FmuInputError(f"the multibody state diverged (NaN) at t = {t + h:.6g} s; reduce dt")
+        self._steps += n
+        if self._steps >= DEPTH_CHECK_STEPS:
+            self._steps = 0
+            self._check_depth(t + h)
+
+    def _check_depth(self, t):
+        if (self._pose_z < self._lowest_z).any():
             over = -self._pose[..., 2] - self._depth_limit
             s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
-            raise FmuInputError(f"the simulation diverged at t = {t + h:.6g} s: ski[{s_ + 1}].seg[{i_}] "
+            raise FmuInputError(f"the simulation diverged at t = {t:.6g} s: ski[{s_ + 1}].seg[{i_}] "
                                 f"is {-self._pose[s_, i_, 2] * 1e3:.1f} mm below the snow; reduce dt or "
                                 "use harder snow")
 
