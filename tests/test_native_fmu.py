@@ -770,3 +770,9 @@ def test_ski_reader_takes_what_json_allows(native, tmp_path):
         forces.append(c.get(LOADS))
         c.free()
     np.testing.assert_array_equal(forces[0], forces[1])
+
+
+def test_missing_compiler_is_said_plainly(monkeypatch):
+    monkeypatch.setenv("CC", "no-such-cc-skifmu")
+    with pytest.raises(NB.NativeBuildError, match="not found: building the native contact FMUs needs gcc"):
+        NB.compiler()
