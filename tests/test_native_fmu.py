@@ -52,29 +52,20 @@ def native(built):
 
 
 class Contact:
-    """One instance of the FMI 2.0 or 3.0 FMU (Co-Simulation unless me=True) with a logger that
-    records (status, message); the calls that matter here in both versions' spelling."""
+    """One Co-Simulation instance of the FMI 2.0 or 3.0 FMU with a logger that records (status,
+    category, message); the calls that matter here in both versions' spelling."""
 
-    def __init__(self, native, version, name="c", logging_on=False, me=False):
+    def __init__(self, native, version, name="c", logging_on=False):
         unzip, md, _ = native[version]
-        self.version, self.records = version, []
+        self.version, self.log = version, Log()
+        self.records = self.log.records
+        cls = FMU2Slave if version == 2 else FMU3Slave
+        self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
+                       instanceName=name)
         if version == 2:
-            from fmpy.fmi2 import FMU2Model
-            cls = FMU2Model if me else FMU2Slave
-            self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
-                           instanceName=name)
-            self.log = Log()
-            self.records = self.log.records
             self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=logging_on)
         else:
-            from fmpy.fmi3 import FMU3Model
-            cls = FMU3Model if me else FMU3Slave
-            self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
-                           instanceName=name)
-            self.log = Log()
-            self.records = self.log.records
             self.fmu.instantiate(loggingOn=logging_on, logMessage=fmi3LogMessageCallback(self._log3))
-        self.me = me
 
     def _log3(self, env, status, category, message):
         self.records.append((status, category.decode(), message.decode()))
