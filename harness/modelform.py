@@ -176,10 +176,10 @@ def fall_line_radius(sim) -> float:
     return float(math.sqrt(c + cx * cx + cy * cy))
 
 
-def summarise(sim, slope_deg: float) -> dict:
-    """The per-run figures of the study (no comparison with the default yet)."""
+def summarise(sim, gb: dict) -> dict:
+    """The per-run figures of the study (no comparison with the default yet); ``gb`` is the
+    run's :func:`grip_budget`."""
     grip = grip_loss_time(sim)
-    gb = grip_budget(sim, slope_deg)
     upto = (sim.t > 0.5) & ((sim.t < grip) if grip is not None else True)
     if not upto.any():
         upto = np.ones_like(sim.t, dtype=bool)
@@ -206,7 +206,7 @@ def _entry_job(run_name: str, entry: Entry | None, report=None):
     if report is not None:
         report(1, None)
     gb = grip_budget(sim, run.slope_deg)
-    return {"summary": summarise(sim, run.slope_deg), "t": sim.t, "ref": sim.ref,
+    return {"summary": summarise(sim, gb), "t": sim.t, "ref": sim.ref,
             "attack": sim.attack, "budget": {k: v for k, v in gb.items() if k != "mass_kg"},
             "depth": sim.depth}
 
