@@ -90,6 +90,12 @@ def load(path) -> ctypes.PyDLL:
         # the per-step call: its arguments are passed as prebuilt c_void_p values (the
         # cheapest conversion ctypes has), see ContactModel.evaluate_into
         "skc_evaluate": (ctypes.c_int, [vp, vp, vp, vp, vp]),
+        # forward-mode tangents (directional derivatives): model, params, inputs, [n_dir,]
+        # input direction(s), outputs, output direction(s), error
+        "skc_evaluate_tangent": (ctypes.c_int, [vp, P(Params), P(Inputs), P(Inputs), P(Outputs),
+                                                P(Outputs), P(Error)]),
+        "skc_evaluate_tangents": (ctypes.c_int, [vp, P(Params), P(Inputs), ctypes.c_int,
+                                                 P(Inputs), P(Outputs), P(Outputs), P(Error)]),
         "skc_snow_factor": (ctypes.c_double, [P(Params), ctypes.c_double]),
         "skc_status_text": (ctypes.c_char_p, [ctypes.c_int]),
         "skc_param_name": (ctypes.c_char_p, [ctypes.c_int]),

@@ -313,6 +313,50 @@ class ContactModel:
             self._raise(self._err, self._in_arrays[1])
         return result
 
+    def tangents(self, pos, quat, vel, omega, directions):
+        """Forward-mode directional derivatives of the outputs (C kernel, exact derivative of
+        the branch each sub-segment takes): ``directions`` is a sequence of input directions
+        ``(dpos, dquat, dvel, domega)`` (the shapes of the inputs; None for a zero part; the
+        part of dquat along q drops out: the kernel normalises q). Returns ``(result,
+        [derivative, ...])``: the outputs at the pose (with detail) and, per direction, a
+        ContactResult without detail holding d force, d torque, d depth, d Fn, d Fs, d Ff.
+        All directions are evaluated in one call (cheaper per direction than one by one)."""
+        arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (pos, quat, vel, omega)]
+        s3, s4 = self._shapes
+        if any(a.shape != sh for a, sh in zip(arrays, (s3, s4, s3, s3))):
+            self._raise_shape(*arrays)
+        dirs = []
+        for k, direction in enumerate(directions):
+            parts = []
+            for name, a, shape in zip(("dpos", "dquat", "dvel", "domega"), direction,
+                                      (s3, s4, s3, s3)):
+                a = np.zeros(shape) if a is None else np.ascontiguousarray(a, dtype=np.float64)
+                if a.shape != shape:
+                    raise ValueError(f"direction {k}: {name} must have shape {shape}, got "
+                                     f"{a.shape}")
+                parts.append(a)
+            dirs.append(parts)
+        n = len(dirs)
+        result = self.new_result()
+        derivs = [self.new_result(detail=False) for _ in range(n)]
+        inp = ck.Inputs(*(a.ctypes.data for a in arrays))
+        out = ck.Outputs(result._seg.ctypes.data, result._tot.ctypes.data,
+                         result._sub.ctypes.data)
+        in_dot = (ck.Inputs * max(n, 1))(*(ck.Inputs(*(a.ctypes.data for a in d)) for d in dirs))
+        out_dot = (ck.Outputs * max(n, 1))(*(ck.Outputs(r._seg.ctypes.data, r._tot.ctypes.data,
+                                                        None) for r in derivs))
+        err = ck.Error()
+        if ck.lib.skc_evaluate_tangents(self._mem.ctypes.data, ctypes.byref(self._cpar),
+                                        ctypes.byref(inp), n, in_dot, ctypes.byref(out),
+                                        out_dot, ctypes.byref(err)):
+            self._raise(err, arrays[1])
+        return result, derivs
+
+    def tangent(self, pos, quat, vel, omega, dpos=None, dquat=None, dvel=None, domega=None):
+        """``tangents`` of one direction: ``(result, derivative)``."""
+        result, (deriv,) = self.tangents(pos, quat, vel, omega, [(dpos, dquat, dvel, domega)])
+        return result, deriv
+
     def _set_inputs(self, pos, quat, vel, omega):
         asc = np.ascontiguousarray
         arrays = (asc(pos, dtype=np.float64), asc(quat, dtype=np.float64),

@@ -53,14 +53,31 @@ enum { W_EX = 0, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY,
  * to a multiple of LANES plus one block */
 #define LANES 4
 
+/* The tangent (skc_evaluate_tangents): directions are evaluated in blocks of SKC_TB, each value
+ * of a block's directions side by side (array[...][SKC_TB]) so that a tangent statement is one
+ * loop over the block, which -O2 vectorises. TB_BLOCK directions per block for several
+ * directions (4: one AVX2 vector), a separate build with 1 for a single one (a block of 4 would
+ * compute 3 unused directions). The model holds the tangent rows of one block of TB_BLOCK. */
+#define TB_BLOCK 4
+
+/* fields of the tangent work rows, tw[TW_*][j][SKC_TB]: the derivatives of the work rows
+ * W_EX .. W_GY of pass 1, and of S_EB, S_D, S_FN .. S_TZ of pass 2 (the rows the sums read) */
+enum { TW_EX = 0, TW_EY, TW_EZ, TW_UPX, TW_UPY, TW_SB, TW_GX, TW_GY, TW_EB, TW_D, TW_FN, TW_SX,
+       TW_SY, TW_FFX, TW_FFY, TW_TX, TW_TY, TW_TZ, N_TWORK };
+
+/* the input directions of one ski and one block, gathered per segment (SKC_TB values each):
+ * pos 3, quat 4, vel 3, omega 3 */
+enum { TI_POS = 0, TI_QUAT = 3, TI_VEL = 7, TI_OMEGA = 10, N_TIN = 13 };
+
 /* a run: sub-segments j in [first, end) on one curve row; the points of a row are consecutive,
  * and a segment's sub-segments lie on at most two rows (its front and rear half) */
 #define MAX_RUNS (2 * N_SEG)
 
 /* The model: this header, then (offsets from its start, see model_layout) geo
  * [n_skis][N_GEO][stride] and work [N_WORK][stride] doubles (stride: n_j padded, see LANES),
- * runs [n_skis][MAX_RUNS][3] and n_runs [n_skis] ints. No pointers inside: the block may be
- * copied with memcpy. */
+ * runs [n_skis][MAX_RUNS][3] and n_runs [n_skis] ints, then the tangent's rows of one block of
+ * TB_BLOCK directions (see tangent_rows). No pointers inside: the block may be copied with
+ * memcpy. */
 struct skc_model {
     unsigned long magic;
     size_t size;                 /* bytes of the block */
@@ -73,8 +90,17 @@ struct skc_model {
 };
 
 typedef struct layout {
-    size_t geo, work, runs, n_runs, size;      /* byte offsets, total size */
+    size_t geo, work, runs, n_runs, tan, size;     /* byte offsets, total size */
 } layout;
+
+/* doubles of the tangent's rows (all [..][TB_BLOCK]): the gathered input directions
+ * [N_SEG][N_TIN], R [N_SEG][9], curve [N_ROWS][N_CURVE], seg [N_SEG][SKC_N_SEG_OUT], totals
+ * [SKC_N_TOTALS] and the work rows [N_TWORK][stride] */
+static size_t tangent_doubles(size_t stride)
+{
+    return ((size_t)N_SEG * (N_TIN + 9 + SKC_N_SEG_OUT) + (size_t)N_ROWS * N_CURVE
+            + SKC_N_TOTALS + (size_t)N_TWORK * stride) * TB_BLOCK;
+}
 
 static size_t row_stride(int n_sub)
 {
@@ -92,7 +118,9 @@ static int model_layout(int n_skis, int n_sub, layout *lay)
     lay->work = lay->geo + sizeof(double) * (size_t)n_skis * N_GEO * stride;
     lay->runs = lay->work + sizeof(double) * N_WORK * stride;
     lay->n_runs = lay->runs + sizeof(int) * (size_t)n_skis * MAX_RUNS * 3;
-    lay->size = lay->n_runs + sizeof(int) * (size_t)n_skis;
+    lay->tan = lay->n_runs + sizeof(int) * (size_t)n_skis;
+    lay->tan = (lay->tan + sizeof(double) - 1) / sizeof(double) * sizeof(double);
+    lay->size = lay->tan + sizeof(double) * tangent_doubles(stride);
     return 1;
 }
 
@@ -200,10 +228,81 @@ static inline double snow_factor(double y, double grad, double y0, double step_r
     return u >= 1.0 ? f * (1.0 + step_rel) : (u > 0.0 ? ramp : f);
 }
 
-/* the kernel, compiled once (the tangent would include it again, see ski_kernel.inc) */
+/* ---- derivatives of the helpers above, for the tangent (forward mode): each is the exact
+ * derivative of the branch the primal function takes at the same arguments (at a kink the
+ * one-sided derivative of that branch), given the derivatives (_t) of its arguments */
+
+/* d smooth_sign(x) / dx: 1.5 (1 - x^2) inside, 0 on the constant branches */
+static inline double smooth_sign_slope(double x)
+{
+    return x >= 1.0 || x <= -1.0 ? 0.0 : 1.5 * (1.0 - x * x);
+}
+
+static inline double G_int_t(double u, double u_t, double u1, double u1_t, double u2,
+                             double u2_t, double k, double r1, double D, double D_t)
+{
+    const double b = u < u2 ? u : u2;
+    const double b_t = u < u2 ? u_t : u2_t;
+    const double ramp_t = k * ((1.0 - r1) * (b * b_t - u1 * u1_t)
+                               - r1 * (D_t * (b - u1) + D * (b_t - u1_t)));
+    const double g_t = u > u2 ? ramp_t + (u * u_t - u2 * u2_t) : ramp_t;
+    return u <= u1 ? 0.0 : (D == 0.0 ? u * u_t : g_t);
+}
+
+static inline double G_load_t(double u, double u_t)
+{
+    return u <= 0.0 ? 0.0 : u * u_t;
+}
+
+static inline double M_load_t(double u, double u_t)
+{
+    return u <= 0.0 ? 0.0 : (u * u) * u_t;
+}
+
+static inline double M_int_t(double u, double u_t, double u1, double u1_t, double u2,
+                             double u2_t, double k, double r1, double D, double D_t)
+{
+    const double b = u < u2 ? u : u2;
+    const double b_t = u < u2 ? u_t : u2_t;
+    const double ramp_t = k * ((1.0 - r1) * (b * b * b_t - u1 * u1 * u1_t)
+                               - 0.5 * r1 * (D_t * (b * b - u1 * u1)
+                                             + D * 2.0 * (b * b_t - u1 * u1_t)));
+    const double m_t = u > u2 ? ramp_t + (u * u * u_t - u2 * u2 * u2_t) : ramp_t;
+    return u <= u1 ? 0.0 : (D == 0.0 ? (u * u) * u_t : m_t);
+}
+
+/* d snow_factor(y) / dy */
+static inline double snow_factor_slope(double y, double grad, double y0, double step_rel,
+                                       double step_y, double inv_step_w)
+{
+    const double lin = 1.0 + grad * (y - y0);
+    const double f = lin < SNOW_FACTOR_MIN ? SNOW_FACTOR_MIN : lin;
+    const double f_y = lin < SNOW_FACTOR_MIN ? 0.0 : grad;
+    const double u = (y - step_y) * inv_step_w + 0.5;
+    const double ramp_y = f_y * (1.0 + step_rel * (u * u * (3.0 - 2.0 * u)))
+                          + f * step_rel * (6.0 * u * (1.0 - u)) * inv_step_w;
+    return u >= 1.0 ? f_y * (1.0 + step_rel) : (u > 0.0 ? ramp_y : f_y);
+}
+
+/* the kernel, compiled three times from one source (see ski_kernel.inc): the primal, the
+ * tangent of one direction, the tangent of a block of TB_BLOCK directions */
 #define SKC_KNAME(name) name
 #include "ski_kernel.inc"
 #undef SKC_KNAME
+
+#define SKC_TANGENT
+#define SKC_TB 1
+#define SKC_KNAME(name) tan1_##name
+#include "ski_kernel.inc"
+#undef SKC_KNAME
+#undef SKC_TB
+
+#define SKC_TB TB_BLOCK
+#define SKC_KNAME(name) tanb_##name
+#include "ski_kernel.inc"
+#undef SKC_KNAME
+#undef SKC_TB
+#undef SKC_TANGENT
 
 /* ------------------------------------------------------------------ sub-segment layout */
 
@@ -501,6 +600,170 @@ skc_status skc_evaluate(skc_model *model, const skc_params *par, const skc_input
                    out->sub != NULL ? out->sub + (size_t)s * n_j * SKC_N_FIELDS : NULL);
     }
     return SKC_OK;
+}
+
+/* ------------------------------------------------------------------------------ tangent */
+
+/* the tangent rows in the model (see tangent_doubles), all [..][TB_BLOCK] */
+typedef struct tangent_rows {
+    double *in, *R, *curve, *seg, *tot, *work;
+} tangent_rows;
+
+static void tangent_layout(skc_model *model, const layout *lay, tangent_rows *t)
+{
+    double *p = AT(model, double, lay->tan);
+    t->in = p;
+    t->R = t->in + (size_t)N_SEG * N_TIN * TB_BLOCK;
+    t->curve = t->R + (size_t)N_SEG * 9 * TB_BLOCK;
+    t->seg = t->curve + (size_t)N_ROWS * N_CURVE * TB_BLOCK;
+    t->tot = t->seg + (size_t)N_SEG * SKC_N_SEG_OUT * TB_BLOCK;
+    t->work = t->tot + (size_t)SKC_N_TOTALS * TB_BLOCK;
+}
+
+/* Gather the directions first .. first + n - 1 of ski s into in_t [N_SEG][N_TIN][tb] (the
+ * block's other tb - n directions 0); scatter the block's seg_t, tot_t back into out_dot. */
+static void gather_directions(const skc_inputs *in_dot, int first, int n, int tb, int s,
+                              double *in_t)
+{
+    const size_t o3 = (size_t)s * N_SEG * 3, o4 = (size_t)s * N_SEG * 4;
+    int i, c, d;
+    memset(in_t, 0, sizeof(double) * (size_t)N_SEG * N_TIN * (size_t)tb);
+    for (d = 0; d < n; d++) {
+        const skc_inputs *v = in_dot + first + d;
+        for (i = 0; i < N_SEG; i++) {
+            double *row = in_t + (size_t)N_TIN * tb * i + d;
+            for (c = 0; c < 3; c++) {
+                row[(TI_POS + c) * tb] = v->pos[o3 + 3 * i + c];
+                row[(TI_VEL + c) * tb] = v->vel[o3 + 3 * i + c];
+                row[(TI_OMEGA + c) * tb] = v->omega[o3 + 3 * i + c];
+            }
+            for (c = 0; c < 4; c++)
+                row[(TI_QUAT + c) * tb] = v->quat[o4 + 4 * i + c];
+        }
+    }
+}
+
+static void scatter_directions(const double *seg_t, const double *tot_t, int first, int n,
+                               int tb, int s, skc_outputs *out_dot)
+{
+    int d, k;
+    for (d = 0; d < n; d++) {
+        double *seg = out_dot[first + d].seg + (size_t)s * N_SEG * SKC_N_SEG_OUT;
+        double *tot = out_dot[first + d].totals + (size_t)s * SKC_N_TOTALS;
+        for (k = 0; k < N_SEG * SKC_N_SEG_OUT; k++)
+            seg[k] = seg_t[(size_t)k * tb + d];
+        for (k = 0; k < SKC_N_TOTALS; k++)
+            tot[k] = tot_t[(size_t)k * tb + d];
+    }
+}
+
+/* the passes of one tangent build (the same signatures in both; SKC_TB differs inside) */
+typedef struct tangent_build {
+    int (*frames)(const double *, const double *, const double *, const double *, double *,
+                  double *, int *, double *, const double *, double *, double *);
+    void (*edges)(const double *, const int *, int, const double *, const double *,
+                  const double *, double *, double *, double *, double *, double *, double *,
+                  double *, double *, const double *, double *, size_t);
+    void (*ski_forces)(const kernel_constants *, const double *, const double *,
+                       const double *, const double *, double *, int, size_t, double *,
+                       double *, double *, const double *, double *, double *, double *);
+} tangent_build;
+
+static const tangent_build TANGENT_ONE = {tan1_frames, tan1_edges, tan1_ski_forces};
+static const tangent_build TANGENT_BLOCK = {tanb_frames, tanb_edges, tanb_ski_forces};
+
+static int arguments_missing(const skc_inputs *in, const skc_outputs *out)
+{
+    return in == NULL || out == NULL || in->pos == NULL || in->quat == NULL || in->vel == NULL
+           || in->omega == NULL || out->seg == NULL || out->totals == NULL;
+}
+
+skc_status skc_evaluate_tangents(skc_model *model, const skc_params *par, const skc_inputs *in,
+                                 int n_dir, const skc_inputs *in_dot, skc_outputs *out,
+                                 skc_outputs *out_dot, skc_error *err)
+{
+    kernel_constants kc;
+    layout lay;
+    tangent_rows tr;
+    int s, st, d;
+    size_t n_j, stride;
+    if (model == NULL || model->magic != MODEL_MAGIC) {
+        set_error(err, SKC_ERR_MODEL, -1, -1, -1, 0.0);
+        return SKC_ERR_MODEL;
+    }
+    if (arguments_missing(in, out) || n_dir < 0 || (n_dir > 0 && (in_dot == NULL
+                                                                  || out_dot == NULL))) {
+        set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, n_dir);
+        return SKC_ERR_ARGUMENT;
+    }
+    for (d = 0; d < n_dir; d++) {
+        /* the tangent has no sub-segment detail (out_dot[d].sub must be NULL) */
+        if (arguments_missing(in_dot + d, out_dot + d) || out_dot[d].sub != NULL) {
+            set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, d);
+            return SKC_ERR_ARGUMENT;
+        }
+    }
+    if (n_dir == 0)
+        return skc_evaluate(model, par, in, out, err);
+    st = skc_params_check(par, err);
+    if (st != SKC_OK)
+        return (skc_status)st;
+    kernel_setup(par, &kc);
+    model_layout(model->n_skis, model->n_sub, &lay);
+    tangent_layout(model, &lay, &tr);
+    n_j = (size_t)model->n_j;
+    stride = (size_t)model->stride;
+    for (s = 0; s < model->n_skis; s++) {
+        const size_t o3 = (size_t)s * N_SEG * 3, o4 = (size_t)s * N_SEG * 4;
+        const double *geo = AT(model, double, lay.geo) + (size_t)s * N_GEO * stride;
+        const int *runs = AT(model, int, lay.runs) + (size_t)s * MAX_RUNS * 3;
+        const int n_runs = AT(model, int, lay.n_runs)[s];
+        double *work = AT(model, double, lay.work);
+        double *seg = out->seg + (size_t)s * N_SEG * SKC_N_SEG_OUT;
+        double *totals = out->totals + SKC_N_TOTALS * s;
+        double *sub = out->sub != NULL ? out->sub + (size_t)s * n_j * SKC_N_FIELDS : NULL;
+        int first;
+        /* blocks of TB_BLOCK directions; a last single one takes the one-direction build. Each
+         * block computes the primal again (its values feed the tangent statements), so that the
+         * primal outputs are written by every block; the detail rows by the first only. */
+        for (first = 0; first < n_dir; first += TB_BLOCK) {
+            const int n = n_dir - first < TB_BLOCK ? n_dir - first : TB_BLOCK;
+            const int tb = n == 1 ? 1 : TB_BLOCK;
+            int seg_bad = -1;
+            double value = 0.0;
+            const tangent_build *k = tb == 1 ? &TANGENT_ONE : &TANGENT_BLOCK;
+            gather_directions(in_dot, first, n, tb, s, tr.in);
+            st = k->frames(in->pos + o3, in->quat + o4, in->vel + o3, in->omega + o3, model->R,
+                           model->curve, &seg_bad, &value, tr.in, tr.R, tr.curve);
+            if (st == SKC_OK) {
+                k->edges(model->curve, runs, n_runs, geo + G_T * stride, geo + G_WIDTH * stride,
+                         geo + G_DW * stride, work + W_EX * stride, work + W_EY * stride,
+                         work + W_EZ * stride, work + W_UPX * stride, work + W_UPY * stride,
+                         work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride,
+                         tr.curve, tr.work, stride);
+                k->ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work,
+                              model->n_sub, stride, seg, totals, first == 0 ? sub : NULL, tr.in,
+                              tr.work, tr.seg, tr.tot);
+            }
+            if (st != SKC_OK) {
+                set_error(err, st, s, seg_bad, -1, value);
+                return (skc_status)st;
+            }
+            scatter_directions(tr.seg, tr.tot, first, n, tb, s, out_dot);
+        }
+    }
+    return SKC_OK;
+}
+
+skc_status skc_evaluate_tangent(skc_model *model, const skc_params *par, const skc_inputs *in,
+                                const skc_inputs *in_dot, skc_outputs *out,
+                                skc_outputs *out_dot, skc_error *err)
+{
+    if (in_dot == NULL || out_dot == NULL) {
+        set_error(err, SKC_ERR_ARGUMENT, -1, -1, -1, 0.0);
+        return SKC_ERR_ARGUMENT;
+    }
+    return skc_evaluate_tangents(model, par, in, 1, in_dot, out, out_dot, err);
 }
 
 /* ------------------------------------------------------------------------------ messages */

@@ -40,9 +40,9 @@
  *
  * ---------------------------------------------------------------------------------- memory model
  * An skc_model holds the sub-segment layout of its skis (computed once from the segment lengths
- * and widths) and the work space of an evaluation. It is one block of memory with no pointers
- * into itself, so it may be copied with memcpy (e.g. for an FMU state) and freed by whoever
- * allocated it. Two ways to get one:
+ * and widths) and the work space of an evaluation (and of a tangent evaluation). It is one
+ * block of memory with no pointers into itself, so it may be copied with memcpy (e.g. for an
+ * FMU state) and freed by whoever allocated it. Two ways to get one:
  *   - caller-owned: n = skc_model_size(n_skis, n_sub); allocate n bytes aligned for double
  *     (malloc, calloc, an FMI 2 allocateMemory callback, a numpy buffer) and call
  *     skc_model_init on it; release the memory yourself (nothing inside needs freeing);
@@ -62,14 +62,24 @@
  * unspecified (partly written).
  *
  * ---------------------------------------------------------------------------------- derivatives
- * Reserved: a forward-mode tangent (directional derivative) evaluation, to be generated from the
- * same kernel source (ski_kernel.inc compiled a second time with the tangent statements on):
- *   skc_status skc_evaluate_tangent(skc_model *model, const skc_params *par,
- *                                   const skc_inputs *in, const skc_inputs *in_dot,
- *                                   skc_outputs *out, skc_outputs *out_dot, skc_error *err);
- * in_dot holds a direction of the inputs (same layouts; the quaternion direction is taken
- * tangent to |q| = 1), out_dot receives the derivative of every output along it. Not
- * implemented yet; the name, the argument order and the struct types are kept for it.
+ * Forward mode (directional derivatives, Jacobian-vector products), generated from the same
+ * kernel source (ski_kernel.inc compiled again with the tangent statements on):
+ * skc_evaluate_tangent evaluates the outputs and their derivative along one direction in_dot
+ * of the inputs (the same layouts), skc_evaluate_tangents along n_dir directions at once (a
+ * Jacobian's columns; cheaper per direction). Exact, to round-off, for the branch of the model
+ * each sub-segment takes (every branch decides on the primal values): at a kink (an edge
+ * entering the snow, the normal force reaching 0, the end of a smooth shear or friction
+ * crossing, the full base width, the hypoplastic frontal maximum) the one-sided derivative of
+ * the branch taken. The quaternion's direction is taken tangent to |q| = 1 (the derivative goes
+ * through the normalisation q / |q|, so the part of in_dot->quat along q has no effect). The
+ * derivative of |sum Fs| and |sum Ff| where the sum is 0, and of the depth (a maximum) follow
+ * the same rule: 0 for a zero sum, the deepest sub-segment's for the depth. On a flat base
+ * (sin beta <= 1e-9) the derivative is that of the inclined formula's limit; on a nearly flat
+ * inclined one (sin beta up to ~1e-6) the centre of pressure's formula cancels, and the
+ * torques' derivatives carry round-off of relative size ~ eps e / (w sin^2 beta). A
+ * non-finite direction gives non-finite derivatives. The sub-segment detail has no tangent
+ * (out_dot->sub must be NULL); out, out->sub as for skc_evaluate (the same numbers, bit for
+ * bit). The model holds the tangent's work rows too (skc_model_size counts them).
  */
 #ifndef SKI_CONTACT_H
 #define SKI_CONTACT_H
@@ -87,6 +97,7 @@ extern "C" {
 #endif
 
 #define SKC_VERSION 1            /* of this API; bumped on an incompatible change */
+#define SKC_HAS_TANGENT 1        /* skc_evaluate_tangent(s) are there (forward mode) */
 
 #define SKC_N_SEGMENTS 19        /* segments per ski: the shovel seg[0] and 18 body segments */
 #define SKC_N_SEG_OUT 7          /* values per segment in seg[]: force 3, torque 3, depth */
@@ -231,6 +242,22 @@ SKC_API skc_status skc_params_check(const skc_params *par, skc_error *err);
 /* The contact forces of one pose (all skis): reads in, writes out (out->sub may be NULL). */
 SKC_API skc_status skc_evaluate(skc_model *model, const skc_params *par, const skc_inputs *in,
                                 skc_outputs *out, skc_error *err);
+
+/* The derivatives of the contact forces along directions of the inputs (forward mode, see
+ * "derivatives" above): out as skc_evaluate, and out_dot its derivative along in_dot (same
+ * layouts; out_dot->sub must be NULL: the detail has no tangent). */
+SKC_API skc_status skc_evaluate_tangent(skc_model *model, const skc_params *par,
+                                        const skc_inputs *in, const skc_inputs *in_dot,
+                                        skc_outputs *out, skc_outputs *out_dot,
+                                        skc_error *err);
+
+/* The same for n_dir >= 0 directions at once (in_dot[0 .. n_dir-1] -> out_dot[0 .. n_dir-1]),
+ * cheaper per direction than n_dir calls of skc_evaluate_tangent (directions are evaluated
+ * side by side in blocks; Jacobian columns, e.g.). n_dir = 0 is skc_evaluate. */
+SKC_API skc_status skc_evaluate_tangents(skc_model *model, const skc_params *par,
+                                         const skc_inputs *in, int n_dir,
+                                         const skc_inputs *in_dot, skc_outputs *out,
+                                         skc_outputs *out_dot, skc_error *err);
 
 /* The factor on H and p* at y (m, in S) of the snow varying along the slope: the gradient
  * max(0.1, 1 + grad (y - y0)) times the smooth (C1) hardness step 1 + step_rel S(y). */

@@ -3,11 +3,17 @@
  * pressure laws and forces (DESIGN 4; paper Eq. 1-7). Included by ski_contact.c, not compiled on
  * its own.
  *
- * Why a separate file: the planned forward-mode tangent (skc_evaluate_tangent, see
- * ski_contact.h) is to be generated from this same source, included a second time with
- * SKC_TANGENT defined, SKC_KNAME giving the functions a second name and the tangent statements
- * switched on next to the statements they differentiate. For now it is included once, plain.
- * Every branch decides on primal values only, so a tangent can follow the same branches.
+ * Why a separate file: the forward-mode tangent (skc_evaluate_tangents, see ski_contact.h) is
+ * generated from this same source: ski_contact.c includes it once plain (the primal,
+ * skc_evaluate) and again with SKC_TANGENT defined, SKC_KNAME giving the functions other names
+ * and SKC_TB the number of directions evaluated side by side. The tangent statements stand
+ * next to the statements they differentiate, in TFOR(...) (a loop over the SKC_TB directions;
+ * nothing in the primal build), on arrays x_t[SKC_TB] declared by TV(x) and read or written as
+ * T(x). A tangent build computes the primal too (the same statements, so the same numbers):
+ * the tangent statements need its values. Every branch and select decides on primal values
+ * only, so the tangent is the exact derivative of the branch the primal takes (at a kink: the
+ * one-sided derivative of that branch). Tangent rows are laid out [..][SKC_TB], the directions
+ * of one value side by side, so that each TFOR is one vector operation.
  *
  * It is a port of the numba kernel (ski_fmu/_numba_oracle.py: frames, surface_point, _edges,
  * _contact_kernel) computing every number with the same floating-point operations in the same
@@ -27,19 +33,37 @@
 #error "ski_kernel.inc is included by ski_contact.c, which defines SKC_KNAME"
 #endif
 
+#ifdef SKC_TANGENT
+#define TV(x) double x##_t[SKC_TB]
+#define T(x) (x##_t[d_])
+#define TFOR(...) do { int d_; for (d_ = 0; d_ < SKC_TB; d_++) { __VA_ARGS__ } } while (0)
+#define TARGS(...) , __VA_ARGS__
+/* the SKC_TB values of field f at sub-segment j of the tangent work rows tw (stride st) */
+#define TROW(f, j) (tw + ((size_t)(f) * st + (j)) * SKC_TB)
+#else
+#define TV(x)
+#define TFOR(...) do { } while (0)
+#define TARGS(...)
+#endif
+
 /* Rotation matrices R[i] (row-major 3 x 3, columns x_s, y_s, z_s in S) of one ski and its
  * running-surface rows curve[f] (fields K_*); pos, quat, vel, omega point at the ski's block.
  * Checks the inputs in the oracle's order (per segment: pos, vel, omega component by
- * component, then quat) and returns 0, or the status with *seg_bad and *value set. */
+ * component, then quat) and returns 0, or the status with *seg_bad and *value set.
+ * Tangent: in_t holds the directions of the ski's inputs ([N_SEG][N_TIN][SKC_TB]), R_t and
+ * curve_t receive those of R and curve ([..][SKC_TB]). */
 static int SKC_KNAME(frames)(const double *pos, const double *quat, const double *vel,
                              const double *omega, double *R, double *curve, int *seg_bad,
-                             double *value)
+                             double *value TARGS(const double *restrict in_t,
+                                                 double *restrict R_t,
+                                                 double *restrict curve_t))
 {
     int i, f, c, j;
     for (i = 0; i < N_SEG; i++) {
         const double *q = quat + 4 * i;
         double qw, qx, qy, qz, nq;
         double *Ri = R + 9 * i;
+        TV(qw); TV(qx); TV(qy); TV(qz); TV(nq);
         for (c = 0; c < 3; c++) {
             if (!isfinite(pos[3 * i + c])) {
                 *seg_bad = i;
@@ -68,10 +92,21 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
             *value = nq;
             return SKC_ERR_QUAT_NORM;
         }
+        TFOR(const double *qt = in_t + (N_TIN * i + TI_QUAT) * SKC_TB + d_;
+             T(qw) = qt[0];
+             T(qx) = qt[SKC_TB];
+             T(qy) = qt[2 * SKC_TB];
+             T(qz) = qt[3 * SKC_TB];
+             T(nq) = (qw * T(qw) + qx * T(qx) + qy * T(qy) + qz * T(qz)) / nq;);
         qw /= nq;                   /* slightly off quaternions are normalised */
         qx /= nq;
         qy /= nq;
         qz /= nq;
+        /* d (q / |q|): the direction's part along q drops out (tangent to |q| = 1) */
+        TFOR(T(qw) = (T(qw) - qw * T(nq)) / nq;
+             T(qx) = (T(qx) - qx * T(nq)) / nq;
+             T(qy) = (T(qy) - qy * T(nq)) / nq;
+             T(qz) = (T(qz) - qz * T(nq)) / nq;);
         Ri[0] = 1.0 - 2.0 * (qy * qy + qz * qz);
         Ri[3] = 2.0 * (qx * qy + qw * qz);
         Ri[6] = 2.0 * (qx * qz - qw * qy);
@@ -81,6 +116,16 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
         Ri[2] = 2.0 * (qx * qz + qw * qy);
         Ri[5] = 2.0 * (qy * qz - qw * qx);
         Ri[8] = 1.0 - 2.0 * (qx * qx + qy * qy);
+        TFOR(double *Rt = R_t + 9 * SKC_TB * i + d_;
+             Rt[0] = -4.0 * (qy * T(qy) + qz * T(qz));
+             Rt[3 * SKC_TB] = 2.0 * (T(qx) * qy + qx * T(qy) + T(qw) * qz + qw * T(qz));
+             Rt[6 * SKC_TB] = 2.0 * (T(qx) * qz + qx * T(qz) - T(qw) * qy - qw * T(qy));
+             Rt[1 * SKC_TB] = 2.0 * (T(qx) * qy + qx * T(qy) - T(qw) * qz - qw * T(qz));
+             Rt[4 * SKC_TB] = -4.0 * (qx * T(qx) + qz * T(qz));
+             Rt[7 * SKC_TB] = 2.0 * (T(qy) * qz + qy * T(qz) + T(qw) * qx + qw * T(qx));
+             Rt[2 * SKC_TB] = 2.0 * (T(qx) * qz + qx * T(qz) + T(qw) * qy + qw * T(qy));
+             Rt[5 * SKC_TB] = 2.0 * (T(qy) * qz + qy * T(qz) - T(qw) * qx - qw * T(qx));
+             Rt[8 * SKC_TB] = -4.0 * (qx * T(qx) + qy * T(qy)););
     }
     for (f = 0; f < N_SEG - 1; f++) {
         const double *R0 = R + 9 * f;
@@ -92,11 +137,22 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
         double chord = sqrt(dx * dx + dy * dy + dz * dz);
         double cth = R0[0] * R1[0] + R0[3] * R1[3] + R0[6] * R1[6];   /* cos(theta), x_s . x_s */
         double m;
+        /* P_T(g, k): the direction of pos[g][k]; R_T(r, k): of R[r][k] */
+#define P_T(g, k) in_t[(N_TIN * (g) + TI_POS + (k)) * SKC_TB + d_]
+#define R_T(r, k) R_t[(9 * (r) + (k)) * SKC_TB + d_]
+        TV(chord); TV(cth); TV(m);
+        TFOR(T(chord) = (dx * (P_T(f + 1, 0) - P_T(f, 0)) + dy * (P_T(f + 1, 1) - P_T(f, 1))
+                         + dz * (P_T(f + 1, 2) - P_T(f, 2))) / chord;
+             T(cth) = R_T(f, 0) * R1[0] + R0[0] * R_T(f + 1, 0) + R_T(f, 3) * R1[3]
+                      + R0[3] * R_T(f + 1, 3) + R_T(f, 6) * R1[6] + R0[6] * R_T(f + 1, 6);
+             T(cth) = cth > 1.0 || cth < -1.0 ? 0.0 : T(cth););
         cth = cth > 1.0 ? 1.0 : cth;            /* round-off may leave [-1, 1] */
         cth = cth < -1.0 ? -1.0 : cth;
         /* tangent length chord / cos^2(theta/4): the cubic then follows a circular arc to
          * O(theta^6) (DESIGN 4.1) */
         m = chord / (0.5 * (1.0 + sqrt(0.5 * (1.0 + cth))));
+        TFOR(const double h = sqrt(0.5 * (1.0 + cth));
+             T(m) = (T(chord) - m * 0.5 * (0.25 * T(cth) / h)) / (0.5 * (1.0 + h)););
         for (c = 0; c < 3; c++) {
             /* Hermite data: P0 = P_f, P1 = P_f+1, end tangents M0 = -m x_s[f],
              * M1 = -m x_s[f+1] (the curve runs rearward); power basis: c0 = P0, c1 = M0,
@@ -115,6 +171,21 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
             row[K_D3 + c] = -3.0 * c3;
             row[K_Y0 + c] = R0[3 * c + 1];
             row[K_DY + c] = R1[3 * c + 1] - R0[3 * c + 1];
+            TFOR(double *rt = curve_t + N_CURVE * SKC_TB * f + d_;
+                 const double dd = P_T(f + 1, c) - P_T(f, c);
+                 const double m0t = -(T(m) * R0[3 * c] + m * R_T(f, 3 * c));
+                 const double m1t = -(T(m) * R1[3 * c] + m * R_T(f + 1, 3 * c));
+                 const double c2t = 3.0 * dd - 2.0 * m0t - m1t;
+                 const double c3t = -2.0 * dd + m0t + m1t;
+                 rt[(K_C0 + c) * SKC_TB] = P_T(f, c);
+                 rt[(K_C1 + c) * SKC_TB] = m0t;
+                 rt[(K_C2 + c) * SKC_TB] = c2t;
+                 rt[(K_C3 + c) * SKC_TB] = c3t;
+                 rt[(K_D1 + c) * SKC_TB] = -m0t;
+                 rt[(K_D2 + c) * SKC_TB] = -2.0 * c2t;
+                 rt[(K_D3 + c) * SKC_TB] = -3.0 * c3t;
+                 rt[(K_Y0 + c) * SKC_TB] = R_T(f, 3 * c + 1);
+                 rt[(K_DY + c) * SKC_TB] = R_T(f + 1, 3 * c + 1) - R_T(f, 3 * c + 1););
         }
     }
     /* the straight extensions, C = P_i - t x_s with t = -x: row N_SEG-1 in front of seg[0],
@@ -133,8 +204,20 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
             row[K_D2 + c] = 0.0;
             row[K_D3 + c] = 0.0;
             row[K_DY + c] = 0.0;
+            TFOR(double *rt = curve_t + N_CURVE * SKC_TB * (N_SEG - 1 + j) + d_;
+                 rt[(K_C0 + c) * SKC_TB] = P_T(i_seg, c);
+                 rt[(K_C1 + c) * SKC_TB] = -R_T(i_seg, 3 * c);
+                 rt[(K_D1 + c) * SKC_TB] = R_T(i_seg, 3 * c);
+                 rt[(K_Y0 + c) * SKC_TB] = R_T(i_seg, 3 * c + 1);
+                 rt[(K_C2 + c) * SKC_TB] = 0.0;
+                 rt[(K_C3 + c) * SKC_TB] = 0.0;
+                 rt[(K_D2 + c) * SKC_TB] = 0.0;
+                 rt[(K_D3 + c) * SKC_TB] = 0.0;
+                 rt[(K_DY + c) * SKC_TB] = 0.0;);
         }
     }
+#undef P_T
+#undef R_T
     return SKC_OK;
 }
 
@@ -144,14 +227,16 @@ static int SKC_KNAME(frames)(const double *pos, const double *quat, const double
  * no curve memory and its iterations are independent. It runs in blocks of LANES sub-segments
  * (a fixed trip count, which -O2 vectorises: the square roots and divisions are most of the
  * time here); a block may run past the end of its run, into the next run (which overwrites
- * those j again) or, for the last run, into the padding of the geo and work rows. */
+ * those j again) or, for the last run, into the padding of the geo and work rows.
+ * Tangent: curve_t the directions of the curve rows, tw (stride st) receives TW_EX .. TW_GY. */
 static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n_runs,
                              const double *restrict g_t, const double *restrict g_width,
                              const double *restrict g_dw, double *restrict w_ex,
                              double *restrict w_ey, double *restrict w_ez,
                              double *restrict w_upx, double *restrict w_upy,
                              double *restrict w_sb, double *restrict w_gx,
-                             double *restrict w_gy)
+                             double *restrict w_gy TARGS(const double *restrict curve_t,
+                                                         double *restrict tw, size_t st))
 {
     /* each row a separate restrict parameter: the compiler then knows they do not overlap and
      * vectorises without run-time alias checks */
@@ -169,6 +254,12 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
         const double dyx = p[K_DY], dyy = p[K_DY + 1], dyz = p[K_DY + 2];
         const size_t j_end = (size_t)runs[3 * r + 2];
         size_t j0, l;
+#ifdef SKC_TANGENT
+        /* the row's directions, ct[K_*][d] */
+        double ct[N_CURVE][SKC_TB];
+        memcpy(ct, curve_t + (size_t)N_CURVE * SKC_TB * (size_t)runs[3 * r], sizeof ct);
+#define C_T(k) ct[k][d_]
+#endif
         for (j0 = (size_t)runs[3 * r + 1]; j0 < j_end; j0 += LANES) for (l = 0; l < LANES; l++) {
             const size_t j = j0 + l;
             /* ---- running surface point C, forward tangent T, cross direction Y (DESIGN 4.1):
@@ -190,6 +281,28 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
             const double yt = Yx * Tx + Yy * Ty + Yz * Tz;
             double sa, sy, rr, inv_T, inv_Y, ux, uy, vx, vy, vz;
             double side, hw, half_dw, gx, gy, ng2, none, inv_ng;
+            TV(cx); TV(cy); TV(cz); TV(Tx); TV(Ty); TV(Tz); TV(Yx); TV(Yy); TV(Yz); TV(a);
+            TV(sa); TV(sy); TV(rr); TV(vx); TV(vy); TV(vz); TV(ux); TV(uy);
+            TFOR(T(cx) = C_T(K_C0) + t * (C_T(K_C1) + t * (C_T(K_C2) + t * C_T(K_C3)));
+                 T(cy) = C_T(K_C0 + 1) + t * (C_T(K_C1 + 1) + t * (C_T(K_C2 + 1)
+                                                                 + t * C_T(K_C3 + 1)));
+                 T(cz) = C_T(K_C0 + 2) + t * (C_T(K_C1 + 2) + t * (C_T(K_C2 + 2)
+                                                                 + t * C_T(K_C3 + 2)));
+                 T(Tx) = C_T(K_D1) + t * (C_T(K_D2) + t * C_T(K_D3));
+                 T(Ty) = C_T(K_D1 + 1) + t * (C_T(K_D2 + 1) + t * C_T(K_D3 + 1));
+                 T(Tz) = C_T(K_D1 + 2) + t * (C_T(K_D2 + 2) + t * C_T(K_D3 + 2));
+                 T(a) = 2.0 * (Tx * T(Tx) + Ty * T(Ty) + Tz * T(Tz));
+                 {
+                     const double yx = C_T(K_Y0) + t * C_T(K_DY);
+                     const double yy = C_T(K_Y0 + 1) + t * C_T(K_DY + 1);
+                     const double yz = C_T(K_Y0 + 2) + t * C_T(K_DY + 2);
+                     const double yt_t = yx * Tx + Yx * T(Tx) + yy * Ty + Yy * T(Ty)
+                                         + yz * Tz + Yz * T(Tz);
+                     /* of a Y - (Y.T) T, with the Y before it */
+                     T(Yx) = T(a) * Yx + a * yx - yt_t * Tx - yt * T(Tx);
+                     T(Yy) = T(a) * Yy + a * yy - yt_t * Ty - yt * T(Ty);
+                     T(Yz) = T(a) * Yz + a * yz - yt_t * Tz - yt * T(Tz);
+                 });
             Yx = a * Yx - yt * Tx;
             Yy = a * Yy - yt * Ty;
             Yz = a * Yz - yt * Tz;
@@ -203,6 +316,18 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
             vx = Yx * inv_Y;                /* unit cross direction, towards +y_s */
             vy = Yy * inv_Y;
             vz = Yz * inv_Y;
+            TFOR(T(sa) = 0.5 * T(a) / sa;
+                 T(sy) = (Yx * T(Yx) + Yy * T(Yy) + Yz * T(Yz)) / sy;
+                 T(rr) = -rr * rr * (T(sa) * sy + sa * T(sy));
+                 {
+                     const double inv_T_t = T(sy) * rr + sy * T(rr);
+                     const double inv_Y_t = T(sa) * rr + sa * T(rr);
+                     T(ux) = T(Tx) * inv_T + Tx * inv_T_t;
+                     T(uy) = T(Ty) * inv_T + Ty * inv_T_t;
+                     T(vx) = T(Yx) * inv_Y + Yx * inv_Y_t;
+                     T(vy) = T(Yy) * inv_Y + Yy * inv_Y_t;
+                     T(vz) = T(Yz) * inv_Y + Yz * inv_Y_t;
+                 });
             /* ---- lower edge, edging angle (DESIGN 4.2): side = +1 if the +y_s (left) edge is
              * the lower one, i.e. unless Y_z > 0; copysign(1, 0 - Y_z) is exactly that (also for
              * Y_z = +-0) without a branch */
@@ -226,21 +351,40 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
             inv_ng = 1.0 / sqrt(ng2 + none);
             w_gx[j] = gx * inv_ng;
             w_gy[j] = gy * inv_ng;
+            TFOR(double *e = TROW(TW_EX, j) + d_;
+                 const double gx_t = T(ux) + half_dw * T(vx);
+                 const double gy_t = T(uy) + half_dw * T(vy);
+                 /* d (1 / |g|) = -(g . dg) / |g|^3; 0 for the vertical tangent (g = 0) */
+                 const double inv_ng_t = -(gx * gx_t + (gy - none) * gy_t)
+                                         * (inv_ng * inv_ng * inv_ng);
+                 e[0] = T(cx) + hw * T(vx);
+                 e[(TW_EY - TW_EX) * st * SKC_TB] = T(cy) + hw * T(vy);
+                 e[(TW_EZ - TW_EX) * st * SKC_TB] = T(cz) + hw * T(vz);
+                 e[(TW_UPX - TW_EX) * st * SKC_TB] = -side * T(vx);
+                 e[(TW_UPY - TW_EX) * st * SKC_TB] = -side * T(vy);
+                 e[(TW_SB - TW_EX) * st * SKC_TB] = -side * T(vz);   /* d |v_z| */
+                 e[(TW_GX - TW_EX) * st * SKC_TB] = gx_t * inv_ng + gx * inv_ng_t;
+                 e[(TW_GY - TW_EX) * st * SKC_TB] = gy_t * inv_ng + gy * inv_ng_t;);
         }
     }
+#undef C_T
 }
 
 /* Pass 2a, one ski, front to tail: edge depth e_bar (DESIGN 4.2) and, for the hypoplastic law,
  * e_max - e_bar with e_max the deepest edge among the sub-segments in front (Eq. 4): the only
  * part of pass 2 that is not independent per sub-segment. Also which segments have an
- * unloading sub-segment (ramp[i]) or a flat one (flat[i]), for the choice of loads(). */
+ * unloading sub-segment (ramp[i]) or a flat one (flat[i]), for the choice of loads().
+ * Tangent: TW_EZ of tw in, TW_EB and TW_D out; e_max's direction follows the deepest edge. */
 static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *restrict w_ez,
                                          const double *restrict w_sb, double *restrict s_eb,
                                          double *restrict s_D, double *restrict s_emax,
-                                         int *ramp, int *flat)
+                                         int *ramp, int *flat TARGS(double *restrict tw,
+                                                                    size_t st))
 {
     double emax_run = 0.0;          /* deepest edge among the sub-segments in front (Eq. 4) */
     int i, k;
+    TV(emax_run);
+    TFOR(T(emax_run) = 0.0;);
     for (i = 0; i < N_SEG; i++) {
         int unloads = 0, flats = 0;
         for (k = 0; k < n_sub; k++) {
@@ -248,8 +392,13 @@ static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *rest
             const double ez = w_ez[j];
             const double eb = ez < 0.0 ? -ez : 0.0;
             double D = 0.0;         /* e_max - e_bar: > 0 on the unloading branch */
-            if (hypo && emax_run - eb > DEPTH_TOL)
+            const int unloading = hypo && emax_run - eb > DEPTH_TOL;
+            if (unloading)
                 D = emax_run - eb;
+            TFOR(const double eb_t = ez < 0.0 ? -TROW(TW_EZ, j)[d_] : 0.0;
+                 TROW(TW_EB, j)[d_] = eb_t;
+                 TROW(TW_D, j)[d_] = unloading ? T(emax_run) - eb_t : 0.0;
+                 T(emax_run) = eb > emax_run ? eb_t : T(emax_run););
             s_emax[j] = emax_run;
             if (eb > emax_run)
                 emax_run = eb;
@@ -274,7 +423,9 @@ static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *rest
  * the common case (edged base, loading or the elastic law, the snow uniform, the default forms)
  * needs neither the unloading ramp, nor the flat base, nor the snow factor, nor the form blends;
  * ramp = 1 adds the unloading ramp (Eq. 4), full = 1 everything. Each gives the same numbers
- * where it applies. */
+ * where it applies.
+ * Tangent: seg_t the segment's input directions ([N_TIN][SKC_TB]); tw's rows TW_EX .. TW_D in,
+ * TW_FN .. TW_TZ out. */
 static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ramp,
                                         const int full,
                                         size_t j0, int n_sub, const double *p0,
@@ -296,7 +447,9 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
                                         double *restrict s_tx, double *restrict s_ty,
                                         double *restrict s_tz, double *restrict s_vl,
                                         double *restrict s_qx, double *restrict s_qy,
-                                        double *restrict s_qz)
+                                        double *restrict s_qz
+                                        TARGS(const double *restrict seg_t,
+                                              double *restrict tw, size_t st))
 {
     /* the constants as locals: stores through the row pointers cannot change them */
     const double H = kc->H, p_star = kc->p_star, mu = kc->mu, c_n = kc->c_n, r1 = kc->r1;
@@ -311,6 +464,16 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
     const double wx = om[0], wy = om[1], wz = om[2];
     const size_t j_end = j0 + (size_t)n_sub;
     size_t jb, l;
+    TV(px0); TV(py0); TV(pz0); TV(vx0); TV(vy0); TV(vz0); TV(wx); TV(wy); TV(wz);
+    TFOR(T(px0) = seg_t[(TI_POS + 0) * SKC_TB + d_];
+         T(py0) = seg_t[(TI_POS + 1) * SKC_TB + d_];
+         T(pz0) = seg_t[(TI_POS + 2) * SKC_TB + d_];
+         T(vx0) = seg_t[(TI_VEL + 0) * SKC_TB + d_];
+         T(vy0) = seg_t[(TI_VEL + 1) * SKC_TB + d_];
+         T(vz0) = seg_t[(TI_VEL + 2) * SKC_TB + d_];
+         T(wx) = seg_t[(TI_OMEGA + 0) * SKC_TB + d_];
+         T(wy) = seg_t[(TI_OMEGA + 1) * SKC_TB + d_];
+         T(wz) = seg_t[(TI_OMEGA + 2) * SKC_TB + d_];);
     for (jb = j0; jb < j_end; jb += LANES) for (l = 0; l < LANES; l++) {
         const size_t j = jb + l;
         const double eb = s_eb[j], D = s_D[j];
@@ -324,10 +487,34 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         double Hl = H, pl = p_star, u1, u2, inv_sb, u_lo, dG, Fp, dM, cop, sig_bar;
         double sc, sig_c, sig_max, qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
         double vex, vey, vez, vqx, vqy, vqz, Fn, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy;
+        /* the directions of this sub-segment's work rows (all read before any is written) */
+        TV(eb); TV(D); TV(ex); TV(ey); TV(ez); TV(upx); TV(upy); TV(sb); TV(gx); TV(gy);
+        TV(cb); TV(Hl); TV(pl); TV(u1); TV(u2); TV(inv_sb); TV(sig_max); TV(u_lo); TV(dG);
+        TV(dM); TV(Fp); TV(sig_bar); TV(sig_c); TV(qx); TV(qy); TV(qz); TV(rex); TV(rey);
+        TV(rez); TV(rqx); TV(rqy); TV(rqz); TV(vex); TV(vey); TV(vez); TV(vqx); TV(vqy);
+        TV(vqz); TV(Fn); TV(vl); TV(Fs); TV(sx); TV(sy); TV(Ff); TV(ffx); TV(ffy);
+        TFOR(T(eb) = TROW(TW_EB, j)[d_];
+             T(D) = TROW(TW_D, j)[d_];
+             T(ex) = TROW(TW_EX, j)[d_];
+             T(ey) = TROW(TW_EY, j)[d_];
+             T(ez) = TROW(TW_EZ, j)[d_];
+             T(upx) = TROW(TW_UPX, j)[d_];
+             T(upy) = TROW(TW_UPY, j)[d_];
+             T(sb) = sb_raw > 1.0 ? 0.0 : TROW(TW_SB, j)[d_];
+             T(gx) = TROW(TW_GX, j)[d_];
+             T(gy) = TROW(TW_GY, j)[d_];
+             /* d sqrt(1 - sb^2); 0 at a vertical base (cb = 0: there is no slope to take) */
+             T(cb) = cb > 0.0 ? -sb * T(sb) / cb : 0.0;
+             T(Hl) = 0.0;
+             T(pl) = 0.0;);
         if (full) {                 /* local H and p* (snow varying along y; factor 1 if off) */
             const double fac = snow_factor(ey, grad, y0, step_rel, step_y, inv_step_w);
             Hl = H * fac;
             pl = p_star * fac;
+            TFOR(const double fac_t = snow_factor_slope(ey, grad, y0, step_rel, step_y,
+                                                        inv_step_w) * T(ey);
+                 T(Hl) = H * fac_t;
+                 T(pl) = p_star * fac_t;);
         }
         /* ---- pressure law integrated across the width (Eq. 1-5) */
         u1 = u1_per_D * D;          /* local depth below which p = 0 */
@@ -338,18 +525,36 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         inv_sb = 1.0 / sb;
         sig_max = eb * inv_sb < w ? eb * inv_sb : w;
         u_lo = eb - sig_max * sb;
+        TFOR(T(u1) = u1_per_D * T(D);
+             T(u2) = u2_per_D * T(D);
+             T(inv_sb) = -T(sb) * (inv_sb * inv_sb);
+             T(sig_max) = eb * inv_sb < w ? T(eb) * inv_sb + eb * T(inv_sb) : 0.0;
+             T(u_lo) = T(eb) - (T(sig_max) * sb + sig_max * T(sb)););
         if (ramp || full) {
             dG = G_int(eb, u1, u2, k_ramp, r1, D) - G_int(u_lo, u1, u2, k_ramp, r1, D);
             dM = M_int(eb, u1, u2, k_ramp, r1, D) - M_int(u_lo, u1, u2, k_ramp, r1, D);
+            TFOR(T(dG) = G_int_t(eb, T(eb), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D))
+                         - G_int_t(u_lo, T(u_lo), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D));
+                 T(dM) = M_int_t(eb, T(eb), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D))
+                         - M_int_t(u_lo, T(u_lo), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D)););
         } else {
             dG = G_load(eb) - G_load(u_lo);
             dM = M_load(eb) - M_load(u_lo);
+            TFOR(T(dG) = G_load_t(eb, T(eb)) - G_load_t(u_lo, T(u_lo));
+                 T(dM) = M_load_t(eb, T(eb)) - M_load_t(u_lo, T(u_lo)););
         }
         Fp = Hl * cb * L * dG * inv_sb;                                 /* Eq. 1, 3 / Eq. 5 */
         cop = (eb * dG - dM) / (sb * dG);   /* centre of pressure from the lower edge */
         sig_bar = dG > 0.0 ? cop : 0.0;
         sc = (eb - u1) * inv_sb;            /* loaded (p > 0) width along the base */
         sig_c = eb > u1 ? (sc < sig_max ? sc : sig_max) : 0.0;
+        TFOR(const double cop_t = ((T(eb) * dG + eb * T(dG) - T(dM))
+                                   - cop * (T(sb) * dG + sb * T(dG))) / (sb * dG);
+             const double sc_t = (T(eb) - T(u1)) * inv_sb + (eb - u1) * T(inv_sb);
+             T(Fp) = L * (((T(Hl) * cb + Hl * T(cb)) * dG + Hl * cb * T(dG)) * inv_sb
+                          + Hl * cb * dG * T(inv_sb));
+             T(sig_bar) = dG > 0.0 ? cop_t : 0.0;
+             T(sig_c) = eb > u1 ? (sc < sig_max ? sc_t : T(sig_max)) : 0.0;);
         if (full) {
             /* flat base: uniform depth across the width (Eq. 2, 4) */
             const double pt = eb > u2 ? eb : (eb > u1 ? k_ramp * ((1.0 - r1) * eb - r1 * D)
@@ -361,6 +566,19 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
             sig_c = flat ? (pt > 0.0 ? w : 0.0) : sig_c;
             sig_bar = flat ? 0.5 * w : sig_bar;
             sig_max = flat ? w : sig_max;
+            /* the flat formula is the limit sin(beta) -> 0 of the inclined one, whose depth
+             * is that of the base's centre, e_bar - w sin(beta) / 2: its direction is taken
+             * (the edge depth's has a kink at beta = 0 that the force does not have) */
+            TFOR(const double ec_t = T(eb) - 0.5 * w * T(sb);
+                 const double pt_t = eb > u2 ? ec_t : (eb > u1 ? k_ramp * ((1.0 - r1) * ec_t
+                                                                          - r1 * T(D)) : 0.0);
+                 const double Fp_flat_t = L * w * ((T(Hl) * cb + Hl * T(cb)) * pt
+                                                   + Hl * cb * pt_t);
+                 T(sig_bar) = centroid * (0.5 * T(sig_max)) + (1.0 - centroid) * T(sig_bar);
+                 T(Fp) = flat ? Fp_flat_t : T(Fp);
+                 T(sig_c) = flat ? 0.0 : T(sig_c);
+                 T(sig_bar) = flat ? 0.0 : T(sig_bar);
+                 T(sig_max) = flat ? 0.0 : T(sig_max););
         }
         qx = ex + sig_bar * upx;            /* centre of pressure on the base */
         qy = ey + sig_bar * upy;
@@ -378,15 +596,36 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         vqx = vex + sig_bar * (wy * sb - wz * upy);
         vqy = vey + sig_bar * (wz * upx - wx * sb);
         vqz = vez + sig_bar * (wx * upy - wy * upx);
+        TFOR(T(qx) = T(ex) + T(sig_bar) * upx + sig_bar * T(upx);
+             T(qy) = T(ey) + T(sig_bar) * upy + sig_bar * T(upy);
+             T(qz) = T(ez) + T(sig_bar) * sb + sig_bar * T(sb);
+             T(rex) = T(ex) - T(px0);
+             T(rey) = T(ey) - T(py0);
+             T(rez) = T(ez) - T(pz0);
+             T(rqx) = T(qx) - T(px0);
+             T(rqy) = T(qy) - T(py0);
+             T(rqz) = T(qz) - T(pz0);
+             T(vex) = T(vx0) + T(wy) * rez + wy * T(rez) - T(wz) * rey - wz * T(rey);
+             T(vey) = T(vy0) + T(wz) * rex + wz * T(rex) - T(wx) * rez - wx * T(rez);
+             T(vez) = T(vz0) + T(wx) * rey + wx * T(rey) - T(wy) * rex - wy * T(rex);
+             T(vqx) = T(vex) + T(sig_bar) * (wy * sb - wz * upy)
+                      + sig_bar * (T(wy) * sb + wy * T(sb) - T(wz) * upy - wz * T(upy));
+             T(vqy) = T(vey) + T(sig_bar) * (wz * upx - wx * sb)
+                      + sig_bar * (T(wz) * upx + wz * T(upx) - T(wx) * sb - wx * T(sb));
+             T(vqz) = T(vez) + T(sig_bar) * (wx * upy - wy * upx)
+                      + sig_bar * (T(wx) * upy + wx * T(upy) - T(wy) * upx - wy * T(upx)););
         /* viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9);
          * the snow cannot pull */
         Fn = Fp - (c_n * cb * sig_c * L) * vqz;
+        TFOR(T(Fn) = Fn < 0.0 ? 0.0 : T(Fp) - c_n * L * ((T(cb) * sig_c + cb * T(sig_c)) * vqz
+                                                          + cb * sig_c * T(vqz)););
         Fn = Fn < 0.0 ? 0.0 : Fn;
         /* ---- shear (Eq. 6) across the edge tangent g in the snow plane, at the lower edge
          * (or, SKC_FORM_SHEAR_MID, at the centre of the penetrated width) */
         nx = -gy;                           /* z x g: lateral direction in the snow plane */
         ny = gx;
         vl = vex * nx + vey * ny;
+        TFOR(T(vl) = T(vex) * nx - vex * T(gy) + T(vey) * ny + vey * T(gx););
         if (full) {
             const double hm = 0.5 * sig_max;
             const double vl_mid = (vex + hm * (wy * sb - wz * upy)) * nx
@@ -395,6 +634,18 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
             rex += shear_mid * (hm * upx);
             rey += shear_mid * (hm * upy);
             rez += shear_mid * (hm * sb);
+            TFOR(const double hm_t = 0.5 * T(sig_max);
+                 const double ax = vex + hm * (wy * sb - wz * upy);
+                 const double ay = vey + hm * (wz * upx - wx * sb);
+                 const double ax_t = T(vex) + hm_t * (wy * sb - wz * upy)
+                                     + hm * (T(wy) * sb + wy * T(sb) - T(wz) * upy - wz * T(upy));
+                 const double ay_t = T(vey) + hm_t * (wz * upx - wx * sb)
+                                     + hm * (T(wz) * upx + wz * T(upx) - T(wx) * sb - wx * T(sb));
+                 const double vl_mid_t = ax_t * nx - ax * T(gy) + ay_t * ny + ay * T(gx);
+                 T(vl) = shear_mid * vl_mid_t + (1.0 - shear_mid) * T(vl);
+                 T(rex) += shear_mid * (hm_t * upx + hm * T(upx));
+                 T(rey) += shear_mid * (hm_t * upy + hm * T(upy));
+                 T(rez) += shear_mid * (hm_t * sb + hm * T(sb)););
         }
         Fs = -pl * eb * L * smooth_sign(vl * inv_v_star);                         /* Eq. 6 */
         sx = Fs * nx;
@@ -403,6 +654,17 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         Ff = -mu * Fn * smooth_sign((vqx * gx + vqy * gy) * inv_v_mu);
         ffx = Ff * gx;
         ffy = Ff * gy;
+        TFOR(const double xs = vl * inv_v_star;
+             const double xf = (vqx * gx + vqy * gy) * inv_v_mu;
+             const double xf_t = (T(vqx) * gx + vqx * T(gx) + T(vqy) * gy + vqy * T(gy))
+                                 * inv_v_mu;
+             T(Fs) = -L * ((T(pl) * eb + pl * T(eb)) * smooth_sign(xs)
+                           + pl * eb * smooth_sign_slope(xs) * (T(vl) * inv_v_star));
+             T(sx) = -(T(Fs) * gy + Fs * T(gy));
+             T(sy) = T(Fs) * gx + Fs * T(gx);
+             T(Ff) = -mu * (T(Fn) * smooth_sign(xf) + Fn * smooth_sign_slope(xf) * xf_t);
+             T(ffx) = T(Ff) * gx + Ff * T(gx);
+             T(ffy) = T(Ff) * gy + Ff * T(gy););
         /* ---- this sub-segment's force and torque about the segment origin (DESIGN 4.9) */
         s_fn[j] = in_snow ? Fn : 0.0;
         s_sx[j] = in_snow ? sx : 0.0;
@@ -416,6 +678,18 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         s_qx[j] = in_snow ? qx : ex;        /* above the snow: the edge point */
         s_qy[j] = in_snow ? qy : ey;
         s_qz[j] = in_snow ? qz : ez;
+        TFOR(TROW(TW_FN, j)[d_] = in_snow ? T(Fn) : 0.0;
+             TROW(TW_SX, j)[d_] = in_snow ? T(sx) : 0.0;
+             TROW(TW_SY, j)[d_] = in_snow ? T(sy) : 0.0;
+             TROW(TW_FFX, j)[d_] = in_snow ? T(ffx) : 0.0;
+             TROW(TW_FFY, j)[d_] = in_snow ? T(ffy) : 0.0;
+             TROW(TW_TX, j)[d_] = in_snow ? T(rqy) * Fn + rqy * T(Fn) - T(rqz) * ffy
+                                            - rqz * T(ffy) - T(rez) * sy - rez * T(sy) : 0.0;
+             TROW(TW_TY, j)[d_] = in_snow ? T(rqz) * ffx + rqz * T(ffx) - T(rqx) * Fn
+                                            - rqx * T(Fn) + T(rez) * sx + rez * T(sx) : 0.0;
+             TROW(TW_TZ, j)[d_] = in_snow ? T(rqx) * ffy + rqx * T(ffy) - T(rqy) * ffx
+                                            - rqy * T(ffx) + T(rex) * sy + rex * T(sy)
+                                            - T(rey) * sx - rey * T(sx) : 0.0;);
     }
 }
 
@@ -424,7 +698,8 @@ static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, cons
                                                 const int full,
                                                 int i, int n_sub, const double *pos,
                                                 const double *vel, const double *omega,
-                                                const double *geo, double *w, size_t st)
+                                                const double *geo, double *w, size_t st
+                                                TARGS(const double *in_t, double *tw))
 {
     SKC_KNAME(loads)(kc, ramp, full, (size_t)i * (size_t)n_sub, n_sub, pos + 3 * i, vel + 3 * i,
                      omega + 3 * i, geo + G_WIDTH * st, geo + G_LEN * st, w + W_EX * st,
@@ -433,12 +708,17 @@ static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, cons
                      w + S_D * st, w + S_FN * st, w + S_SX * st, w + S_SY * st,
                      w + S_FFX * st, w + S_FFY * st, w + S_TX * st, w + S_TY * st,
                      w + S_TZ * st, w + S_VL * st, w + S_QX * st, w + S_QY * st,
-                     w + S_QZ * st);
+                     w + S_QZ * st TARGS(in_t + (size_t)N_TIN * SKC_TB * (size_t)i, tw, st));
 }
 
-/* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments */
+/* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments.
+ * Tangent: tw's rows TW_EB, TW_FN .. TW_TZ in; seg_t [N_SEG][SKC_N_SEG_OUT][SKC_TB] and
+ * tot_t [SKC_N_TOTALS][SKC_TB] out (depth: the direction of the deepest edge; |sum F|: 0 where
+ * the sum is 0, the one-sided derivative of a norm there being direction-dependent). */
 static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *work,
-                                       double *seg, double *totals)
+                                       double *seg, double *totals
+                                       TARGS(const double *restrict tw, double *restrict seg_t,
+                                             double *restrict tot_t))
 {
     const double *s_eb = work + S_EB * stride, *s_fn = work + S_FN * stride;
     const double *s_sx = work + S_SX * stride, *s_sy = work + S_SY * stride;
@@ -447,12 +727,35 @@ static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *w
     const double *s_tz = work + S_TZ * stride;
     double Fn_tot = 0.0, sfx = 0.0, sfy = 0.0, ffx_tot = 0.0, ffy_tot = 0.0;
     int i, k;
+#ifdef SKC_TANGENT
+    const size_t st = stride;       /* for TROW */
+#endif
+    TV(Fn_tot); TV(sfx); TV(sfy); TV(ffx_tot); TV(ffy_tot);
+    TFOR(T(Fn_tot) = 0.0; T(sfx) = 0.0; T(sfy) = 0.0; T(ffx_tot) = 0.0; T(ffy_tot) = 0.0;);
     for (i = 0; i < N_SEG; i++) {
         double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0, dmax = 0.0;
+        TV(fx); TV(fy); TV(fz); TV(tx); TV(ty); TV(tz); TV(dmax);
+        TFOR(T(fx) = 0.0; T(fy) = 0.0; T(fz) = 0.0; T(tx) = 0.0; T(ty) = 0.0; T(tz) = 0.0;
+             T(dmax) = 0.0;);
         for (k = 0; k < n_sub; k++) {
             const size_t j = (size_t)(i * n_sub + k);
             const double Fn = s_fn[j], sx = s_sx[j], sy = s_sy[j], ffx = s_ffx[j];
             const double ffy = s_ffy[j];
+            TFOR(const double Fn_t = TROW(TW_FN, j)[d_], sx_t = TROW(TW_SX, j)[d_];
+                 const double sy_t = TROW(TW_SY, j)[d_], ffx_t = TROW(TW_FFX, j)[d_];
+                 const double ffy_t = TROW(TW_FFY, j)[d_];
+                 T(dmax) = s_eb[j] > dmax ? TROW(TW_EB, j)[d_] : T(dmax);
+                 T(fx) += sx_t + ffx_t;
+                 T(fy) += sy_t + ffy_t;
+                 T(fz) += Fn_t;
+                 T(tx) += TROW(TW_TX, j)[d_];
+                 T(ty) += TROW(TW_TY, j)[d_];
+                 T(tz) += TROW(TW_TZ, j)[d_];
+                 T(Fn_tot) += Fn_t;
+                 T(sfx) += sx_t;
+                 T(sfy) += sy_t;
+                 T(ffx_tot) += ffx_t;
+                 T(ffy_tot) += ffy_t;);
             dmax = s_eb[j] > dmax ? s_eb[j] : dmax;
             fx += sx + ffx;
             fy += sy + ffy;
@@ -473,10 +776,24 @@ static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *w
         seg[SKC_N_SEG_OUT * i + 4] = ty;
         seg[SKC_N_SEG_OUT * i + 5] = tz;
         seg[SKC_N_SEG_OUT * i + 6] = dmax;
+        TFOR(double *o = seg_t + (size_t)SKC_N_SEG_OUT * SKC_TB * i + d_;
+             o[0] = T(fx);
+             o[SKC_TB] = T(fy);
+             o[2 * SKC_TB] = T(fz);
+             o[3 * SKC_TB] = T(tx);
+             o[4 * SKC_TB] = T(ty);
+             o[5 * SKC_TB] = T(tz);
+             o[6 * SKC_TB] = T(dmax););
     }
     totals[0] = Fn_tot;
     totals[1] = sqrt(sfx * sfx + sfy * sfy);
     totals[2] = sqrt(ffx_tot * ffx_tot + ffy_tot * ffy_tot);
+    TFOR(tot_t[d_] = T(Fn_tot);
+         tot_t[SKC_TB + d_] = totals[1] > 0.0
+                              ? (sfx * T(sfx) + sfy * T(sfy)) / totals[1] : 0.0;
+         tot_t[2 * SKC_TB + d_] = totals[2] > 0.0
+                                  ? (ffx_tot * T(ffx_tot) + ffy_tot * T(ffy_tot)) / totals[2]
+                                  : 0.0;);
 }
 
 /* The detail rows of one ski, sub[j][SKC_F_*], from the work rows */
@@ -510,12 +827,14 @@ static void SKC_KNAME(detail)(size_t n_j, size_t stride, const double *work, dou
 /* Pass 2, one ski (pass 1 done): pos, vel, omega, seg, totals, sub point at the ski's block;
  * sub may be NULL (no detail rows). Each segment takes the simplest loads() that covers it:
  * the common case, with the unloading ramp if one of its sub-segments unloads, everything if
- * one is flat or the model has snow variation or other forms. */
+ * one is flat or the model has snow variation or other forms. Tangent: in_t the ski's input
+ * directions, tw the tangent work rows (TW_EX .. TW_GY of pass 1 in), seg_t and tot_t out. */
 static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const double *pos,
                                           const double *vel, const double *omega,
                                           const double *geo, double *work, int n_sub,
                                           size_t stride, double *seg, double *totals,
-                                          double *sub)
+                                          double *sub TARGS(const double *in_t, double *tw,
+                                                            double *seg_t, double *tot_t))
 {
     const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
     const size_t st = stride;
@@ -523,16 +842,26 @@ static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const doub
     int ramp[N_SEG], flat[N_SEG];
     int i;
     SKC_KNAME(depths)(kc->hypo, n_sub, work + W_EZ * st, work + W_SIN_BETA * st,
-                      work + S_EB * st, work + S_D * st, work + S_EMAX * st, ramp, flat);
+                      work + S_EB * st, work + S_D * st, work + S_EMAX * st, ramp, flat
+                      TARGS(tw, st));
     for (i = 0; i < N_SEG; i++) {
         if (any_full || flat[i])
-            SKC_KNAME(segment_loads)(kc, 1, 1, i, n_sub, pos, vel, omega, geo, work, st);
+            SKC_KNAME(segment_loads)(kc, 1, 1, i, n_sub, pos, vel, omega, geo, work, st
+                                     TARGS(in_t, tw));
         else if (ramp[i])
-            SKC_KNAME(segment_loads)(kc, 1, 0, i, n_sub, pos, vel, omega, geo, work, st);
+            SKC_KNAME(segment_loads)(kc, 1, 0, i, n_sub, pos, vel, omega, geo, work, st
+                                     TARGS(in_t, tw));
         else
-            SKC_KNAME(segment_loads)(kc, 0, 0, i, n_sub, pos, vel, omega, geo, work, st);
+            SKC_KNAME(segment_loads)(kc, 0, 0, i, n_sub, pos, vel, omega, geo, work, st
+                                     TARGS(in_t, tw));
     }
-    SKC_KNAME(sums)(n_sub, stride, work, seg, totals);
+    SKC_KNAME(sums)(n_sub, stride, work, seg, totals TARGS(tw, seg_t, tot_t));
     if (sub != NULL)
         SKC_KNAME(detail)(n_j, stride, work, sub);
 }
+
+#undef TV
+#undef T
+#undef TFOR
+#undef TARGS
+#undef TROW

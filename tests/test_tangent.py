@@ -1,0 +1,253 @@
+"""The C kernel's forward-mode tangent (skc_evaluate_tangent / skc_evaluate_tangents, through
+ContactModel.tangent / tangents) against central finite differences of the primal C kernel, on
+random poses of every setup of test_ckernel (carving, skidding, flat, deep; both edges, both
+laws, snow gradient and hardness step on and off, forms 0..3), one input part at a time.
+
+Finite differences: the step is relative (FD_REL of the part's scale, STEPS), central, at h and
+h/2. An output value is compared only where the finite differences say it is smooth at the
+pose: the central differences at h and h/2 agree (no kink crossed, no round-off blow-up) and
+the forward and backward differences at h/2 agree (the pose is not on a kink, where the tangent
+is the one-sided derivative of the branch taken and a central difference averages both sides).
+The fraction compared is printed and asserted; so is the largest relative difference.
+"""
+import ctypes
+
+import numpy as np
+import pytest
+
+from ski_fmu import ContactModel, load_ski
+from ski_fmu import _ckernel as ck
+from ski_fmu.demo import carving_pose
+
+from test_ckernel import SETUPS, SNOW, random_pose
+
+PARTS = ("pos", "quat", "vel", "omega")
+FD_REL = 1e-6
+# the scale of each input part: 1 m (the ski), a unit quaternion, 0.1 m/s (ten times the
+# smooth shear and friction crossings v_star, v_mu), 10 rad/s; FD_REL of it balances the
+# central differences' truncation (h^2) and round-off (eps |f| / h): see
+# test_central_differences_converge_to_the_tangent_as_h_squared
+STEPS = {"pos": FD_REL * 1.0, "quat": FD_REL * 1.0, "vel": FD_REL * 0.1, "omega": FD_REL * 10.0}
+POSES_PER_SETUP = 12                # per law
+SMOOTH_RTOL = 1e-4                  # central FD at h and h/2 "agree" (they differ at O(h^2))
+KINK_RTOL = 5e-2                    # forward and backward FD "agree" (O(h); a kink: O(1))
+TANGENT_RTOL = 1e-4                 # tangent against the FD, relative to the quantity's scale
+NEAR_FLAT = 1e-6                    # sin(beta) below which a segment is not compared
+MIN_FRACTION = 0.97                 # of the output values compared, per part
+
+
+def _outputs(res):
+    return np.concatenate([res._seg.ravel(), res._tot.ravel()])
+
+
+def _kinds(model):
+    """Which quantity each entry of _outputs is (force, torque, depth, totals), for the floor
+    of the relative difference: 1e-6 of the largest value of that quantity."""
+    n = model.n_skis
+    seg = np.zeros((n, 19, 7), int)
+    seg[..., 3:6], seg[..., 6] = 1, 2
+    return np.concatenate([seg.ravel(), np.full(3 * n, 3)])
+
+
+def tangent_direction(rng, pose, part):
+    """A random direction of one input part (the others 0); for quat tangent to |q| = 1."""
+    a = pose[PARTS.index(part)]
+    d = rng.normal(size=a.shape)
+    if part == "quat":
+        q = a / np.linalg.norm(a, axis=-1, keepdims=True)
+        d -= (d * q).sum(-1, keepdims=True) * q
+    return d
+
+
+def fd_compare(model, pose, part, d):
+    """(tangent, the central differences' Richardson extrapolate, mask of the values compared,
+    differences relative to the scale of each value's quantity)."""
+    k = PARTS.index(part)
+    direction = [None] * 4
+    direction[k] = d
+    res, der = model.tangent(*pose, *direction)
+    t = _outputs(der)
+    h = STEPS[part]
+
+    def at(step):
+        p = [a.copy() for a in pose]
+        p[k] = p[k] + step * d
+        return _outputs(model.evaluate(*p))
+
+    f0 = _outputs(res)
+    fp, fm, fp2, fm2 = at(h), at(-h), at(h / 2), at(-h / 2)
+    c1, c2 = (fp - fm) / (2 * h), (fp2 - fm2) / h
+    fw, bw = (fp2 - f0) / (h / 2), (f0 - fm2) / (h / 2)
+    # each value's scale: the largest of its quantity (force, torque, depth, totals) in this
+    # direction; below 1e-6 of it a difference is FD round-off (eps |f| / h), not a derivative
+    kinds = _kinds(model)
+    scale = np.zeros_like(c2)
+    for q in range(4):
+        sel = kinds == q
+        scale[sel] = max(np.abs(c2[sel]).max(), np.abs(t[sel]).max(), 1e-300)
+    ref = np.abs(c2) + 1e-6 * scale
+    smooth = (np.abs(c1 - c2) <= SMOOTH_RTOL * ref) & (np.abs(fw - bw) <= KINK_RTOL * ref)
+    # Richardson: (4 c(h/2) - c(h)) / 3 is the derivative to O(h^4)
+    rich = (4.0 * c2 - c1) / 3.0
+    return t, rich, smooth, np.abs(t - rich) / scale, near_flat(model, res)
+
+
+def near_flat(model, res):
+    """The outputs of segments with a sub-segment in the snow on a nearly flat base (sin beta
+    below NEAR_FLAT), and the totals of their ski: there the inclined base's centre of pressure
+    (e_bar G - M) / (sin(beta) G) cancels to round-off in the primal already (relative error
+    ~ eps e / (w sin beta)), and its derivative (~ eps e / (w sin^2 beta)) is not a number to
+    compare (see the README on the FMU's derivatives)."""
+    sub = res._sub
+    flat = ((sub[..., 3] < NEAR_FLAT) & (sub[..., 0] > 0)).any(-1)       # (n_skis, 19)
+    seg = np.repeat(flat[..., None], 7, -1)
+    tot = np.repeat(flat.any(-1)[:, None], 3, -1)
+    return np.concatenate([seg.ravel(), tot.ravel()])
+
+
+@pytest.fixture(scope="module")
+def survey():
+    """Per part: values compared / all, largest relative difference, where."""
+    rng = np.random.default_rng(20261218)
+    out = {p: {"compared": 0, "all": 0, "nonzero_compared": 0, "nonzero": 0, "worst": 0.0,
+               "where": None, "near_flat": 0} for p in PARTS}
+    for si, (ski_names, n_sub, options, kinds) in enumerate(SETUPS):
+        skis = [load_ski(s) for s in ski_names]
+        for law in ("elastic", "hypoplastic"):
+            model = ContactModel(skis, SNOW, law=law, n_sub=n_sub, **options)
+            for p in range(POSES_PER_SETUP):
+                kind = kinds[p % len(kinds)]
+                pose = [np.array(a) for a in random_pose(rng, skis, kind)]
+                for part in PARTS:
+                    d = tangent_direction(rng, pose, part)
+                    t, fd, smooth, rel, flat = fd_compare(model, pose, part, d)
+                    o = out[part]
+                    o["near_flat"] += int(flat.sum())
+                    t, fd, smooth, rel = t[~flat], fd[~flat], smooth[~flat], rel[~flat]
+                    nz = (t != 0) | (fd != 0)
+                    o["compared"] += int(smooth.sum())
+                    o["all"] += smooth.size
+                    o["nonzero_compared"] += int((smooth & nz).sum())
+                    o["nonzero"] += int(nz.sum())
+                    if smooth.any():
+                        i = int(np.argmax(np.where(smooth, rel, 0.0)))
+                        if rel[i] > o["worst"]:
+                            o["worst"] = float(rel[i])
+                            o["where"] = (si, law, kind, i, float(t[i]), float(fd[i]))
+    return out
+
+
+@pytest.mark.parametrize("part", PARTS)
+def test_tangent_matches_central_differences(survey, part):
+    o = survey[part]
+    frac, frac_nz = o["compared"] / o["all"], o["nonzero_compared"] / o["nonzero"]
+    print(f"\n{part}: compared {o['compared']} of {o['all']} values ({frac:.4f}; of the "
+          f"nonzero ones {frac_nz:.4f}; {o['near_flat']} more on nearly flat bases not), largest "
+          f"relative difference {o['worst']:.3g} (setup, law, kind, index, tangent, FD: "
+          f"{o['where']})")
+    assert frac >= MIN_FRACTION and frac_nz >= MIN_FRACTION - 0.02
+    assert o["worst"] <= TANGENT_RTOL, o
+
+
+def test_central_differences_converge_to_the_tangent_as_h_squared():
+    """Halving h divides the FD's error (against the tangent) by 4 where it is truncation, not
+    round-off: the tangent is the limit the central differences converge to at O(h^2)."""
+    rng = np.random.default_rng(7)
+    skis = [load_ski("WC"), load_ski("XT")]
+    model = ContactModel(skis, SNOW, law="hypoplastic")
+    ratios = []
+    for kind in ("carve", "skid") * 6:
+        pose = [np.array(a) for a in random_pose(rng, skis, kind)]
+        for part, h in (("quat", 1e-3), ("vel", 2e-2), ("omega", 5e-2)):
+            k = PARTS.index(part)
+            d = tangent_direction(rng, pose, part)
+            direction = [None] * 4
+            direction[k] = d
+            t = _outputs(model.tangent(*pose, *direction)[1])
+
+            def central(step):
+                p, m = [a.copy() for a in pose], [a.copy() for a in pose]
+                p[k] += step * d
+                m[k] -= step * d
+                return (_outputs(model.evaluate(*p)) - _outputs(model.evaluate(*m))) / (2 * step)
+
+            e1, e2, e4 = (np.abs(central(h / s) - t) for s in (1, 2, 4))
+            # where the FD error is truncation (well above round-off) at all three steps
+            big = (e4 > 1e-7 * np.abs(t).max()) & (e2 > 0)
+            ratios.extend((e1[big] / e2[big]))
+    ratios = np.array(ratios)
+    print(f"\nerror ratio per halving of h: median {np.median(ratios):.3f} over {ratios.size} "
+          "values")
+    # (kinks crossed at the larger steps pull the median a little below 4)
+    assert ratios.size > 500 and abs(np.median(ratios) - 4.0) < 0.3
+
+
+def test_radial_quaternion_direction_changes_nothing(wc, xt):
+    """The kernel normalises q: a direction along q itself has derivative 0 (to round-off)."""
+    model = ContactModel([wc, xt], SNOW)
+    pose = [np.array(a) for a in random_pose(np.random.default_rng(2), [wc, xt], "carve")]
+    tangential = tangent_direction(np.random.default_rng(3), pose, "quat")
+    _, along = model.tangent(*pose, dquat=pose[1])
+    _, across = model.tangent(*pose, dquat=tangential)
+    assert np.abs(_outputs(along)).max() <= 1e-9 * np.abs(_outputs(across)).max()
+
+
+def test_tangent_is_linear_in_the_direction(wc):
+    model = ContactModel([wc, wc], SNOW, law="hypoplastic")
+    rng = np.random.default_rng(4)
+    pose = [np.array(a) for a in random_pose(rng, [wc, wc], "skid")]
+    d1 = [rng.normal(size=a.shape) for a in pose]
+    d2 = [rng.normal(size=a.shape) for a in pose]
+    _, (t1, t2, t12) = model.tangents(*pose, [d1, d2, [2 * a - 3 * b for a, b in zip(d1, d2)]])
+    a, b = _outputs(t12), 2 * _outputs(t1) - 3 * _outputs(t2)
+    assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+
+
+@pytest.mark.parametrize("law, options", [("hypoplastic", {}),
+                                          ("elastic", {"forms": ("centroid", "shear_mid"),
+                                                       "snow_gradient": 0.5})])
+def test_several_directions_at_once_equal_one_at_a_time(law, options):
+    """skc_evaluate_tangents (blocks of 4 directions, a last single one alone) gives the numbers
+    of skc_evaluate_tangent for every direction, bit for bit, and the primal of skc_evaluate."""
+    skis = [load_ski("XT"), load_ski("WC")]
+    model = ContactModel(skis, SNOW, law=law, **options)
+    rng = np.random.default_rng(11)
+    for kind, n_dir in (("carve", 1), ("skid", 3), ("deep", 4), ("flat", 6), ("carve", 9)):
+        pose = [np.array(a) for a in random_pose(rng, skis, kind)]
+        dirs = [[rng.normal(size=a.shape) for a in pose] for _ in range(n_dir)]
+        res, many = model.tangents(*pose, dirs)
+        ref = model.evaluate(*pose)
+        for name in ("_seg", "_tot", "_sub"):
+            np.testing.assert_array_equal(getattr(res, name), getattr(ref, name))
+        for d, t in zip(dirs, many):
+            _, one = model.tangent(*pose, *d)
+            np.testing.assert_array_equal(t._seg, one._seg)
+            np.testing.assert_array_equal(t._tot, one._tot)
+
+
+def test_tangent_errors_are_statuses(wc):
+    model = ContactModel([wc], SNOW)
+    pose = [np.array(a) for a in carving_pose([wc])]
+    bad = [a.copy() for a in pose]
+    bad[2][0, 3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"seg\[3\].*velocity"):
+        model.tangent(*bad, dpos=np.ones_like(pose[0]))
+    # a tangent has no sub-segment detail; a negative n_dir; NULL directions
+    res, der = model.new_result(), model.new_result()
+    arrays = [np.ascontiguousarray(a) for a in pose]
+    inp = ck.Inputs(*(a.ctypes.data for a in arrays))
+    out = ck.Outputs(res._seg.ctypes.data, res._tot.ctypes.data, None)
+    dout = ck.Outputs(der._seg.ctypes.data, der._tot.ctypes.data, der._sub.ctypes.data)
+    err = ck.Error()
+    args = (model._mem.ctypes.data, ctypes.byref(model._cpar), ctypes.byref(inp))
+    assert ck.lib.skc_evaluate_tangent(*args, ctypes.byref(inp), ctypes.byref(out),
+                                       ctypes.byref(dout), ctypes.byref(err)) == 10
+    dout.sub = None
+    assert ck.lib.skc_evaluate_tangent(*args, ctypes.byref(inp), ctypes.byref(out),
+                                       ctypes.byref(dout), ctypes.byref(err)) == 0
+    assert ck.lib.skc_evaluate_tangents(*args[:3], -1, None, ctypes.byref(out), None,
+                                        ctypes.byref(err)) == 10
+    assert ck.lib.skc_evaluate_tangent(*args, None, ctypes.byref(out), ctypes.byref(dout),
+                                       ctypes.byref(err)) == 10
+    assert ck.lib.skc_evaluate_tangents(*args, 0, None, ctypes.byref(out), None,
+                                        ctypes.byref(err)) == 0     # the primal alone
