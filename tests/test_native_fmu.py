@@ -193,7 +193,12 @@ def test_capabilities_units_and_interfaces(native, version):
         assert iface is not None and iface.modelIdentifier == "SkiSnowContact"
         assert iface.needsExecutionTool is False and iface.canBeInstantiatedOnlyOncePerProcess is False
         assert iface.canGetAndSetFMUstate is True and iface.canSerializeFMUstate is True
-        assert iface.providesDirectionalDerivative is False
+        if version == 2:
+            assert iface.providesDirectionalDerivative is True
+    if version == 3:                # FMPy reads only FMI 2.0's spelling of the flag
+        root = ET.parse(Path(unzip) / "modelDescription.xml").getroot()
+        for tag in ("CoSimulation", "ModelExchange"):
+            assert root.find(tag).get("providesDirectionalDerivatives") == "true"
     assert md.numberOfContinuousStates == 0 and md.numberOfEventIndicators == 0
     by = {v.name: v for v in md.modelVariables}
     assert (by["H"].unit, by["H"].displayUnit) == ("N/m3", "N/mm3")
@@ -475,11 +480,20 @@ def test_quaternions_and_cross_parameter_checks(native, version):
     assert status_of(c.fmu.exitInitializationMode) == ERROR
     assert any("parameter e1_ratio = 0.95" in m for m in c.messages(ERROR))
     c.free()
-    # the directional derivatives are not provided yet: an Error with the reason
+    # directional derivatives: unknowns must be outputs, knowns inputs (an Error naming them)
+    for unknown, known, words in ((VR["ski[1].Fn"], VR["H"], "known H is not an input"),
+                                  (VR["ski[1].seg[0].pos.z"], VR["ski[1].seg[0].pos.z"],
+                                   "unknown ski[1].seg[0].pos.z is not an output")):
+        c = Contact(native, version).init()
+        assert status_of(c.fmu.getDirectionalDerivative, [unknown], [known], [1.0]) == ERROR
+        assert any(words in m for m in c.messages(ERROR)), c.messages()
+        c.free()
+    # before the poses are connected (all 0) the forces are held at 0, and so are their
+    # derivatives
     c = Contact(native, version).init()
-    f = c.fmu.getDirectionalDerivative
-    assert status_of(f, [VR["ski[1].Fn"]], [VR["ski[1].seg[0].pos.z"]], [1.0]) == ERROR
-    assert any("skc_evaluate_tangent" in m for m in c.messages(ERROR))
+    c.set(INPUTS, np.zeros(len(INPUTS)))
+    assert list(c.fmu.getDirectionalDerivative([VR["ski[1].Fn"]], [VR["ski[1].seg[0].pos.z"]],
+                                               [1.0])) == [0.0]
     c.free()
 
 
@@ -659,83 +673,122 @@ def test_bench_host_runs(built):
     assert r["kernel_us"] > 0 and r["fmu_cs_us"] > 0
 
 
-TANGENT_STUB = r"""
-/* test stand-in for the kernel's future skc_evaluate_tangent: central differences of
-   skc_evaluate along in_dot (the real one will be a forward-mode tangent of the kernel) */
-#include <stdlib.h>
-#include <string.h>
-#include "ski_contact.h"
-skc_status skc_evaluate_tangent(skc_model *model, const skc_params *par, const skc_inputs *in,
-                                const skc_inputs *in_dot, skc_outputs *out, skc_outputs *out_dot,
-                                skc_error *err)
-{
-    enum { N3 = 2 * 19 * 3, N4 = 2 * 19 * 4, NS = 2 * 19 * SKC_N_SEG_OUT, NT = 2 * SKC_N_TOTALS };
-    const double h = 1e-7;
-    double x[2][N3 * 3 + N4], seg[2][NS], tot[2][NT];
-    int k, i;
-    for (k = 0; k < 2; k++) {
-        double s = k == 0 ? h : -h;
-        skc_inputs p;
-        skc_outputs o;
-        skc_status st;
-        for (i = 0; i < N3; i++) {
-            x[k][i] = in->pos[i] + s * in_dot->pos[i];
-            x[k][N3 + i] = in->vel[i] + s * in_dot->vel[i];
-            x[k][2 * N3 + i] = in->omega[i] + s * in_dot->omega[i];
-        }
-        for (i = 0; i < N4; i++)
-            x[k][3 * N3 + i] = in->quat[i] + s * in_dot->quat[i];
-        p.pos = x[k]; p.vel = x[k] + N3; p.omega = x[k] + 2 * N3; p.quat = x[k] + 3 * N3;
-        o.seg = seg[k]; o.totals = tot[k]; o.sub = NULL;
-        if ((st = skc_evaluate(model, par, &p, &o, err)) != SKC_OK)
-            return st;
-    }
-    for (i = 0; i < NS; i++)
-        out_dot->seg[i] = (seg[0][i] - seg[1][i]) / (2 * h);
-    for (i = 0; i < NT; i++)
-        out_dot->totals[i] = (tot[0][i] - tot[1][i]) / (2 * h);
-    return skc_evaluate(model, par, in, out, err);
-}
-"""
+class ContactME(Contact):
+    """One Model Exchange instance (no states: initialisation, then continuous-time mode)."""
+
+    def __init__(self, native, version, name="me"):
+        from fmpy.fmi2 import FMU2Model
+        from fmpy.fmi3 import FMU3Model
+        unzip, md, _ = native[version]
+        self.version, self.log = version, Log()
+        self.records = self.log.records
+        cls = FMU2Model if version == 2 else FMU3Model
+        self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
+                       instanceName=name)
+        if version == 2:
+            self.fmu.instantiate(callbacks=self.log.callbacks)
+        else:
+            self.fmu.instantiate(logMessage=fmi3LogMessageCallback(self._log3))
+
+    def init(self):
+        super().init()
+        self.fmu.enterContinuousTimeMode()
+        return self
 
 
-def test_directional_derivative_plumbing_with_a_stand_in_tangent(native, tmp_path):
-    """Wiring the directional derivatives is a small step: the sources compiled with
-    PROVIDES_DIRECTIONAL_DERIVATIVE and a stand-in skc_evaluate_tangent (differences of
-    skc_evaluate) give fmi2GetDirectionalDerivative equal to differences of the FMU's outputs,
-    so the seed and sensitivity mapping onto the kernel's layout is right."""
-    unzip, md, _ = native[2]
-    copy = tmp_path / "fmu"
-    shutil.copytree(unzip, copy)
-    src = copy / "sources"
-    (src / "tangent_stub.c").write_text(TANGENT_STUB)
-    (src / "tangent_stub.h").write_text(
-        '#include "ski_contact.h"\nskc_status skc_evaluate_tangent(skc_model *, const skc_params *, '
-        'const skc_inputs *, const skc_inputs *, skc_outputs *, skc_outputs *, skc_error *);\n')
-    lib = copy / "binaries" / "linux64" / "SkiSnowContact.so"
-    subprocess.run(["gcc", *NB.KERNEL_FLAGS, "-fPIC", "-shared", "-DPROVIDES_DIRECTIONAL_DERIVATIVE",
-                    "-include", str(src / "tangent_stub.h"), f"-I{src}", "-o", str(lib),
-                    *[str(src / f) for f in NB.SOURCE_FILES[2]], str(src / "tangent_stub.c"), "-lm"],
-                   check=True)
-    pose = random_pose(np.random.default_rng(8), [load_ski("WC")] * 2, skid=True)
-    c = Contact({2: (str(copy), md, None)}, 2).init()
-    x = as_inputs(pose)
+def _quantity(vr):
+    """force, torque, depth or total: the quantity whose scale a derivative is compared with"""
+    name = VARS[vr].name
+    if ".seg[" not in name:
+        return "total"
+    return next(q for q in ("force", "torque", "depth") if f".{q}" in name)
+
+
+def fmu_fd_compare(c, x, knowns, seed, h):
+    """The FMU's directional derivative of all OUTPUTS along seed (on knowns) and central
+    differences of the FMU's own outputs at h and h/2: (derivative, Richardson FD, mask of the
+    smooth values, difference relative to the largest value of each output's quantity). Smooth:
+    the central differences at h and h/2 agree, and so do the forward and backward ones at h/2
+    (no kink crossed, none at the pose: see tests/test_tangent.py)."""
     c.set(INPUTS, x)
-    knowns = [VR["ski[2].seg[9].pos.z"], VR["ski[2].seg[9].vel.x"], VR["ski[2].seg[3].quat.x"]]
-    seed = [1.0, 0.5, -0.2]
-    unknowns = [VR["ski[2].seg[9].force.z"], VR["ski[2].seg[12].torque.x"], VR["ski[2].Fn"]]
-    dd = np.array(c.fmu.getDirectionalDerivative(unknowns, knowns, seed))
-    h = 1e-7
-    y = []
-    for s in (h, -h):
+    dd = np.array(c.fmu.getDirectionalDerivative(OUTPUTS, knowns, seed))
+    cols = [INPUTS.index(k) for k in knowns]
+
+    def y(step):
         xs = x.copy()
-        for k, d in zip(knowns, seed):
-            xs[INPUTS.index(k)] += s * d
+        xs[cols] += step * np.asarray(seed)
         c.set(INPUTS, xs)
-        y.append(c.get(unknowns))
-    fd = (y[0] - y[1]) / (2 * h)
-    assert np.abs(fd).max() > 1.0
-    np.testing.assert_allclose(dd, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+        return c.get(OUTPUTS)
+
+    y0, yp, ym, yp2, ym2 = y(0.0), y(h), y(-h), y(h / 2), y(-h / 2)
+    c.set(INPUTS, x)
+    c1, c2 = (yp - ym) / (2 * h), (yp2 - ym2) / h
+    fw, bw = (yp2 - y0) / (h / 2), (y0 - ym2) / (h / 2)
+    quantity = np.array([_quantity(vr) for vr in OUTPUTS])
+    scale = np.zeros(len(OUTPUTS))
+    for q in set(quantity):
+        sel = quantity == q
+        scale[sel] = max(np.abs(c2[sel]).max(), np.abs(dd[sel]).max(), 1e-300)
+    ref = np.abs(c2) + 1e-6 * scale
+    smooth = (np.abs(c1 - c2) <= 1e-4 * ref) & (np.abs(fw - bw) <= 5e-2 * ref)
+    rich = (4.0 * c2 - c1) / 3.0
+    return dd, rich, smooth, np.abs(dd - rich) / scale
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
+def test_directional_derivatives_match_differences_of_the_fmu_outputs(native, version,
+                                                                      interface):
+    """fmi2/3GetDirectionalDerivative (the kernel's tangent) against central differences of the
+    FMU's own outputs (set inputs, get outputs), FMI 2.0 and 3.0, CS and ME, both laws: seeds on
+    a few inputs of one segment and on all 494 inputs at once (a quaternion seed need not be
+    tangent to |q| = 1: the FMU normalises q, and its derivative goes through that), on
+    skidding and carving poses. Compared where the differences say the outputs are smooth."""
+    rng = np.random.default_rng(30 + version)
+    skis = [load_ski("WC")] * 2
+    worst, compared, total = 0.0, 0, 0
+    for law in (1, 2):                  # the ContactLaw enumeration: elastic, hypoplastic
+        c = (Contact if interface == "CoSimulation" else ContactME)(native, version)
+        c.set_int([VR["law"]], [law])
+        c.init()
+        for p in range(3):
+            x = as_inputs(random_pose(rng, skis, skid=p % 2 == 0))
+            seeds = [([VR["ski[2].seg[9].pos.z"], VR["ski[2].seg[9].vel.x"],
+                       VR["ski[2].seg[3].quat.x"]], [1.0, 0.5, -0.2], 1e-6),
+                     (INPUTS, list(rng.normal(size=len(INPUTS))), 1e-6)]
+            for knowns, seed, h in seeds:
+                dd, fd, smooth, rel = fmu_fd_compare(c, x, knowns, seed, h)
+                assert np.abs(fd).max() > 1.0
+                compared += int(smooth.sum())
+                total += smooth.size
+                worst = max(worst, float(rel[smooth].max()))
+        c.free()
+    print(f"\nFMI {version} {interface}: compared {compared} of {total} output values "
+          f"({compared / total:.4f}), largest relative difference {worst:.3g}")
+    assert compared >= 0.97 * total and worst <= 1e-4
+
+
+def test_jacobian_structure_is_within_the_declared_dependencies(native):
+    """Each input's column of the Jacobian (one directional derivative per input; hypoplastic,
+    skidding) is nonzero only on outputs whose ModelStructure dependencies name that input, so
+    that a host may build a sparse Jacobian from the XML; and the structure is used: the
+    frontal rule's long-range entries occur."""
+    unzip, md, _ = native[2]
+    declared = {u.variable.valueReference: {d.valueReference for d in u.dependencies}
+                for u in md.outputs}
+    c = Contact(native, 2).init()
+    c.set(INPUTS, as_inputs(random_pose(np.random.default_rng(5), [load_ski("WC")] * 2,
+                                        skid=True)))
+    used = far = 0
+    seg = lambda vr: int(re.search(r"seg\[(\d+)\]", VARS[vr].name).group(1))   # noqa: E731
+    for vr in INPUTS:
+        col = np.array(c.fmu.getDirectionalDerivative(OUTPUTS, [vr], [1.0]))
+        for o, v in zip(OUTPUTS, col):
+            if v != 0.0:
+                assert vr in declared[o], f"d {VARS[o].name} / d {VARS[vr].name} = {v} is not declared"
+                used += 1
+                far += ".force." in VARS[o].name and seg(o) - seg(vr) >= 2
+    assert used > 5000 and far > 0
     c.free()
 
 

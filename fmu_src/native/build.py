@@ -300,10 +300,10 @@ def _capabilities(fmi_version: int) -> dict[str, str]:
               "canBeInstantiatedOnlyOncePerProcess": "false"}
     if fmi_version == 2:
         common.update(canNotUseMemoryManagementFunctions="false", canGetAndSetFMUstate="true",
-                      canSerializeFMUstate="true", providesDirectionalDerivative="false")
+                      canSerializeFMUstate="true", providesDirectionalDerivative="true")
     else:
         common.update(canGetAndSetFMUState="true", canSerializeFMUState="true",
-                      providesDirectionalDerivatives="false", providesAdjointDerivatives="false")
+                      providesDirectionalDerivatives="true", providesAdjointDerivatives="false")
     return common
 
 

@@ -27,8 +27,9 @@
 #define SET_INT32
 #define GET_STRING
 #define SET_STRING
-/* PROVIDES_DIRECTIONAL_DERIVATIVE stays undefined (and providesDirectionalDerivative="false")
- * until ski_fmu/csrc has skc_evaluate_tangent; model.c holds the code that then calls it. */
+/* fmi2/3GetDirectionalDerivative: the kernel's forward-mode tangent (skc_evaluate_tangent),
+ * exact for the branch each sub-segment takes (ski_contact.h, "derivatives") */
+#define PROVIDES_DIRECTIONAL_DERIVATIVE
 
 #define N_SKIS 2                 /* ski[1] left, ski[2] right */
 #define STRING_MAX_LEN 4096      /* ski_left / ski_right: a shipped name or a file path */

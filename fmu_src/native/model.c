@@ -216,8 +216,11 @@ Status getDirectionalDerivative(ModelInstance *comp, const unsigned int unknowns
 {
 #ifdef PROVIDES_DIRECTIONAL_DERIVATIVE
     /* One forward-mode tangent evaluation along the seed: the direction goes into the kernel's
-     * input layout (a known's slot is its place there), the output direction is read from the
-     * unknowns' slots. */
+     * input layout (a known's slot is its place there; the knowns are pose inputs, checked by
+     * the caller), the output direction is read from the unknowns' slots. Every output is a
+     * Float64 of the kernel (forces, torques, depths, totals): the depth's derivative is that
+     * of the deepest sub-segment's edge depth, |sum Fs| and |sum Ff| have derivative 0 where
+     * the sum is 0. */
     double inDot[N_POSE_VALUES], outDot[N_OUTPUT_VALUES];
     double *r = M(real);
     skc_params par;
@@ -227,6 +230,11 @@ Status getDirectionalDerivative(ModelInstance *comp, const unsigned int unknowns
     size_t i;
     if ((!M(skisLoaded) && loadSkis(comp) != OK) || buildPhysics(comp) != OK)
         return Error;               /* e.g. after an FMU state of other skis */
+    if (unconnected(comp)) {        /* the forces are held at 0 (calculateValues): so are theirs */
+        for (i = 0; i < nUnknowns; i++)
+            sensitivity[i] = 0.0;
+        return OK;
+    }
     memset(inDot, 0, sizeof inDot);
     for (i = 0; i < nKnowns; i++)
         inDot[VARIABLES[knowns[i]].slot - SLOT_POS] += seed[i];
