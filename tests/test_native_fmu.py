@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
 from fmi_helpers import Log, status_of
 from fmu_src import variables as V
@@ -55,13 +55,14 @@ class Contact:
     """One Co-Simulation instance of the FMI 2.0 or 3.0 FMU with a logger that records (status,
     category, message); the calls that matter here in both versions' spelling."""
 
+    CLASSES = {2: FMU2Slave, 3: FMU3Slave}
+
     def __init__(self, native, version, name="c", logging_on=False):
         unzip, md, _ = native[version]
         self.version, self.log = version, Log()
         self.records = self.log.records
-        cls = FMU2Slave if version == 2 else FMU3Slave
-        self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
-                       instanceName=name)
+        self.fmu = self.CLASSES[version](guid=md.guid, unzipDirectory=unzip,
+                                         modelIdentifier="SkiSnowContact", instanceName=name)
         if version == 2:
             self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=logging_on)
         else:
@@ -676,19 +677,7 @@ def test_bench_host_runs(built):
 class ContactME(Contact):
     """One Model Exchange instance (no states: initialisation, then continuous-time mode)."""
 
-    def __init__(self, native, version, name="me"):
-        from fmpy.fmi2 import FMU2Model
-        from fmpy.fmi3 import FMU3Model
-        unzip, md, _ = native[version]
-        self.version, self.log = version, Log()
-        self.records = self.log.records
-        cls = FMU2Model if version == 2 else FMU3Model
-        self.fmu = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier="SkiSnowContact",
-                       instanceName=name)
-        if version == 2:
-            self.fmu.instantiate(callbacks=self.log.callbacks)
-        else:
-            self.fmu.instantiate(logMessage=fmi3LogMessageCallback(self._log3))
+    CLASSES = {2: FMU2Model, 3: FMU3Model}
 
     def init(self):
         super().init()
