@@ -172,8 +172,9 @@ def bench_native(contact_fmu="build/SkiSnowContact.fmu", repeat: int = 2000, cyc
     """The native contact FMU (FMI 2.0 CS) against its kernel alone, side by side in one plain C
     process (fmu_src/native/bench.c, compiled with the FMU's own sources and flags): µs per
     set poses + doStep + get loads (also with one call per value, as FMPy's container makes
-    them), per set + get (the ME pattern), per skc_evaluate, and the resident memory after
-    ``cycles`` instantiate/initialise/free cycles."""
+    them), per set + get (the ME pattern), per skc_evaluate, per tangent (one direction,
+    6, 12, 24 directions in one call, fmi2GetDirectionalDerivative), and the resident memory
+    after ``cycles`` instantiate/initialise/free cycles."""
     import json
     import tempfile
     import zipfile
@@ -217,6 +218,12 @@ def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu", json_path=No
           f"same forces: {native['same_forces']}; "
           f"{native['cycles']} instantiate/free cycles: resident memory {native['rss_before_kb']} -> "
           f"{native['rss_after_kb']} kB")
+    multi = ", ".join(f"{n} directions {us:.0f} µs ({native['tangents_ratio'][n]:.1f}x, "
+                      f"{native['tangents_ratio'][n] / int(n):.2f}x per direction)"
+                      for n, us in native["tangents_us"].items())
+    print(f"  derivatives (forward mode, same batches): one direction {native['tangent_us']:.1f} µs "
+          f"({native['tangent_ratio']:.2f}x the kernel), fmi2GetDirectionalDerivative "
+          f"{native['fmu_dd_us']:.1f} µs ({native['fmu_dd_ratio']:.2f}x); in one call: {multi}")
     engines, containers = [], []
     for _ in range(rounds):
         engines.append(simulate(run, progress=False))

@@ -672,6 +672,8 @@ def test_bench_host_runs(built):
     r = bench_native(built["SkiSnowContact"], repeat=20, cycles=50)
     assert r["same_forces"] is True and r["n_inputs"] == 494 and r["rss_growth_kb"] <= 64
     assert r["kernel_us"] > 0 and r["fmu_cs_us"] > 0
+    assert r["tangent_us"] > r["kernel_us"] and r["fmu_dd_us"] > 0
+    assert set(r["tangents_us"]) == {"6", "12", "24"}
 
 
 class ContactME(Contact):

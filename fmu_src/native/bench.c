@@ -14,12 +14,20 @@
  *   fmu_cs_us       fmi2SetReal(494 poses) + fmi2DoStep + fmi2GetReal(228 loads + 6 totals)
  *   fmu_me_us       fmi2SetReal + fmi2GetReal (no step: the Model Exchange pattern)
  *   fmu_scalar_us   the CS pattern with one call per value (as FMPy's container FMU connects)
+ *   tangent_us      skc_evaluate_tangent: the outputs and their derivative along one direction
+ *   tangents_us     {"6": .., "12": .., "24": ..}: skc_evaluate_tangents of that many directions
+ *                   in one call (a Jacobian's columns), per call
+ *   fmu_dd_us       fmi2GetDirectionalDerivative of the 234 outputs read back along a seed on
+ *                   all 494 inputs
+ *   *_ratio         each tangent figure over kernel_us (per direction: ratio / n_dir)
  *   rss_growth_kb   resident memory added by CYCLES instantiate/initialise/free cycles
- * Times are medians of 15 batches of REPEAT calls, the kernel and the FMU batches alternating
- * (so a busy machine slows both alike).
+ * Times are medians of 15 batches of REPEAT calls (REPEAT / 10 for the multi-direction calls,
+ * at least 1), the kernel, tangent and FMU batches alternating (so a busy machine slows all
+ * alike). The directions are fixed pseudo-random numbers on every input.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -32,6 +40,10 @@
 #define N_BATCHES 15
 #define MAX_VARS 4096
 #define N_SKIS 2
+#define MAX_DIR 24               /* the most directions of one skc_evaluate_tangents call */
+#define N_MULTI 3
+static const int MULTI[N_MULTI] = {6, 12, 24};     /* n_dir of the multi-direction figures */
+#define N_POSE (N_SKIS * 19 * 13)
 
 typedef struct {
     fmi2InstantiateTYPE *instantiate;
@@ -43,6 +55,7 @@ typedef struct {
     fmi2GetRealTYPE *getReal;
     fmi2GetIntegerTYPE *getInteger;
     fmi2DoStepTYPE *doStep;
+    fmi2GetDirectionalDerivativeTYPE *directionalDerivative;
 } Api;
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
@@ -118,6 +131,16 @@ int main(int argc, char **argv)
     double omega[N_SKIS * 19 * 3], seg[N_SKIS * 19 * SKC_N_SEG_OUT];
     double totals[N_SKIS * SKC_N_TOTALS];
     double tk[N_BATCHES], tcs[N_BATCHES], tme[N_BATCHES], tsc[N_BATCHES];
+    double tt1[N_BATCHES], ttm[N_MULTI][N_BATCHES], tdd[N_BATCHES];
+    /* the directions: MAX_DIR of the kernel's inputs, their outputs, the FMU's seed */
+    static double dpos[MAX_DIR][N_SKIS * 19 * 3], dquat[MAX_DIR][N_SKIS * 19 * 4];
+    static double dvel[MAX_DIR][N_SKIS * 19 * 3], domega[MAX_DIR][N_SKIS * 19 * 3];
+    static double dseg[MAX_DIR][N_SKIS * 19 * SKC_N_SEG_OUT], dtot[MAX_DIR][N_SKIS * SKC_N_TOTALS];
+    static double seed[N_POSE], sens[MAX_VARS];
+    skc_inputs kdin[MAX_DIR];
+    skc_outputs kdout[MAX_DIR];
+    int repeat_multi, m;
+    double k_us;
     const char *shipped[1] = {"WC"};
     size_t nIn = 0, nOut = 0;
     int repeat, cycles, b, r, i, j;
@@ -158,6 +181,7 @@ int main(int argc, char **argv)
     *(void **)&api.getReal = symbol(lib, "fmi2GetReal");
     *(void **)&api.getInteger = symbol(lib, "fmi2GetInteger");
     *(void **)&api.doStep = symbol(lib, "fmi2DoStep");
+    *(void **)&api.directionalDerivative = symbol(lib, "fmi2GetDirectionalDerivative");
 
     /* the pose file: the token, the parameters' value references (H, p_star, mu, v_star,
        e1_ratio, e2_ratio, c_n; law, n_sub), the inputs with their values, the outputs */
@@ -222,12 +246,46 @@ int main(int argc, char **argv)
     kout.seg = seg;
     kout.totals = totals;
     kout.sub = NULL;
+    for (j = 0; j < MAX_DIR; j++) {     /* fixed pseudo-random directions on every input */
+        for (i = 0; i < N_SKIS * 19 * 3; i++) {
+            dpos[j][i] = sin(1.0 + 7.0 * j + 0.37 * i);
+            dvel[j][i] = sin(2.0 + 5.0 * j + 0.41 * i);
+            domega[j][i] = sin(3.0 + 3.0 * j + 0.43 * i);
+        }
+        for (i = 0; i < N_SKIS * 19 * 4; i++)
+            dquat[j][i] = 1e-1 * sin(4.0 + 11.0 * j + 0.29 * i);
+        kdin[j].pos = dpos[j];
+        kdin[j].quat = dquat[j];
+        kdin[j].vel = dvel[j];
+        kdin[j].omega = domega[j];
+        kdout[j].seg = dseg[j];
+        kdout[j].totals = dtot[j];
+        kdout[j].sub = NULL;
+    }
+    for (i = 0; i < N_POSE; i++)
+        seed[i] = sin(5.0 + 0.31 * i);
+    repeat_multi = repeat / 10 > 0 ? repeat / 10 : 1;
+    api.setReal(c, vrIn, nIn, in);      /* the directional derivative's pose from the start */
 
     for (b = 0; b < N_BATCHES; b++) {
         double t0 = now();
         for (r = 0; r < repeat; r++)
             skc_evaluate(model, &p, &kin, &kout, &err);
         tk[b] = (now() - t0) / repeat * 1e6;
+        t0 = now();
+        for (r = 0; r < repeat; r++)
+            skc_evaluate_tangent(model, &p, &kin, kdin, &kout, kdout, &err);
+        tt1[b] = (now() - t0) / repeat * 1e6;
+        for (m = 0; m < N_MULTI; m++) {
+            t0 = now();
+            for (r = 0; r < repeat_multi; r++)
+                skc_evaluate_tangents(model, &p, &kin, MULTI[m], kdin, &kout, kdout, &err);
+            ttm[m][b] = (now() - t0) / repeat_multi * 1e6;
+        }
+        t0 = now();
+        for (r = 0; r < repeat; r++)
+            api.directionalDerivative(c, vrOut, nOut, vrIn, nIn, seed, sens);
+        tdd[b] = (now() - t0) / repeat * 1e6;
         t0 = now();
         for (r = 0; r < repeat; r++) {
             api.setReal(c, vrIn, nIn, in);
@@ -262,13 +320,23 @@ int main(int argc, char **argv)
         api.freeInstance(start(&api, token, uri, &cb));
     rss1 = rss_kb();
     skc_model_free(model);
+    k_us = median(tk, N_BATCHES);
     printf("{\"kernel_us\": %.3f, \"fmu_cs_us\": %.3f, \"fmu_me_us\": %.3f, "
            "\"fmu_scalar_us\": %.3f, \"n_inputs\": %lu, "
            "\"n_outputs\": %lu, \"same_forces\": %s, \"cycles\": %d, \"rss_before_kb\": %ld, "
-           "\"rss_after_kb\": %ld, \"rss_growth_kb\": %ld}\n", median(tk, N_BATCHES),
+           "\"rss_after_kb\": %ld, \"rss_growth_kb\": %ld, ", k_us,
            median(tcs, N_BATCHES), median(tme, N_BATCHES), median(tsc, N_BATCHES),
            (unsigned long)nIn,
            (unsigned long)nOut, totals[3] == out[nOut - 3] ? "true" : "false", cycles, rss0,
            rss1, rss1 - rss0);
+    printf("\"tangent_us\": %.3f, \"tangent_ratio\": %.3f, \"fmu_dd_us\": %.3f, "
+           "\"fmu_dd_ratio\": %.3f, \"tangents_us\": {", median(tt1, N_BATCHES),
+           median(tt1, N_BATCHES) / k_us, median(tdd, N_BATCHES), median(tdd, N_BATCHES) / k_us);
+    for (m = 0; m < N_MULTI; m++)
+        printf("%s\"%d\": %.3f", m ? ", " : "", MULTI[m], median(ttm[m], N_BATCHES));
+    printf("}, \"tangents_ratio\": {");
+    for (m = 0; m < N_MULTI; m++)
+        printf("%s\"%d\": %.3f", m ? ", " : "", MULTI[m], median(ttm[m], N_BATCHES) / k_us);
+    printf("}}\n");
     return 0;
 }
