@@ -31,9 +31,12 @@ GCC_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math", "-ffp-c
 
 
 def api_functions() -> list[str]:
-    """The skc_* functions the header declares (SKC_API)."""
-    header = (CSRC / "ski_contact.h").read_text(encoding="ascii")
-    return re.findall(r"SKC_API\s+[\w\s\*]*?\b(skc_\w+)\s*\(", header)
+    """The skc_* and ske_* functions the headers declare (SKC_API)."""
+    names = []
+    for header in ("ski_contact.h", "ski_engine.h"):
+        text = (CSRC / header).read_text(encoding="ascii")
+        names += re.findall(r"SKC_API\s+[\w\s\*]*?\b(sk[ce]_\w+)\s*\(", text)
+    return names
 
 
 class BuildCLibrary(build_ext):
@@ -52,8 +55,11 @@ class BuildCLibrary(build_ext):
 setup(
     ext_modules=[Extension(
         "ski_fmu._ski_contact",
-        sources=[str(CSRC / "ski_contact.c")],
-        depends=[str(CSRC / "ski_contact.h"), str(CSRC / "ski_kernel.inc")],
+        # the contact kernel and the native coupled step of the engine (ski_engine.c reaches
+        # MuJoCo through function pointers: no MuJoCo headers or library at build time)
+        sources=[str(CSRC / "ski_contact.c"), str(CSRC / "ski_engine.c")],
+        depends=[str(CSRC / "ski_contact.h"), str(CSRC / "ski_kernel.inc"),
+                 str(CSRC / "ski_engine.h")],
         libraries=["m"],
     )],
     cmdclass={"build_ext": BuildCLibrary},

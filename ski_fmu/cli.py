@@ -73,7 +73,7 @@ def _cmd_simulate(args) -> int:
         raise UserError(f"--dt must be in (0, 0.01) s, got {args.dt}")
     if args.stop_time is not None and not args.stop_time > 0:
         raise UserError(f"--stop-time must be a positive time in s, got {args.stop_time}")
-    cfg = EngineConfig(dt=args.dt) if args.dt is not None else EngineConfig()
+    cfg = EngineConfig(dt=args.dt, integrator=args.integrator)
     if args.via == "fmu":
         from fmu_src.run import simulate_via_fmu
         if args.dt is not None:
@@ -85,12 +85,23 @@ def _cmd_simulate(args) -> int:
         res = simulate(run, law=args.law, snow=snow, v0=args.v0, config=cfg, stop_time=args.stop_time,
                        progress=not args.quiet and None)
     out = res.to_json()
+    scheme = f"{res.config.integrator}, dt = {res.config.dt:g} s" if args.via == "engine" \
+        else "container FMU"
     print(f"{run.name} {args.law}: H = {snow.H / 1e9:.3g} N/mm^3, p* = {snow.p_star / 1e3:.4g} kPa, "
-          f"v0 = {res.v0:.3g} m/s, heading {res.heading_deg:.0f} deg, dt = {cfg.dt:g} s")
-    reached = "reached" if res.reached_length else "NOT reached"
-    print(f"  track length {res.track_length:.2f} m ({reached}; run's s = {run.track_length:g} m) "
-          f"in {res.run_time:.3f} s (run's T = {run.run_time:g} s, "
-          f"{100 * (res.run_time / run.run_time - 1):+.1f} %)")
+          f"v0 = {res.v0:.3g} m/s, heading {res.heading_deg:.0f} deg ({scheme})")
+    passed = res.extra.get("passed_track_length_t_s")
+    if res.reached_length:
+        print(f"  track length {res.track_length:.2f} m (reached: the run's s = {run.track_length:g} m) "
+              f"in {res.run_time:.3f} s (run's T = {run.run_time:g} s, "
+              f"{100 * (res.run_time / run.run_time - 1):+.1f} %)")
+    elif passed is not None:
+        print(f"  stopped by --stop-time at t = {res.run_time:.3f} s after {res.track_length:.2f} m; "
+              f"it passed the run's s = {run.track_length:g} m at t = {passed:.3f} s (run's T = "
+              f"{run.run_time:g} s, {100 * (passed / run.run_time - 1):+.1f} %)")
+    else:
+        why = "stopped by --stop-time" if args.stop_time is not None else "time limit reached"
+        print(f"  track length {res.track_length:.2f} m in {res.run_time:.3f} s: {why} before the "
+              f"run's s = {run.track_length:g} m (run's T = {run.run_time:g} s)")
     attack = (f"max |attack angle| {out['max_attack_angle_deg']:.2f} deg; "
               if "max_attack_angle_deg" in out else "")
     print(f"  final speed {res.final_speed:.2f} m/s; {attack}end point ({res.ref[-1, 0]:.2f}, "
@@ -208,9 +219,11 @@ def _cmd_bench(args) -> int:
     if args.what == "contact":
         bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
     elif args.what == "run":
-        bench.bench_run(args.run)
+        bench.bench_run(args.run, json_path=args.json, rounds=args.rounds)
     elif args.what == "convergence":
-        bench.bench_convergence(args.run)
+        bench.bench_convergence(args.run, json_path=args.json, plot=args.plot, out=args.out)
+    elif args.what == "robustness":
+        bench.bench_robustness(json_path=args.json)
     elif args.what == "fmu":
         bench.bench_fmu(args.run, args.fmu, json_path=args.json)
     elif args.what == "model-form":
@@ -281,7 +294,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--p-star", type=float, help="ultimate shear pressure, kPa (default: the paper's fit)")
     s.add_argument("--v0", type=float, help="start speed, m/s (default: Table 1)")
     s.add_argument("--via", choices=["engine", "fmu"], default="engine")
-    s.add_argument("--dt", type=float, help="step, s (default 5e-5, the converged one)")
+    s.add_argument("--integrator", choices=["implicit", "explicit", "RK4", "implicitfast", "discrete"],
+                   default="implicit",
+                   help="implicit (default: the snow contact's Jacobian inside a linearly implicit "
+                        "step) or explicit (the accuracy reference: --integrator explicit --dt 2.5e-5); "
+                        "RK4, implicitfast, discrete: MuJoCo's, the contact explicit")
+    s.add_argument("--dt", type=float, help="step, s (default 1e-3 implicit, 5e-5 otherwise: the "
+                                            "converged ones)")
     s.add_argument("--stop-time", type=float, help="stop at this time instead of at the track length s")
     s.add_argument("--json", help="write the result JSON (DESIGN 9) to this file")
     s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
@@ -330,15 +349,20 @@ def build_parser() -> argparse.ArgumentParser:
     ch.add_argument("fmu", nargs="+", help="FMU files")
     ch.set_defaults(func=_cmd_check)
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["contact", "run", "convergence", "fmu", "model-form"],
-                   help="contact: µs per contact evaluation; run: wall time of a run; "
-                        "convergence: end-point change when the step is halved; model-form: every "
+    b.add_argument("what", choices=["contact", "run", "convergence", "robustness", "fmu", "model-form"],
+                   help="contact: µs per contact evaluation; run: wall time and accuracy of whole "
+                        "runs, the engine before the native step beside today's; convergence: track "
+                        "error against wall time of the schemes and steps; robustness: whole runs over "
+                        "snow x0.5-x3 and every effect's range; model-form: every "
                         "modelling choice and construction estimate moved, one at a time")
     b.add_argument("runs", nargs="*", metavar="RUN",
                    help="model-form: the runs (default: WC XT; a shipped name or a run JSON)")
     b.add_argument("--run", default="WC")
-    b.add_argument("--json", help="model-form, fmu: write the JSON here")
-    b.add_argument("--out", help="model-form: figure folder (default results/model-form)")
+    b.add_argument("--json", help="run, convergence, model-form, fmu: write the JSON here")
+    b.add_argument("--out", help="model-form, convergence: figure folder (default results/model-form, "
+                                 "results)")
+    b.add_argument("--plot", action="store_true", help="convergence: the front as a figure")
+    b.add_argument("--rounds", type=int, default=1, help="run: timed runs taking turns (best of)")
     b.add_argument("--workers", type=int, help="model-form: parallel simulations (default: one per core)")
     b.add_argument("--refit", action="store_true",
                    help="model-form: also fit the default's snow (and an edge-angle offset) to a survey "
@@ -366,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sy.add_argument("--out", required=True, help="survey CSV to write")
     sy.add_argument("--truth", help="also write the truth JSON (noise-free track, effects, ...) here")
-    sy.add_argument("--dt", type=float, help="simulation step, s (default: the synth fidelity, 2.5e-5)")
+    sy.add_argument("--dt", type=float, help="simulation step, s (default: the synth fidelity, 5e-4, implicit)")
     sy.add_argument("--n-sub", type=int, help="sub-segments per segment (default: the synth fidelity, 24)")
     sy.add_argument("--quiet", action="store_true", help="no progress display")
     sy.set_defaults(func=_cmd_synth)

@@ -1,10 +1,23 @@
 """The in-process engine: fixed-step coupling of the MuJoCo sledge and the contact model.
 
-One step (explicit coupling, DESIGN 5)::
+The steps run natively (ski_fmu/csrc/ski_engine.c through :class:`ski_fmu._cengine.NativeStepper`:
+no Python between MuJoCo and the contact); Python takes the records at the output rate. Two
+schemes (``EngineConfig.integrator``, DESIGN 5):
 
-    mj_step1   kinematics of the current state
-    contact    ContactModel.evaluate(segment poses and velocities)   -> forces, torques in S
-    mj_step2   dynamics with the snow forces applied, integrate by dt
+``"implicit"`` (default, dt = 1e-3 s): a linearly implicit Euler step in MuJoCo's metric with
+    the joint springs and dampers and the snow contact's Jacobian (its forward-mode tangent with
+    respect to each segment's velocity and pose) inside,
+    (M + h C + h^2 K - sum J^T (h B_v + h^2 B_x) J) dv = h f + h^2 (K-terms) v;
+    the step is chosen for accuracy, not for the stiffness of the joints or the snow.
+``"explicit"`` (dt = 5e-5 s; ``--integrator explicit --dt 2.5e-5`` is the accuracy reference):
+    the explicit coupling ::
+
+        mj_step1   kinematics of the current state
+        contact    forces and torques of the current segment poses and velocities, in S
+        mj_step2   dynamics with the snow forces applied, MuJoCo's Euler step by dt
+
+    MuJoCo's other integrators (``"RK4"``, ``"implicitfast"``, ``"discrete"``) run this explicit
+    coupling with the contact held over the step.
 
 Start (DESIGN 5): the skis are carved to Howe's shape, lowered onto the snow and *settled*
 under the snow-normal component of gravity with the sledge at rest (``settle_time``), so that
@@ -23,13 +36,13 @@ import sys
 import time as _time
 from dataclasses import dataclass, field, replace
 
-import numba
 import numpy as np
 
+from . import _cengine as _ce
 from .contact import ContactModel, Snow
 from .effects import AIR_DENSITY, Effects
 from .runs import Run, load_run
-from .sledge import DEFAULT_DT, DEFAULT_INTEGRATOR, REFERENCE_SEGMENT, RunSetup, SledgeModel, load_sledge
+from .sledge import DEFAULT_DT, REFERENCE_SEGMENT, RunSetup, SledgeModel, load_sledge
 from .ski import N_SEGMENTS
 
 RIGHT = 1                    # array index of the right (outside) ski, ski[2]
@@ -43,25 +56,77 @@ class SimulationError(RuntimeError):
     """A simulation that diverged or cannot run; the message is one line for the user."""
 
 
+INTEGRATORS = ("implicit", "explicit", "Euler", "implicitfast", "discrete", "RK4")
+# s, the default step of each scheme: the implicit one is chosen for accuracy (README, ``ski-fmu
+# bench convergence``), the explicit one is bounded by the joints (Euler: dt < 2 / omega_max,
+# 1.0e-4 s on XT) and the snow contact
+DEFAULT_DT_IMPLICIT = 1e-3
+
+
 @dataclass(frozen=True)
 class EngineConfig:
     """Numerical settings of a run. The defaults are the converged ones (see README, ``ski-fmu
-    bench convergence``); tests use coarser ones where they say so."""
+    bench convergence``); tests use coarser ones where they say so.
 
-    dt: float = DEFAULT_DT                 # s, MuJoCo step = coupling step
-    integrator: str = DEFAULT_INTEGRATOR
+    ``integrator``: ``"implicit"`` (default) or ``"explicit"`` (the reference; also MuJoCo's
+    ``"Euler"``, the same), or MuJoCo's ``"RK4"``, ``"implicitfast"``, ``"discrete"`` with the
+    contact explicit. ``dt`` None: 1e-3 s implicit, 5e-5 s otherwise. ``theta`` (1: implicit
+    Euler), ``pose_jacobian``, ``pose_every`` and ``jacobian`` ("tangent" exact, or
+    "differences") tune the implicit step (the convergence study)."""
+
+    dt: float | None = None                # s, step = coupling step (None: the scheme's default)
+    integrator: str = "implicit"
     n_sub: int = 16                        # sub-segments per segment (paper: 16)
     record_interval: float = 0.01          # s between recorded samples
     check_interval: float = 1e-3           # s between divergence / stop checks
     settle_time: float = 0.3               # s of settling before t = 0
     time_limit_factor: float = 2.0         # stop at this multiple of the run's T if s is not reached
     energy_check: bool = True
+    theta: float = 1.0
+    pose_jacobian: str = "full"
+    pose_every: int = 1
+    jacobian: str = "differences"
 
     def __post_init__(self):
-        if not (0 < self.dt < 0.01):
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {self.integrator!r}: use one of "
+                             f"{', '.join(INTEGRATORS)}")
+        if self.dt is None:
+            object.__setattr__(self, "dt", DEFAULT_DT_IMPLICIT if self.integrator == "implicit"
+                               else DEFAULT_DT)
+        if isinstance(self.dt, bool) or not isinstance(self.dt, (int, float)) \
+                or not (0 < self.dt < 0.01):
             raise ValueError(f"dt must be in (0, 0.01) s, got {self.dt!r}")
         if self.record_interval < self.dt or self.check_interval < self.dt:
-            raise ValueError("record_interval and check_interval must not be below dt")
+            raise ValueError(f"record_interval and check_interval must not be below dt "
+                             f"({self.dt:g} s)")
+        if not 0.5 <= self.theta <= 1.0:
+            raise ValueError(f"theta must be in [0.5, 1], got {self.theta!r}")
+        if int(self.pose_every) != self.pose_every or self.pose_every < 1:
+            raise ValueError(f"pose_every must be an integer >= 1, got {self.pose_every!r}")
+        if self.pose_jacobian not in ("none", "diagonal", "full"):
+            raise ValueError(f"pose_jacobian must be 'none', 'diagonal' or 'full', got "
+                             f"{self.pose_jacobian!r}")
+        if self.jacobian not in ("tangent", "differences"):
+            raise ValueError(f"jacobian must be 'tangent' or 'differences', got {self.jacobian!r}")
+
+    @property
+    def scheme(self) -> str:
+        """"implicit" or "explicit" (the native step's scheme)."""
+        return "implicit" if self.integrator == "implicit" else "explicit"
+
+    @property
+    def mujoco_integrator(self) -> str:
+        """The MuJoCo integrator of the model (the explicit scheme's mj_step2)."""
+        return "Euler" if self.integrator in ("implicit", "explicit") else self.integrator
+
+    def stepper(self, mbs, contact, **kw):
+        """A :class:`ski_fmu._cengine.NativeStepper` of these settings for the models."""
+        from ._cengine import NativeStepper
+        return NativeStepper(mbs, contact, scheme=self.scheme, dt=self.dt, theta=self.theta,
+                             pose_jacobian=self.pose_jacobian,
+                             pose_every=int(self.pose_every), jacobian=self.jacobian,
+                             **kw)
 
 
 @dataclass
@@ -150,69 +215,18 @@ def _attack_deg(vel_ref, x_axis) -> float:
     return math.degrees(math.atan2(ax * vy - ay * vx, ax * vx + ay * vy))
 
 
-def coupled_step(mbs: SledgeModel, contact: ContactModel, result, hook=None):
-    """One explicit coupling step from the kinematics last computed: contact forces of the current
-    state, mj_step2 with them applied, then mj_step1 so that the kinematics (and what is recorded)
-    belong to the new time. Returns the contact result of the state the step started from.
-
-    ``hook`` (optional, e.g. :class:`EffectHook`): ``hook.before_contact(state)`` gets the segment
-    state before the contact evaluation, ``hook.after_forces()`` runs after the snow forces are
-    applied and before mj_step2 (to add forces of its own). Without it the step is unchanged."""
-    state = mbs.segment_state()
-    if hook is not None:
-        hook.before_contact(state)
-    out = contact.evaluate_into(*state, result)
-    mbs.apply_forces(out.force, out.torque)
-    if hook is not None:
-        hook.after_forces()
-    mbs.step2()
-    mbs.step1()
-    return out
-
-
-@numba.njit(cache=True)
-def _drag_kernel(cvel, subtree_com, xipos, xfrc, body, root, k_drag, add):
-    """Air drag -k |v| v (k = rho CdA / 2) at the centre of mass of ``body``, v its velocity
-    (cvel: angular, linear at the root's subtree CoM); added to (``add``) or set as its
-    xfrc_applied force (torque about the CoM: none)."""
-    wx, wy, wz = cvel[body, 0], cvel[body, 1], cvel[body, 2]
-    rx = xipos[body, 0] - subtree_com[root, 0]
-    ry = xipos[body, 1] - subtree_com[root, 1]
-    rz = xipos[body, 2] - subtree_com[root, 2]
-    vx = cvel[body, 3] + wy * rz - wz * ry
-    vy = cvel[body, 4] + wz * rx - wx * rz
-    vz = cvel[body, 5] + wx * ry - wy * rx
-    c = -k_drag * math.sqrt(vx * vx + vy * vy + vz * vz)
-    if add:
-        xfrc[body, 0] += c * vx
-        xfrc[body, 1] += c * vy
-        xfrc[body, 2] += c * vz
-    else:
-        for i in range(6):
-            xfrc[body, i] = 0.0
-        xfrc[body, 0] = c * vx
-        xfrc[body, 1] = c * vy
-        xfrc[body, 2] = c * vz
-
-
 class EffectHook:
-    """The per-step part of the effects (ski_fmu.effects) for :func:`coupled_step`: speed
-    friction (mu = mu0 + dmu_dv v of the reference point, written into the contact model's
-    parameters before each evaluation) and air drag (on the sledge body's centre of mass, after
-    the snow forces are applied). The other effects change the model set-up (``build_models``)."""
+    """The per-step part of the effects (ski_fmu.effects): speed friction (mu = mu0 + dmu_dv v
+    of the reference point) and air drag (-k |v| v on the sledge body's centre of mass, k =
+    rho CdA / 2). The native step applies both (its ``k_mu``, ``k_drag``); ``before_contact``
+    sets the speed friction's mu for a contact evaluation made in Python (the records). The
+    other effects change the model set-up (``build_models``)."""
 
     def __init__(self, mbs: SledgeModel, contact: ContactModel, effects: Effects):
         self.mbs, self.contact = mbs, contact
         self.mu0 = contact.snow.mu
         self.k_mu = float(effects.speed_friction)
         self.k_drag = 0.5 * AIR_DENSITY * float(effects.air_drag)
-        b = mbs.sledge_body
-        # apply_forces writes xfrc_applied of the segment bodies only: if the sledge body is not
-        # among them nobody else writes its row, and the drag is set (adding would accumulate)
-        self._add = bool(np.any(mbs._body == b))
-        d = mbs.data
-        self._args = (d.cvel, d.subtree_com, d.xipos, d.xfrc_applied, b,
-                      int(mbs.model.body_rootid[b]), self.k_drag, self._add)
 
     @property
     def active(self) -> bool:
@@ -224,32 +238,30 @@ class EffectHook:
             mu = self.mu0 + self.k_mu * math.hypot(v[0], v[1])
             self.contact.set_mu(mu if mu > 0.0 else 0.0)
 
-    def after_forces(self):
-        if self.k_drag != 0.0:
-            _drag_kernel(*self._args)
-
 
 def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0: float,
-                settle_time: float, bend: str = "howe") -> None:
+                settle_time: float, bend: str = "howe", config: EngineConfig | None = None) -> None:
     """The start of a run (DESIGN 5): skis carved to Howe's shape (``bend="rest"``: left in
     their rest shape), set on the snow and settled at rest under the snow-normal component of
-    gravity for ``settle_time`` (coupled with ``contact``), then the reference point put at the
-    origin and the whole sledge given ``v0`` along the heading. Leaves ``mbs`` at t = 0 with its
-    kinematics computed. Shared by the engine and the Sledge FMU."""
+    gravity for ``settle_time`` (coupled with ``contact`` by the native step of ``config``; None:
+    the engine's default), then the reference point put at the origin and the
+    whole sledge given ``v0`` along the heading. Leaves ``mbs`` at t = 0 with its kinematics
+    computed. Shared by the engine and the Sledge FMU."""
     import mujoco
     m, d = mbs.model, mbs.data
+    config = EngineConfig() if config is None else config
     mbs.reset(heading_deg, 0.0, bend="howe" if bend == "howe" else None)
     g_full = m.opt.gravity.copy()
     m.opt.gravity[:] = (0.0, 0.0, g_full[2])
-    result = contact.new_result()
     try:
+        stepper = config.stepper(mbs, contact)
         mbs.step1()
-        for _ in range(int(round(settle_time / m.opt.timestep))):
-            coupled_step(mbs, contact, result)
+        status, _ = stepper.step(int(round(settle_time / config.dt)))
     finally:
         m.opt.gravity[:] = g_full
-    if not np.all(np.isfinite(d.qpos)):
-        raise SimulationError("the settling phase diverged (NaN); try a smaller dt")
+    if status != 0 or not np.all(np.isfinite(d.qpos)):
+        raise SimulationError(f"the settling phase diverged ({stepper.error_message(status)}); "
+                              "try a smaller dt")
     mujoco.mj_kinematics(m, d)
     d.qpos[0:2] -= d.xpos[mbs.ref_body, 0:2]
     d.qvel[:] = 0.0
@@ -266,7 +278,7 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
     hook)``. slope_offset / edge_angle_offset go into the RunSetup, extra_mass into the sledge
     body, plastic_snow switches the law to hypoplastic with its e-ratios, snow_gradient and
     hardness_step into the contact model; ``hook`` (an :class:`EffectHook`, or None when no
-    per-step effect is on) does speed friction and air drag in :func:`coupled_step`. ``form``
+    per-step effect is on) holds speed friction and air drag for the native step. ``form``
     (:class:`ski_fmu.modelform.ModelForm`) goes into the sledge model and the contact's forms."""
     from .contact import LAWS
     effects = Effects() if effects is None else effects
@@ -287,7 +299,7 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
             raise ValueError(f"extra_mass {effects.extra_mass:g} kg leaves the sledge "
                              f"({sl.mass:g} kg) without mass")
         sledge = replace(sl, mass=sl.mass + effects.extra_mass)
-    mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.integrator,
+    mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.mujoco_integrator,
                       dt=config.dt, form=form)   # energy() computes it on demand: no per-step cost
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub,
                            snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step,
@@ -330,13 +342,12 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     sub_len = np.stack([s.length for s in mbs.skis]) / config.n_sub       # (2, 19) m
     d = mbs.data
 
-    result = contact.new_result()
     rec_result = contact.new_result()
 
     settle = config.settle_time
     if effects.extra_mass != 0.0:
         settle = max(settle, EXTRA_MASS_SETTLE_TIME)
-    start_state(mbs, contact, heading, v0, settle, bend=mbs.form.prebend)
+    start_state(mbs, contact, heading, v0, settle, bend=mbs.form.prebend, config=config)
     roll0 = math.asin(max(-1.0, min(1.0, d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1])))
     t_end = stop_time if stop_time is not None else config.time_limit_factor * run.run_time
     n_steps = int(math.ceil(t_end / config.dt - 1e-9))
@@ -350,7 +361,6 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     vary = contact.snow_gradient != 0.0 or contact.hardness_step is not None
     n_done = 0
     length = 0.0
-    last_xy = np.zeros(2)
     reached = False
     run_time = t_end
     e0 = None
@@ -398,38 +408,37 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     if on_divergence not in ("raise", "stop"):
         raise ValueError(f"on_divergence must be 'raise' or 'stop', got {on_divergence!r}")
     diverged = None
+    stepper = config.stepper(mbs, contact, k_mu=hook.k_mu if hook else 0.0,
+                             k_drag=hook.k_drag if hook else 0.0, check_every=chk_every,
+                             target_length=run.track_length if stop_time is None else 0.0,
+                             thickness=thickness)
     mbs.step1()
     record()
-    last_xy[:] = buf["ref"][0]
+    stepper.reset_path()
+    k = 0
     try:
         try:
-            for k in range(1, n_steps + 1):
-                out = coupled_step(mbs, contact, result, hook)
-                if k % chk_every == 0 or k == n_steps:
-                    xy = d.xpos[mbs.ref_body, 0:2]
-                    if not np.all(np.isfinite(xy)):
-                        raise SimulationError(f"simulation diverged at t = {d.time:.3f} s (NaN in the "
-                                              "state); try a smaller dt")
-                    step_len = math.hypot(xy[0] - last_xy[0], xy[1] - last_xy[1])
-                    over = out.depth - thickness
-                    if np.any(over > 0):
-                        s_, i_ = np.unravel_index(int(np.argmax(over)), over.shape)
-                        raise SimulationError(
-                            f"simulation diverged at t = {d.time:.3f} s: ski[{s_ + 1}].seg[{i_}] is "
-                            f"{out.depth[s_, i_] * 1e3:.1f} mm deep in the snow, more than the ski is "
-                            f"thick ({thickness[s_, i_] * 1e3:.1f} mm); try a smaller dt or harder snow")
-                    if stop_time is None and length + step_len >= run.track_length:
-                        frac = (run.track_length - length) / step_len if step_len > 0 else 1.0
-                        run_time = d.time - (1.0 - frac) * chk_every * config.dt
-                        length = run.track_length
-                        reached = True
-                        last_xy[:] = xy
-                        record()
-                        break
-                    length += step_len
-                    last_xy[:] = xy
-                    if bar is not None and k % (chk_every * 50) == 0:
-                        bar.update(round(d.time - bar.n, 2))
+            while k < n_steps:
+                n = min(rec_every - k % rec_every, n_steps - k)
+                status, rep = stepper.step(n, check_at_end=k + n == n_steps)
+                k += rep.steps
+                length = rep.length
+                if status == _ce.ERR_DEPTH:
+                    s_, i_ = divmod(rep.segment, N_SEGMENTS)
+                    raise SimulationError(
+                        f"simulation diverged at t = {d.time:.3f} s: ski[{s_ + 1}].seg[{i_}] is "
+                        f"{rep.value * 1e3:.1f} mm deep in the snow, more than the ski is "
+                        f"thick ({thickness[s_, i_] * 1e3:.1f} mm); try a smaller dt or harder snow")
+                if status != 0:
+                    raise SimulationError(f"simulation diverged at t = {d.time:.3f} s "
+                                          f"({stepper.error_message(status)}); try a smaller dt")
+                if rep.reached:
+                    run_time = d.time - (1.0 - rep.frac) * chk_every * config.dt
+                    reached = True
+                    record()
+                    break
+                if bar is not None and k % (chk_every * 50) < n:
+                    bar.update(round(d.time - bar.n, 2))
                 if k % rec_every == 0:
                     record()
         except SimulationError as exc:
@@ -446,6 +455,20 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                     track_length=float(length), run_time=float(run_time), reached_length=reached,
                     target_length=run.track_length, wall_time=_time.perf_counter() - wall0,
                     extra={"effects": effects.to_json(), "total_mass_kg": mbs.total_mass})
+    if stop_time is not None and length >= run.track_length:
+        # the run went past s before --stop-time: when (along the recorded track)
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(res.ref, axis=0).T))])
+        i = int(np.searchsorted(cum, run.track_length))
+        if 0 < i < len(cum):
+            w = (run.track_length - cum[i - 1]) / (cum[i] - cum[i - 1])
+            res.extra["passed_track_length_t_s"] = float(res.t[i - 1] + w * (res.t[i] - res.t[i - 1]))
+    if config.scheme == "implicit":
+        # steps whose matrix needed a smaller pose block than configured (ski_engine.h)
+        rep = stepper.step(0)[1]
+        res.extra["implicit_fallback_steps"] = int(rep.fallbacks)
+        # sub-steps taken against the steps (> 1 where a step chattered, see ski_engine.c)
+        res.extra["implicit_substeps_per_step"] = rep.substeps / max(1, k)
+        res.extra["implicit_max_substeps"] = 2 ** int(rep.max_level)
     if not mbs.form.is_default:
         res.extra["model_form"] = mbs.form.changes()
     if diverged:

@@ -1,0 +1,864 @@
+/*
+ * ski_engine.c -- the coupled sledge-contact step, natively (see ski_engine.h for the schemes).
+ * C99, libm only; MuJoCo is reached through the function pointers the caller hands over.
+ */
+#include "ski_engine.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define N_SEG SKC_N_SEGMENTS
+#define N_W 6                    /* force and torque per segment: the rows of B */
+#define MAX_NV 4096              /* keeps nv * nv well inside size_t on any platform */
+
+/* forward-difference steps of the contact Jacobian where the tangent is not used: small
+ * against the scales of the contact (v* = 0.03 m/s, the shear crossing; depths ~1 mm; widths
+ * ~0.1 m, so 1e-6 rad moves an edge by 0.1 um), large against round-off of the forces */
+#define FD_VEL 1e-6              /* m/s */
+#define FD_OMEGA 1e-5            /* rad/s */
+#define FD_POS 1e-8              /* m */
+#define FD_ROT 1e-7              /* rad */
+
+/* directions of the contact Jacobian: v_x, v_y, v_z, omega_x, omega_y, omega_z of every segment;
+ * then the pose: p_z and rotations about the x, y, z axes of S. The plan position (p_x, p_y) is
+ * left out: the contact depends on it only through the snow's variation along the slope (a few
+ * per cent per metre at most), a stiffness far below the others */
+#define N_DIR_VEL 6
+#define N_DIR_POSE 4
+#define N_DIR (N_DIR_VEL + N_DIR_POSE)
+#define DIR_PZ 6                 /* the translation direction; DIR_PZ + 1 + a: rotation about a */
+
+struct ske_engine {
+    ske_mujoco mj;
+    ske_arrays a;
+    ske_config c;
+    skc_model *contact;
+    int n_skis, nv, n_seg;
+    int structure_done;          /* the column lists of the segment Jacobians are known */
+    long n_implicit;             /* implicit steps taken (the pose block's age) */
+    long n_steps;                /* steps taken (for the checks) */
+    long fallbacks;              /* implicit steps that fell back to a smaller pose block */
+    double *chat;                /* [n_seg][4] chatter detection: last force x, y, its change */
+    int chattered, level, quiet, max_level;   /* sub-stepping (see chatter) */
+    long substeps;               /* implicit sub-steps taken */
+    double length, last_xy[2];   /* plan path of the reference point at the checks */
+    double *thickness;           /* [n_seg] or NULL */
+    int *seg_body, *seg_root;
+    /* segment state and contact outputs (SKC layouts) */
+    double *pos, *quat, *vel, *omega, *seg, *totals;
+    double *pos2, *quat2, *vel2, *omega2, *seg2;     /* perturbed copies (finite differences) */
+    double *B;                   /* [n_seg][6][6]: d W / d (v, omega), then the combined matrix */
+    double *Bx;                  /* [n_seg][6][6]: d W / d (p, theta), lumped */
+    double *jacp, *jacr;         /* [3][nv] scratch of mj_jacBody */
+    int *ncol, *col;             /* per segment: number and list (max nv) of non-zero columns */
+    double *Jc;                  /* [n_seg][6][nv] the segment Jacobians on their columns */
+    double *A, *f, *dv, *vq;     /* [nv][nv], [nv] x 3 */
+    int *anc_start, *anc;        /* ancestors of each DOF (dof_parent chain), flat */
+    double *G;                   /* [6][nv] scratch: B J */
+    /* the tangent's directions (SKE_JAC_TANGENT): N_DIR_VEL velocity and N_DIR_POSE pose
+     * directions of all segments at once, their inputs (a shared block of zeros where a
+     * direction has none) and outputs */
+    double *dir_in, *zeros, *dir_seg, *dir_tot;
+    skc_inputs din[N_DIR];
+    skc_outputs dout[N_DIR];
+};
+
+static void set_msg(char *msg, size_t size, const char *text)
+{
+    if (msg != NULL && size > 0)
+        snprintf(msg, size, "%s", text);
+}
+
+/* the tangent directions (N_DIR above): the velocity directions and p_z are constant (unit
+ * components of every segment); the rotations are set from the quaternions at each use */
+static int set_directions(ske_engine *e)
+{
+    const size_t n3 = (size_t)e->n_seg * 3, n4 = (size_t)e->n_seg * 4;
+    const size_t n7 = (size_t)e->n_seg * SKC_N_SEG_OUT;
+    const size_t per = n3 + n4;          /* each direction owns one vel/pos row and one quat */
+    int d, k;
+    e->dir_in = (double *)calloc(N_DIR * per + n4
+                                 + N_DIR * (n7 + SKC_N_TOTALS * (size_t)e->n_skis),
+                                 sizeof(double));
+    if (e->dir_in == NULL)
+        return 0;
+    e->zeros = e->dir_in + N_DIR * per;
+    e->dir_seg = e->zeros + n4;
+    e->dir_tot = e->dir_seg + N_DIR * n7;
+    for (d = 0; d < N_DIR; d++) {
+        double *own = e->dir_in + (size_t)d * per;      /* the direction's non-zero row */
+        double *q = own + n3;
+        e->din[d].pos = e->zeros;
+        e->din[d].quat = e->zeros;
+        e->din[d].vel = e->zeros;
+        e->din[d].omega = e->zeros;
+        if (d < 3)
+            e->din[d].vel = own;
+        else if (d < N_DIR_VEL)
+            e->din[d].omega = own;
+        else if (d == DIR_PZ)
+            e->din[d].pos = own;
+        else
+            e->din[d].quat = q;
+        for (k = 0; k < e->n_seg && d <= DIR_PZ; k++)
+            own[3 * k + (d == DIR_PZ ? 2 : d % 3)] = 1.0;
+        e->dout[d].seg = e->dir_seg + (size_t)d * n7;
+        e->dout[d].totals = e->dir_tot + (size_t)d * SKC_N_TOTALS * (size_t)e->n_skis;
+        e->dout[d].sub = NULL;
+    }
+    return 1;
+}
+
+void ske_free(ske_engine *e)
+{
+    if (e == NULL)
+        return;
+    free(e->seg_body);
+    free(e->seg_root);
+    free(e->pos);
+    free(e->B);
+    free(e->jacp);
+    free(e->ncol);
+    free(e->col);
+    free(e->Jc);
+    free(e->A);
+    free(e->anc_start);
+    free(e->anc);
+    free(e->thickness);
+    free(e->dir_in);
+    free(e->chat);
+    free(e);
+}
+
+ske_engine *ske_create(const ske_mujoco *mj, const ske_arrays *arr, const ske_config *cfg,
+                       skc_model *contact, char *msg, size_t msg_size)
+{
+    ske_engine *e;
+    int n_skis, nv, n_seg, k, i, total;
+    size_t n3, n4, n7;
+    if (mj == NULL || arr == NULL || cfg == NULL || contact == NULL) {
+        set_msg(msg, msg_size, "ske_create: a required argument is NULL");
+        return NULL;
+    }
+    n_skis = skc_model_n_skis(contact);
+    nv = arr->nv;
+    n_seg = cfg->n_segments;
+    if (n_skis < 1 || n_seg != n_skis * N_SEG) {
+        set_msg(msg, msg_size, "ske_create: n_segments must be the contact model's skis x 19");
+        return NULL;
+    }
+    if (nv < 1 || nv > MAX_NV) {
+        set_msg(msg, msg_size, "ske_create: nv out of range");
+        return NULL;
+    }
+    if (cfg->scheme != SKE_EXPLICIT && cfg->scheme != SKE_IMPLICIT) {
+        set_msg(msg, msg_size, "ske_create: scheme must be SKE_EXPLICIT or SKE_IMPLICIT");
+        return NULL;
+    }
+    if (!(cfg->dt > 0.0 && isfinite(cfg->dt))) {
+        set_msg(msg, msg_size, "ske_create: dt must be finite and > 0");
+        return NULL;
+    }
+    if (cfg->jacobian_method != SKE_JAC_TANGENT && cfg->jacobian_method != SKE_JAC_DIFFERENCES) {
+        set_msg(msg, msg_size, "ske_create: jacobian_method must be SKE_JAC_TANGENT or "
+                "SKE_JAC_DIFFERENCES");
+        return NULL;
+    }
+    if (cfg->check_every < 1) {
+        set_msg(msg, msg_size, "ske_create: check_every must be >= 1");
+        return NULL;
+    }
+    if (cfg->scheme == SKE_IMPLICIT && cfg->pose_every < 1) {
+        set_msg(msg, msg_size, "ske_create: pose_every must be >= 1");
+        return NULL;
+    }
+    if (cfg->scheme == SKE_IMPLICIT && !(cfg->theta >= 0.5 && cfg->theta <= 1.0)) {
+        set_msg(msg, msg_size, "ske_create: theta must be in [0.5, 1]");
+        return NULL;
+    }
+    if (mj->step1 == NULL || mj->step2 == NULL || mj->jac_body == NULL
+            || mj->jac_body_com == NULL || mj->full_m == NULL || mj->integrate_pos == NULL
+            || arr->qpos == NULL || arr->qvel == NULL || arr->qfrc_passive == NULL
+            || arr->qfrc_bias == NULL || arr->xpos == NULL || arr->xquat == NULL
+            || arr->xipos == NULL || arr->cvel == NULL || arr->subtree_com == NULL
+            || arr->xfrc_applied == NULL || arr->dof_damping == NULL
+            || arr->dof_stiffness == NULL || arr->dof_parent == NULL || cfg->seg_body == NULL
+            || cfg->seg_root == NULL) {
+        set_msg(msg, msg_size, "ske_create: a MuJoCo function or array is NULL");
+        return NULL;
+    }
+    for (k = 0; k < nv; k++) {
+        if (arr->dof_parent[k] >= k || arr->dof_parent[k] < -1) {
+            set_msg(msg, msg_size, "ske_create: dof_parent must point to an earlier DOF (MuJoCo's "
+                    "order) or be -1");
+            return NULL;
+        }
+    }
+    e = (ske_engine *)calloc(1, sizeof *e);
+    if (e == NULL) {
+        set_msg(msg, msg_size, "ske_create: out of memory");
+        return NULL;
+    }
+    e->mj = *mj;
+    e->a = *arr;
+    e->c = *cfg;
+    e->contact = contact;
+    e->n_skis = n_skis;
+    e->nv = nv;
+    e->n_seg = n_seg;
+    n3 = (size_t)n_seg * 3;
+    n4 = (size_t)n_seg * 4;
+    n7 = (size_t)n_seg * SKC_N_SEG_OUT;
+    e->seg_body = (int *)malloc(sizeof(int) * (size_t)n_seg);
+    e->seg_root = (int *)malloc(sizeof(int) * (size_t)n_seg);
+    /* one block for the segment state: pos quat vel omega seg totals, then the copies */
+    e->pos = (double *)calloc(2 * (n3 + n4 + n3 + n3 + n7) + SKC_N_TOTALS * (size_t)n_skis,
+                              sizeof(double));
+    e->B = (double *)calloc(2 * (size_t)n_seg * 36, sizeof(double));
+    e->jacp = (double *)calloc(6 * (size_t)nv, sizeof(double));
+    e->ncol = (int *)calloc((size_t)n_seg, sizeof(int));
+    e->col = (int *)calloc((size_t)n_seg * (size_t)nv, sizeof(int));
+    e->Jc = (double *)calloc((size_t)n_seg * 6 * (size_t)nv, sizeof(double));
+    e->A = (double *)calloc((size_t)nv * (size_t)nv + 3 * (size_t)nv + 6 * (size_t)nv,
+                            sizeof(double));
+    e->anc_start = (int *)calloc((size_t)nv + 1, sizeof(int));
+    if (e->seg_body == NULL || e->seg_root == NULL || e->pos == NULL || e->B == NULL
+            || e->jacp == NULL || e->ncol == NULL || e->col == NULL || e->Jc == NULL
+            || e->A == NULL || e->anc_start == NULL) {
+        ske_free(e);
+        set_msg(msg, msg_size, "ske_create: out of memory");
+        return NULL;
+    }
+    memcpy(e->seg_body, cfg->seg_body, sizeof(int) * (size_t)n_seg);
+    memcpy(e->seg_root, cfg->seg_root, sizeof(int) * (size_t)n_seg);
+    e->c.seg_body = e->seg_body;
+    e->c.seg_root = e->seg_root;
+    if (cfg->thickness != NULL) {
+        e->thickness = (double *)malloc(sizeof(double) * (size_t)n_seg);
+        if (e->thickness == NULL) {
+            ske_free(e);
+            set_msg(msg, msg_size, "ske_create: out of memory");
+            return NULL;
+        }
+        memcpy(e->thickness, cfg->thickness, sizeof(double) * (size_t)n_seg);
+    }
+    e->c.thickness = e->thickness;
+    e->chat = (double *)calloc(4 * (size_t)n_seg, sizeof(double));
+    if (e->chat == NULL || !set_directions(e)) {
+        ske_free(e);
+        set_msg(msg, msg_size, "ske_create: out of memory");
+        return NULL;
+    }
+    e->quat = e->pos + n3;
+    e->vel = e->quat + n4;
+    e->omega = e->vel + n3;
+    e->seg = e->omega + n3;
+    e->pos2 = e->seg + n7;
+    e->quat2 = e->pos2 + n3;
+    e->vel2 = e->quat2 + n4;
+    e->omega2 = e->vel2 + n3;
+    e->seg2 = e->omega2 + n3;
+    e->totals = e->seg2 + n7;
+    e->Bx = e->B + (size_t)n_seg * 36;
+    e->jacr = e->jacp + 3 * (size_t)nv;
+    e->f = e->A + (size_t)nv * (size_t)nv;
+    e->dv = e->f + nv;
+    e->vq = e->dv + nv;
+    e->G = e->vq + nv;
+    /* ancestors of every DOF, nearest first */
+    total = 0;
+    for (k = 0; k < nv; k++)
+        for (i = arr->dof_parent[k]; i >= 0; i = arr->dof_parent[i])
+            total++;
+    e->anc = (int *)malloc(sizeof(int) * (size_t)(total > 0 ? total : 1));
+    if (e->anc == NULL) {
+        ske_free(e);
+        set_msg(msg, msg_size, "ske_create: out of memory");
+        return NULL;
+    }
+    total = 0;
+    for (k = 0; k < nv; k++) {
+        e->anc_start[k] = total;
+        for (i = arr->dof_parent[k]; i >= 0; i = arr->dof_parent[i])
+            e->anc[total++] = i;
+    }
+    e->anc_start[nv] = total;
+    return e;
+}
+
+/* ------------------------------------------------------------------ state and forces */
+
+/* segment poses and velocities in S from the kinematics (ski_fmu.sledge._export_kernel: the
+ * same operations in the same order) */
+static void export_state(ske_engine *e)
+{
+    const double *xpos = e->a.xpos, *xquat = e->a.xquat, *cvel = e->a.cvel;
+    const double *com = e->a.subtree_com;
+    int k, c;
+    for (k = 0; k < e->n_seg; k++) {
+        const int b = e->seg_body[k], r = e->seg_root[k];
+        const double wx = cvel[6 * b], wy = cvel[6 * b + 1], wz = cvel[6 * b + 2];
+        const double rx = xpos[3 * b] - com[3 * r];
+        const double ry = xpos[3 * b + 1] - com[3 * r + 1];
+        const double rz = xpos[3 * b + 2] - com[3 * r + 2];
+        for (c = 0; c < 3; c++)
+            e->pos[3 * k + c] = xpos[3 * b + c];
+        for (c = 0; c < 4; c++)
+            e->quat[4 * k + c] = xquat[4 * b + c];
+        e->vel[3 * k] = cvel[6 * b + 3] + wy * rz - wz * ry;
+        e->vel[3 * k + 1] = cvel[6 * b + 4] + wz * rx - wx * rz;
+        e->vel[3 * k + 2] = cvel[6 * b + 5] + wx * ry - wy * rx;
+        e->omega[3 * k] = wx;
+        e->omega[3 * k + 1] = wy;
+        e->omega[3 * k + 2] = wz;
+    }
+}
+
+/* the drag force (3) at the centre of mass of drag_body (ski_fmu.engine._drag_kernel) */
+static void drag_force(const ske_engine *e, double *F)
+{
+    const double *cvel = e->a.cvel, *xipos = e->a.xipos, *com = e->a.subtree_com;
+    const int b = e->c.drag_body, r = e->c.drag_root;
+    const double wx = cvel[6 * b], wy = cvel[6 * b + 1], wz = cvel[6 * b + 2];
+    const double rx = xipos[3 * b] - com[3 * r];
+    const double ry = xipos[3 * b + 1] - com[3 * r + 1];
+    const double rz = xipos[3 * b + 2] - com[3 * r + 2];
+    const double vx = cvel[6 * b + 3] + wy * rz - wz * ry;
+    const double vy = cvel[6 * b + 4] + wz * rx - wx * rz;
+    const double vz = cvel[6 * b + 5] + wx * ry - wy * rx;
+    const double c = -e->c.k_drag * sqrt(vx * vx + vy * vy + vz * vz);
+    F[0] = c * vx;
+    F[1] = c * vy;
+    F[2] = c * vz;
+}
+
+/* the contact parameters of this state: mu of the speed friction if it is on */
+static void step_params(const ske_engine *e, const skc_params *par, skc_params *p)
+{
+    *p = *par;
+    if (e->c.k_mu != 0.0) {
+        const double *v = e->vel + 3 * e->c.ref_segment;
+        const double mu = e->c.mu0 + e->c.k_mu * hypot(v[0], v[1]);
+        p->mu = mu > 0.0 ? mu : 0.0;
+    }
+}
+
+static skc_status evaluate(ske_engine *e, const skc_params *p, const double *pos,
+                           const double *quat, const double *vel, const double *omega,
+                           double *seg, skc_error *err)
+{
+    skc_inputs in;
+    skc_outputs out;
+    in.pos = pos;
+    in.quat = quat;
+    in.vel = vel;
+    in.omega = omega;
+    out.seg = seg;
+    out.totals = e->totals;
+    out.sub = NULL;
+    return skc_evaluate(e->contact, p, &in, &out, err);
+}
+
+/* ------------------------------------------------------------------ explicit scheme */
+
+static skc_status explicit_step(ske_engine *e, const skc_params *par, skc_error *err)
+{
+    double *xfrc = e->a.xfrc_applied;
+    const double *xpos = e->a.xpos, *xipos = e->a.xipos;
+    skc_params p;
+    skc_status st;
+    int k;
+    export_state(e);
+    step_params(e, par, &p);
+    st = evaluate(e, &p, e->pos, e->quat, e->vel, e->omega, e->seg, err);
+    if (st != SKC_OK)
+        return st;
+    /* xfrc_applied acts at the body's centre of mass: tau_com = tau_o + (o - com) x F
+     * (ski_fmu.sledge._apply_kernel) */
+    for (k = 0; k < e->n_seg; k++) {
+        const int b = e->seg_body[k];
+        const double *w = e->seg + SKC_N_SEG_OUT * k;
+        const double fx = w[0], fy = w[1], fz = w[2];
+        const double dx = xpos[3 * b] - xipos[3 * b];
+        const double dy = xpos[3 * b + 1] - xipos[3 * b + 1];
+        const double dz = xpos[3 * b + 2] - xipos[3 * b + 2];
+        xfrc[6 * b] = fx;
+        xfrc[6 * b + 1] = fy;
+        xfrc[6 * b + 2] = fz;
+        xfrc[6 * b + 3] = w[3] + dy * fz - dz * fy;
+        xfrc[6 * b + 4] = w[4] + dz * fx - dx * fz;
+        xfrc[6 * b + 5] = w[5] + dx * fy - dy * fx;
+    }
+    if (e->c.k_drag != 0.0) {
+        double F[3];
+        const int b = e->c.drag_body;
+        drag_force(e, F);
+        if (e->c.drag_add) {
+            xfrc[6 * b] += F[0];
+            xfrc[6 * b + 1] += F[1];
+            xfrc[6 * b + 2] += F[2];
+        } else {
+            for (k = 0; k < 6; k++)
+                xfrc[6 * b + k] = 0.0;
+            xfrc[6 * b] = F[0];
+            xfrc[6 * b + 1] = F[1];
+            xfrc[6 * b + 2] = F[2];
+        }
+    }
+    e->mj.step2(e->a.m, e->a.d);
+    e->mj.step1(e->a.m, e->a.d);
+    return SKC_OK;
+}
+
+/* ------------------------------------------------------------------ implicit scheme */
+
+/* the Jacobians of the segment origins (mj_jacBody), kept on their non-zero columns; the
+ * columns are the segment's DOF chain (a hinge's angular column is its unit axis, a free
+ * joint's columns unit vectors: never all zero), found at the first call */
+static void segment_jacobians(ske_engine *e)
+{
+    const int nv = e->nv;
+    int k, r, j;
+    for (k = 0; k < e->n_seg; k++) {
+        double *Jk = e->Jc + (size_t)k * 6 * (size_t)nv;
+        int *cols = e->col + (size_t)k * (size_t)nv;
+        e->mj.jac_body(e->a.m, e->a.d, e->jacp, e->jacr, e->seg_body[k]);
+        if (!e->structure_done) {
+            int n = 0;
+            for (j = 0; j < nv; j++) {
+                int nz = 0;
+                for (r = 0; r < 3; r++)
+                    nz |= e->jacp[r * nv + j] != 0.0 || e->jacr[r * nv + j] != 0.0;
+                if (nz)
+                    cols[n++] = j;
+            }
+            e->ncol[k] = n;
+        }
+        for (r = 0; r < 3; r++) {
+            for (j = 0; j < e->ncol[k]; j++) {
+                Jk[r * nv + j] = e->jacp[r * nv + cols[j]];
+                Jk[(r + 3) * nv + j] = e->jacr[r * nv + cols[j]];
+            }
+        }
+    }
+    e->structure_done = 1;
+}
+
+/* dq = (1/2) (0, w) q: the change of the unit quaternion q under a small rotation w (in S) */
+static void rotate_quat(const double *q, const double *w, double *dq)
+{
+    dq[0] = -0.5 * (w[0] * q[1] + w[1] * q[2] + w[2] * q[3]);
+    dq[1] = 0.5 * (w[0] * q[0] + w[1] * q[3] - w[2] * q[2]);
+    dq[2] = 0.5 * (w[1] * q[0] + w[2] * q[1] - w[0] * q[3]);
+    dq[3] = 0.5 * (w[2] * q[0] + w[0] * q[2] - w[1] * q[1]);
+}
+
+/* column `dir` of every segment's block B (6 x 6 each): the forward difference of the contact
+ * at the perturbed inputs against the outputs of the current state */
+static skc_status difference_column(ske_engine *e, const skc_params *p, const double *pos,
+                                    const double *quat, const double *vel, const double *omega,
+                                    double *B, int dir, double h, skc_error *err)
+{
+    int k, r;
+    const skc_status st = evaluate(e, p, pos, quat, vel, omega, e->seg2, err);
+    if (st != SKC_OK)
+        return st;
+    for (k = 0; k < e->n_seg; k++)
+        for (r = 0; r < N_W; r++)
+            B[36 * k + 6 * r + dir] = (e->seg2[SKC_N_SEG_OUT * k + r]
+                                       - e->seg[SKC_N_SEG_OUT * k + r]) / h;
+    return SKC_OK;
+}
+
+/* the contact and its Jacobian blocks (see contact_jacobian) from the forward-mode tangent of
+ * the kernel, exact: the directions in one skc_evaluate_tangents, which also gives the outputs;
+ * with `pose`, the pose block too */
+static skc_status contact_tangent(ske_engine *e, const skc_params *p, int pose, skc_error *err)
+{
+    const size_t n3 = (size_t)e->n_seg * 3, per = n3 + (size_t)e->n_seg * 4;
+    const int n_dir = pose ? N_DIR : N_DIR_VEL;
+    skc_inputs in;
+    skc_outputs out;
+    skc_status st;
+    int d, k, r;
+    for (d = DIR_PZ + 1; d < n_dir; d++) {
+        /* rotation about axis a of S: dq/dtheta = (1/2) (0, e_a) q */
+        double *q2 = e->dir_in + (size_t)d * per + n3;
+        double w[3] = {0.0, 0.0, 0.0};
+        w[d - DIR_PZ - 1] = 1.0;
+        for (k = 0; k < e->n_seg; k++)
+            rotate_quat(e->quat + 4 * k, w, q2 + 4 * k);
+    }
+    in.pos = e->pos;
+    in.quat = e->quat;
+    in.vel = e->vel;
+    in.omega = e->omega;
+    out.seg = e->seg;
+    out.totals = e->totals;
+    out.sub = NULL;
+    st = skc_evaluate_tangents(e->contact, p, &in, n_dir, e->din, &out, e->dout, err);
+    if (st != SKC_OK)
+        return st;
+    for (d = 0; d < n_dir; d++) {
+        const double *ds = e->dout[d].seg;
+        double *B = d < N_DIR_VEL ? e->B : e->Bx;
+        const int c = d < N_DIR_VEL ? d : d - N_DIR_VEL + 2;     /* p_z is column 2 of Bx */
+        for (k = 0; k < e->n_seg; k++)
+            for (r = 0; r < N_W; r++)
+                B[36 * k + 6 * r + c] = ds[SKC_N_SEG_OUT * k + r];
+    }
+    return SKC_OK;
+}
+
+/* B[k] = d W_k / d (v_k, omega_k) (6 x 6, W = force, torque about the origin) of every segment
+ * and, with pose_jacobian, Bx[k] = d W_k / d (p, theta) with all segments displaced together
+ * (the pose block of segment k lumped with its neighbours'): forward differences of the
+ * contact, all segments perturbed at once (a segment's contact depends on its own velocities
+ * only, so the velocity blocks are exact up to the difference's truncation) */
+static skc_status contact_jacobian(ske_engine *e, const skc_params *p, int pose, skc_error *err)
+{
+    const size_t n3 = (size_t)e->n_seg * 3, n4 = (size_t)e->n_seg * 4;
+    int dir, k, c;
+    skc_status st;
+    for (dir = 0; dir < 6; dir++) {
+        const double h = dir < 3 ? FD_VEL : FD_OMEGA;
+        memcpy(e->vel2, e->vel, sizeof(double) * n3);
+        memcpy(e->omega2, e->omega, sizeof(double) * n3);
+        for (k = 0; k < e->n_seg; k++) {
+            if (dir < 3)
+                e->vel2[3 * k + dir] += h;
+            else
+                e->omega2[3 * k + dir - 3] += h;
+        }
+        st = difference_column(e, p, e->pos, e->quat, e->vel2, e->omega2, e->B, dir, h, err);
+        if (st != SKC_OK)
+            return st;
+    }
+    if (!pose)
+        return SKC_OK;
+    for (dir = 2; dir < 6; dir++) {             /* p_z and the rotations (see N_DIR) */
+        const double h = dir < 3 ? FD_POS : FD_ROT;
+        memcpy(e->pos2, e->pos, sizeof(double) * n3);
+        memcpy(e->quat2, e->quat, sizeof(double) * n4);
+        for (k = 0; k < e->n_seg; k++) {
+            if (dir < 3) {
+                e->pos2[3 * k + dir] += h;
+            } else {
+                /* rotation by h about axis dir - 3 of S */
+                double w[3] = {0.0, 0.0, 0.0}, dq[4];
+                w[dir - 3] = h;
+                rotate_quat(e->quat + 4 * k, w, dq);
+                for (c = 0; c < 4; c++)
+                    e->quat2[4 * k + c] += dq[c];
+            }
+        }
+        st = difference_column(e, p, e->pos2, e->quat2, e->vel, e->omega, e->Bx, dir, h, err);
+        if (st != SKC_OK)
+            return st;
+    }
+    return SKC_OK;
+}
+
+/* factorise A (nv x nv, the sparsity of the tree's mass matrix) from the leaves without
+ * pivoting, in place, and solve A x = b (b overwritten by x). Eliminating DOF k (highest
+ * first: its descendants are gone) touches only rows and columns of its ancestors, which share
+ * a chain with each other: no fill-in. Returns 0, or 1 on a pivot that is not positive and
+ * finite (the matrix lost the positive definiteness of M, e.g. a contact Jacobian that adds
+ * energy at this step). */
+static int tree_solve(const ske_engine *e, double *A, double *b)
+{
+    const int nv = e->nv;
+    const int *as = e->anc_start, *anc = e->anc;
+    int k, ii, jj;
+    for (k = nv - 1; k >= 0; k--) {
+        const double piv = A[(size_t)k * nv + k];
+        if (!(piv > 0.0) || !isfinite(piv))
+            return 1;
+        for (ii = as[k]; ii < as[k + 1]; ii++) {
+            const int i = anc[ii];
+            const double l = A[(size_t)i * nv + k] / piv;
+            if (l == 0.0)
+                continue;
+            for (jj = as[k]; jj < as[k + 1]; jj++) {
+                const int j = anc[jj];
+                A[(size_t)i * nv + j] -= l * A[(size_t)k * nv + j];
+            }
+            b[i] -= l * b[k];
+        }
+    }
+    for (k = 0; k < nv; k++) {
+        double s = b[k];
+        for (jj = as[k]; jj < as[k + 1]; jj++)
+            s -= A[(size_t)k * nv + anc[jj]] * b[anc[jj]];
+        b[k] = s / A[(size_t)k * nv + k];
+    }
+    return 0;
+}
+
+/* the pose block entry (r, c) of segment k as it enters the step in `mode` (SKE_POSE_*) */
+static double pose_entry(const double *Bx, int r, int c, int mode)
+{
+    const double b = Bx[6 * r + c];
+    if (mode == SKE_POSE_FULL)
+        return b;
+    if (mode == SKE_POSE_DIAGONAL && r == c && r >= 2 && b < 0.0)
+        return b;
+    return 0.0;
+}
+
+/* the step's matrix and right-hand side (ski_engine.h) with the contact's pose block in `mode`:
+ * A = M + theta h C + theta^2 h^2 K_joints - sum_k J_k^T (theta h Bv_k + theta^2 h^2 Bx_k) J_k,
+ * f = h (passive - bias + sum_k J_k^T W_k + J_drag^T F_drag)
+ *     - theta h^2 K_joints v + theta h^2 sum_k J_k^T Bx_k nu_k
+ * (nu_k = J_k v, the segment's velocity and angular velocity) */
+static void assemble(ske_engine *e, int mode, double h)
+{
+    const int nv = e->nv;
+    const double th = e->c.theta;
+    const double a1 = th * h, a2 = th * th * h * h;
+    double *A = e->A, *f = e->f;
+    const double *qvel = e->a.qvel;
+    int k, r, c, j, i;
+    e->mj.full_m(e->a.m, e->a.d, A);
+    for (k = 0; k < nv; k++) {
+        const double kd = e->a.dof_stiffness[k];
+        A[(size_t)k * nv + k] += a1 * e->a.dof_damping[k] + a2 * kd;
+        f[k] = h * (e->a.qfrc_passive[k] - e->a.qfrc_bias[k]) - a2 / th * kd * qvel[k];
+    }
+    for (k = 0; k < e->n_seg; k++) {
+        const double *Jk = e->Jc + (size_t)k * 6 * (size_t)nv;
+        const int *cols = e->col + (size_t)k * (size_t)nv;
+        const int n = e->ncol[k];
+        const double *W = e->seg + SKC_N_SEG_OUT * k;
+        double Bt[36], g[6];
+        const double *Bv = e->B + 36 * k, *Bx = e->Bx + 36 * k;
+        const double nu[6] = {e->vel[3 * k], e->vel[3 * k + 1], e->vel[3 * k + 2],
+                              e->omega[3 * k], e->omega[3 * k + 1], e->omega[3 * k + 2]};
+        for (r = 0; r < 6; r++) {
+            double s = 0.0;
+            for (c = 0; c < 6; c++) {
+                const double bx = pose_entry(Bx, r, c, mode);
+                Bt[6 * r + c] = a1 * Bv[6 * r + c] + a2 * bx;
+                s += bx * nu[c];
+            }
+            g[r] = h * W[r] + (a2 / th) * s;
+        }
+        /* G = Bt J (6 x n), then A[cols][cols] -= J^T G, f[cols] += J^T g */
+        for (r = 0; r < 6; r++)
+            for (j = 0; j < n; j++) {
+                double s = 0.0;
+                for (c = 0; c < 6; c++)
+                    s += Bt[6 * r + c] * Jk[c * nv + j];
+                e->G[r * nv + j] = s;
+            }
+        for (i = 0; i < n; i++) {
+            double *Arow = A + (size_t)cols[i] * nv;
+            double s = 0.0;
+            for (r = 0; r < 6; r++)
+                s += Jk[r * nv + i] * g[r];
+            f[cols[i]] += s;
+            for (j = 0; j < n; j++) {
+                double t = 0.0;
+                for (r = 0; r < 6; r++)
+                    t += Jk[r * nv + i] * e->G[r * nv + j];
+                Arow[cols[j]] -= t;
+            }
+        }
+    }
+    if (e->c.k_drag != 0.0) {          /* air drag, explicit: J_com^T F */
+        double F[3];
+        drag_force(e, F);
+        e->mj.jac_body_com(e->a.m, e->a.d, e->jacp, e->jacr, e->c.drag_body);
+        for (j = 0; j < nv; j++)
+            f[j] += h * (e->jacp[j] * F[0] + e->jacp[nv + j] * F[1] + e->jacp[2 * nv + j] * F[2]);
+    }
+}
+
+/* a segment's force in the snow plane changed direction against its last change by more than
+ * CHATTER_FORCE: the period-2 oscillation of a linearly implicit step whose linearisation is
+ * wrong across the step -- a lightly loaded segment whose lateral velocity jumps over the
+ * shear's stick zone (|v| < v*, Eq. 6) in one step, where the tangent of the saturated law is 0.
+ * Smooth motion changes the forces by < 0.1 N a millisecond (measured on the shipped runs and
+ * H x0.5-x3, p* x0.5-x2); the chatter by 50-110 N (XT, p* x1.25-x2 at 1e-3 s) */
+#define CHATTER_FORCE 5.0        /* N */
+#define MAX_LEVEL 3              /* at most 2^3 = 8 sub-steps a step */
+#define HOLD_STEPS 50            /* steps at a level before trying the next larger sub-step */
+
+static int chatter(ske_engine *e)
+{
+    int k, found = 0;
+    for (k = 0; k < e->n_seg; k++) {
+        const double fx = e->seg[SKC_N_SEG_OUT * k], fy = e->seg[SKC_N_SEG_OUT * k + 1];
+        double *prev = e->chat + 4 * k;        /* last force x, y and its last change */
+        const double dx = fx - prev[0], dy = fy - prev[1];
+        if (dx * prev[2] + dy * prev[3] < 0.0 && hypot(dx, dy) > CHATTER_FORCE
+                && hypot(prev[2], prev[3]) > CHATTER_FORCE)
+            found = 1;
+        prev[0] = fx;
+        prev[1] = fy;
+        prev[2] = dx;
+        prev[3] = dy;
+    }
+    return found;
+}
+
+static skc_status implicit_step(ske_engine *e, const skc_params *par, double h, skc_error *err)
+{
+    const int nv = e->nv;
+    const double th = e->c.theta;
+    double *f = e->f, *qvel = e->a.qvel;
+    skc_params p;
+    skc_status st;
+    int k, pose, mode;
+    export_state(e);
+    step_params(e, par, &p);
+    pose = e->c.pose_jacobian != SKE_POSE_NONE && e->n_implicit++ % e->c.pose_every == 0;
+    if (e->c.jacobian_method == SKE_JAC_TANGENT) {
+        st = contact_tangent(e, &p, pose, err);
+    } else {
+        st = evaluate(e, &p, e->pos, e->quat, e->vel, e->omega, e->seg, err);
+        if (st == SKC_OK)
+            st = contact_jacobian(e, &p, pose, err);
+    }
+    if (st != SKC_OK)
+        return st;
+    segment_jacobians(e);
+    /* the configured pose block; if the matrix is then not positive definite along the
+     * elimination (a pose block that adds energy, e.g. the round-off centre of pressure of a
+     * flat base), this step falls back to the restoring diagonal, then to no pose block (the
+     * velocity block is dissipative) */
+    if (chatter(e))
+        e->chattered = 1;
+    for (mode = e->c.pose_jacobian; mode >= SKE_POSE_NONE; mode--) {
+        assemble(e, mode, h);
+        if (tree_solve(e, e->A, f) == 0)
+            break;
+        e->fallbacks++;
+    }
+    if (mode < SKE_POSE_NONE) {
+        if (err != NULL) {
+            err->status = SKE_ERR_SINGULAR;
+            err->ski = err->segment = err->param = -1;
+            err->value = 0.0;
+        }
+        return (skc_status)SKE_ERR_SINGULAR;
+    }
+    for (k = 0; k < nv; k++) {
+        e->vq[k] = qvel[k] + th * f[k];
+        qvel[k] += f[k];
+    }
+    e->mj.integrate_pos(e->a.m, e->a.qpos, e->vq, h);
+    e->mj.step1(e->a.m, e->a.d);
+    return SKC_OK;
+}
+
+void ske_reset_path(ske_engine *e)
+{
+    if (e != NULL) {
+        e->length = 0.0;
+        e->last_xy[0] = e->a.xpos[3 * e->c.ref_body];
+        e->last_xy[1] = e->a.xpos[3 * e->c.ref_body + 1];
+    }
+}
+
+const double *ske_last_contact(const ske_engine *e)
+{
+    return e != NULL ? e->seg : NULL;
+}
+
+/* the checks of the Python loop (ski_fmu.engine.simulate): a finite reference point, no
+ * segment through the ski's thickness, the path against the target */
+static int check(ske_engine *e, ske_report *rep)
+{
+    const double x = e->a.xpos[3 * e->c.ref_body], y = e->a.xpos[3 * e->c.ref_body + 1];
+    double step_len;
+    int k;
+    if (!(isfinite(x) && isfinite(y)))
+        return SKE_ERR_NAN;
+    step_len = hypot(x - e->last_xy[0], y - e->last_xy[1]);
+    if (e->thickness != NULL) {
+        int worst = -1;
+        double over = 0.0;
+        for (k = 0; k < e->n_seg; k++) {
+            const double o = e->seg[SKC_N_SEG_OUT * k + 6] - e->thickness[k];
+            if (o > 0.0 && (worst < 0 || o > over)) {
+                worst = k;
+                over = o;
+            }
+        }
+        if (worst >= 0) {
+            rep->segment = worst;
+            rep->value = e->seg[SKC_N_SEG_OUT * worst + 6];
+            return SKE_ERR_DEPTH;
+        }
+    }
+    if (e->c.target_length > 0.0 && e->length + step_len >= e->c.target_length) {
+        rep->frac = step_len > 0.0 ? (e->c.target_length - e->length) / step_len : 1.0;
+        e->length = e->c.target_length;
+        rep->reached = 1;
+    } else {
+        e->length += step_len;
+    }
+    e->last_xy[0] = x;
+    e->last_xy[1] = y;
+    return SKC_OK;
+}
+
+int ske_step(ske_engine *e, const skc_params *par, int n_steps, int check_at_end,
+             ske_report *rep, skc_error *err)
+{
+    ske_report dummy;
+    int s;
+    if (rep == NULL)
+        rep = &dummy;
+    memset(rep, 0, sizeof *rep);
+    rep->segment = -1;
+    if (e == NULL || par == NULL)
+        return SKC_ERR_ARGUMENT;
+    for (s = 0; s < n_steps; s++) {
+        int st = SKC_OK;
+        if (e->c.scheme == SKE_EXPLICIT) {
+            st = explicit_step(e, par, err);
+        } else {
+            /* 2^level sub-steps; the level rises when the step chattered and falls again after
+             * HOLD_STEPS quiet steps */
+            const int m = 1 << e->level;
+            int i;
+            e->chattered = 0;
+            for (i = 0; i < m && st == SKC_OK; i++)
+                st = implicit_step(e, par, e->c.dt / m, err);
+            e->substeps += m;
+            if (e->chattered && e->level < MAX_LEVEL) {
+                e->level++;
+                e->quiet = 0;
+            } else if (!e->chattered && e->level > 0 && ++e->quiet >= HOLD_STEPS) {
+                e->level--;
+                e->quiet = 0;
+            }
+            if (e->level > e->max_level)
+                e->max_level = e->level;
+        }
+        if (st != SKC_OK) {
+            rep->length = e->length;
+            return st;
+        }
+        rep->steps = s + 1;
+        e->n_steps++;
+        if (e->n_steps % e->c.check_every == 0 || (check_at_end && s == n_steps - 1)) {
+            st = check(e, rep);
+            rep->length = e->length;
+            rep->fallbacks = e->fallbacks;
+            rep->substeps = e->substeps;
+            rep->max_level = e->max_level;
+            if (st != SKC_OK || rep->reached)
+                return st;
+        }
+    }
+    rep->length = e->length;
+    rep->fallbacks = e->fallbacks;
+    rep->substeps = e->substeps;
+    rep->max_level = e->max_level;
+    return SKC_OK;
+}
