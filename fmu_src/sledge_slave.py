@@ -61,7 +61,7 @@ class Sledge(SkiFmuSlave):
         self._steps = 0
 
     def initialize(self):
-        from ski_fmu.engine import start_state
+        from ski_fmu.engine import EngineConfig, start_state
         from ski_fmu.sledge import RunSetup, SledgeModel
         p = self.param
         setup = RunSetup(slope_deg=p("slope_deg"), edge_angle_deg=p("edge_angle_deg"),
@@ -71,7 +71,10 @@ class Sledge(SkiFmuSlave):
         except ValueError as exc:
             raise FmuInputError(f"ski_left/ski_right/sledge: {exc}") from None
         contact = self.contact_model(self.mbs.skis)
-        start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"))
+        # settled by the explicit scheme at the FMU's own step, as the engine's explicit scheme
+        # does (a co-simulation couples the contact explicitly anyway)
+        start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"),
+                    config=EngineConfig(integrator="explicit", dt=p("dt")))
         # a segment whose base centre is deeper than the ski is thick plus half its width: the run
         # has diverged (the engine checks the edge depth against the thickness, DESIGN 5)
         self._depth_limit = np.stack([s.thickness + 0.25 * (s.width_front + s.width_rear)

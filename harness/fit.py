@@ -18,9 +18,10 @@ survey: the theodolite's few cm plus the marking of the reference point. It only
 against the priors: with 20-40 points a fit moves a parameter by several sd when the track asks
 for it (the paper's own fit moved WC's H from 0.67 +- 0.08 to 0.40 N/mm^3, -3.4 sd).
 
-Fits run the coarse ``FIT_CONFIG`` (dt = 1e-4 s, 8 sub-segments: about 2x cheaper per step
-and half the steps; its track is within 3 cm (WC) / 7 cm (XT) of the converged one, see README);
-the fitted parameters are then simulated at the converged settings for every reported figure.
+Fits run ``FIT_CONFIG``: the engine's converged default (implicit, dt = 1e-3 s, 16
+sub-segments; records every 20 ms, no energy check), which costs less than the coarse explicit
+settings fits used before the native step (dt = 1e-4 s, 8 sub-segments, 3-7 cm off); the fitted
+parameters are simulated again at ``FINAL_CONFIG`` (the default) for every reported figure.
 """
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ from ski_fmu.runs import Run, load_run
 from .metrics import compare
 from .tracks import Track
 
-FIT_CONFIG = EngineConfig(dt=1e-4, n_sub=8, record_interval=0.02, energy_check=False)
+FIT_CONFIG = EngineConfig(record_interval=0.02, energy_check=False)
 FINAL_CONFIG = EngineConfig()
 SIGMA_POINT = 0.05           # m, expected model-to-survey scatter (see module docstring)
 H_BOUNDS = (0.02e9, 3.0e9)   # N/m^3

@@ -49,10 +49,9 @@ from ski_fmu.runs import Run, load_run
 from .metrics import track_length
 from .tracks import Track, write_track
 
-# Higher fidelity than the default engine (dt 5e-5 s, n_sub 16, records every 10 ms). Measured on
-# this 2-core machine (shared, load ~2-3): one WC survey 22 s, XT 19 s wall (default engine: 11 /
-# 12 s).
-SYNTH_CONFIG = EngineConfig(dt=2.5e-5, n_sub=24, record_interval=0.005)
+# Higher fidelity than the default engine (implicit, dt 1e-3 s, n_sub 16, records every 10 ms):
+# the same scheme at half the step and 1.5x the sub-segments, records every 5 ms.
+SYNTH_CONFIG = EngineConfig(dt=5e-4, n_sub=24, record_interval=0.005)
 TIME_SIGMA = 0.02            # s, point-time noise: one video frame at 50 fps
 RUN_TIME_SIGMA = 0.04        # s, noise of the total run time (video start and end frames)
 SPACING_JITTER = (0.75, 1.25)

@@ -82,7 +82,7 @@ def test_air_drag_follows_its_ode():
 
 
 def test_no_effects_and_survey_bias_leave_the_simulation_bit_identical():
-    cfg = EngineConfig(dt=1e-4)
+    cfg = EngineConfig()
     a = simulate("WC", stop_time=0.1, config=cfg, progress=False)
     b = simulate("WC", stop_time=0.1, config=cfg, progress=False,
                  effects=Effects(survey_bias=(0.4, -0.3, 1.0), snow_gradient=0.0))
@@ -92,7 +92,7 @@ def test_no_effects_and_survey_bias_leave_the_simulation_bit_identical():
 
 
 def test_plastic_snow_is_the_hypoplastic_law_with_its_ratios():
-    cfg = EngineConfig(dt=1e-4)
+    cfg = EngineConfig()
     run = load_run("WC")
     a = simulate(run, law="elastic", effects=Effects(plastic_snow=0.95), stop_time=0.1, config=cfg,
                  progress=False)
@@ -109,7 +109,7 @@ def test_edge_angle_offset_changes_the_edging_angle_the_kernel_sees():
     """The settled start's edging angle of the right ski's reference segment moves by the offset
     (within 0.05 deg: the settled skis twist a little under load)."""
     run = load_run("WC")
-    cfg = EngineConfig(dt=1e-4, settle_time=0.1)
+    cfg = EngineConfig(settle_time=0.1)
     beta = {}
     for off in (0.0, 3.0):
         _, _, mbs, contact, _ = build_models(run, "hypoplastic", run.paper_snow(), run.phi_deg, run.v0,
@@ -126,7 +126,7 @@ def test_extra_mass_is_added_to_the_sledge_and_the_start_settles_under_it():
     """The settled start carries the heavier sledge: normal force at t = 0 within 1.5 % of the
     weight (measured 0.1 %; with the default 0.3 s settling it was -5 %)."""
     run = load_run("WC")
-    cfg = EngineConfig(dt=1e-4)
+    cfg = EngineConfig()
     base = SledgeModel(run.ski, run.ski, run.sledge).total_mass
     _, _, mbs, _, _ = build_models(run, "hypoplastic", run.paper_snow(), 0.0, 0.0, cfg,
                                    effects=Effects(extra_mass=20.0))

@@ -14,7 +14,7 @@ from ski_fmu.ski import N_JOINTS
 from harness.modelform import entries, fall_line_radius, grip_budget
 
 SNOW = Snow(H=4.0e8, p_star=1.4e5)
-COARSE = EngineConfig(dt=1e-4, n_sub=8)
+COARSE = EngineConfig(n_sub=8)
 
 
 def one(model, pos, quat):

@@ -22,7 +22,7 @@ from ski_fmu.engine import EngineConfig, simulate
 
 @pytest.fixture(scope="module")
 def coarse_wc():
-    return simulate("WC", config=EngineConfig(dt=1e-4, n_sub=8), progress=False)
+    return simulate("WC", config=EngineConfig(n_sub=8), progress=False)
 
 
 def test_regenerating_the_shipped_surveys_gives_the_same_bytes(tmp_path):
