@@ -39,6 +39,12 @@ enum { K_C0 = 0, K_C1 = 3, K_C2 = 6, K_C3 = 9, K_D1 = 12, K_D2 = 15, K_D3 = 18, 
  * parameter, length, base width, d width / d forward distance */
 enum { G_T = 0, G_LEN, G_WIDTH, G_DW, N_GEO };
 
+/* rows of the velocity Jacobian's coefficients per sub-segment, from work row S_JAC on (written
+ * by loads() when asked, read by vel_jacobian): d Fn / d v_qz (0 above the snow or where the
+ * normal force is clipped to 0), d Fs / d v_lat, d Ff / d Fn, d Ff / d (v_q . g), and the shear
+ * point relative to the segment origin (the lower edge, or the centre of the penetrated width) */
+enum { JR_KN = 0, JR_KS, JR_SF, JR_KF, JR_RX, JR_RY, JR_RZ, N_JR };
+
 /* fields of the work rows handed from pass 1 to pass 2, work[W_*][j]: the lower edge point; the
  * unit vector up the base from the lower edge (x, y; its z is sin(beta)); |sin(beta)| before
  * its clip to 1; the unit edge tangent g in the snow plane (x, y) */
@@ -47,7 +53,9 @@ enum { W_EX = 0, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY,
  * force, shear and friction (x, y), torque about the segment origin, lateral velocity and the
  * point where the normal force acts */
        S_EB, S_D, S_EMAX, S_FN, S_SX, S_SY, S_FFX, S_FFY, S_TX, S_TY, S_TZ, S_VL, S_QX, S_QY,
-       S_QZ, N_WORK };
+       S_QZ,
+/* and N_JR rows from S_JAC on: the coefficients of the velocity Jacobian (JR_*, above) */
+       S_JAC, N_WORK = S_JAC + N_JR };
 
 /* sub-segments per block of pass 1 (ski_kernel.inc, edges); the rows of geo and work are padded
  * to a multiple of LANES plus one block */
@@ -66,8 +74,20 @@ enum { TW_EX = 0, TW_EY, TW_EZ, TW_UPX, TW_UPY, TW_SB, TW_GX, TW_GY, TW_EB, TW_D
        TW_SY, TW_FFX, TW_FFY, TW_TX, TW_TY, TW_TZ, N_TWORK };
 
 /* the input directions of one ski and one block, gathered per segment (SKC_TB values each):
- * pos 3, quat 4, vel 3, omega 3 */
-enum { TI_POS = 0, TI_QUAT = 3, TI_VEL = 7, TI_OMEGA = 10, N_TIN = 13 };
+ * pos 3, quat 4 (the tangent builds take the pose part of a direction; the velocities' part is
+ * the velocity Jacobian's) */
+#ifndef SKC_TANGENT_VELOCITY
+enum { TI_POS = 0, TI_QUAT = 3, N_TIN = 7 };
+#else
+enum { TI_POS = 0, TI_QUAT = 3, TI_VEL = 7, TI_OMEGA = 10, N_TIN = 13 };  /* (see TVEL) */
+#endif
+
+/* rows of the velocity Jacobian of a segment, jac[i][6][N_JV] (columns: v_x, v_y, v_z,
+ * omega_x, omega_y, omega_z of segment i; stored column by column, JV_AT): the normal force,
+ * shear x, y, friction x, y and the torque x, y, z of its sub-segments summed (the sums() of
+ * the outputs and totals need the shear and the friction apart) */
+enum { JV_FN = 0, JV_SX, JV_SY, JV_FX, JV_FY, JV_TX, JV_TY, JV_TZ, N_JV };
+#define JV_AT(row, column) ((column) * N_JV + (row))
 
 /* a run: sub-segments j in [first, end) on one curve row; the points of a row are consecutive,
  * and a segment's sub-segments lie on at most two rows (its front and rear half) */
@@ -87,6 +107,8 @@ struct skc_model {
     int stride;                  /* of the rows of geo and work: n_j padded (LANES) */
     double R[N_SEG * 9];         /* per segment, row-major: columns x_s, y_s, z_s in S */
     double curve[N_ROWS * N_CURVE];
+    double sums4[4];             /* of one ski: sum Fs (x, y), sum Ff (x, y), see sums() */
+    double jac[N_SEG * N_JV * 6];    /* of one ski: the velocity Jacobian (vel_jacobian) */
 };
 
 typedef struct layout {
@@ -147,6 +169,19 @@ typedef struct kernel_constants {
 #define SKC_INLINE inline __attribute__((always_inline))
 #else
 #define SKC_INLINE inline
+#endif
+/* SKC_UNROLL: unroll a tangent statement's loop over the SKC_TB directions completely, so that
+ * the loop over a block of LANES sub-segments around it has straight-line code and vectorises
+ * (over the sub-segments, as the primal does). SKC_IVDEP: the iterations of such a block touch
+ * only their own sub-segment j, in rows that do not overlap; the tangent rows share one base
+ * pointer (tw), so without it GCC would need run-time alias checks, which -O2's cost model does
+ * not vectorise. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define SKC_UNROLL _Pragma("GCC unroll 8")
+#define SKC_IVDEP _Pragma("GCC ivdep")
+#else
+#define SKC_UNROLL
+#define SKC_IVDEP
 #endif
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
     && !defined(SKC_NO_CLONES)
@@ -226,6 +261,28 @@ static inline double snow_factor(double y, double grad, double y0, double step_r
     /* with step_rel = 0 each branch is f * 1 = f, and with grad = 0 too the factor is exactly
      * 1: the same numbers as skipping what is off */
     return u >= 1.0 ? f * (1.0 + step_rel) : (u > 0.0 ? ramp : f);
+}
+
+/* x[0] + .. + x[n-1] in blocks of LANES (a partial sum per lane, added up at the end, then
+ * the rest one by one), so that the loop vectorises: the tangent's sums (an order other than
+ * the sequential one, the same to round-off) */
+static inline double lane_sum(const double *restrict x, size_t n)
+{
+    /* four partial sums as scalars (LANES is 4, see VJ_SUM_LANES): GCC packs them into one
+     * vector; an array of them started by a copy of x was compiled into a store-forwarding
+     * stall */
+    double p0 = 0.0, p1 = 0.0, p2 = 0.0, p3 = 0.0, sum;
+    size_t j;
+    for (j = 0; j + LANES <= n; j += LANES) {
+        p0 += x[j];
+        p1 += x[j + 1];
+        p2 += x[j + 2];
+        p3 += x[j + 3];
+    }
+    sum = (p0 + p1) + (p2 + p3);
+    for (; j < n; j++)
+        sum += x[j];
+    return sum;
 }
 
 /* ---- derivatives of the helpers above, for the tangent (forward mode): each is the exact
@@ -596,7 +653,7 @@ skc_status skc_evaluate(skc_model *model, const skc_params *par, const skc_input
               work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride);
         ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work, model->n_sub,
                    stride, out->seg + (size_t)s * N_SEG * SKC_N_SEG_OUT,
-                   out->totals + SKC_N_TOTALS * s,
+                   out->totals + SKC_N_TOTALS * s, model->sums4, 0,
                    out->sub != NULL ? out->sub + (size_t)s * n_j * SKC_N_FIELDS : NULL);
     }
     return SKC_OK;
@@ -620,41 +677,236 @@ static void tangent_layout(skc_model *model, const layout *lay, tangent_rows *t)
     t->work = t->tot + (size_t)SKC_N_TOTALS * TB_BLOCK;
 }
 
-/* Gather the directions first .. first + n - 1 of ski s into in_t [N_SEG][N_TIN][tb] (the
- * block's other tb - n directions 0); scatter the block's seg_t, tot_t back into out_dot. */
-static void gather_directions(const skc_inputs *in_dot, int first, int n, int tb, int s,
+/* Gather the pose part (pos, quat) of the n directions dirs[0 .. n-1] of ski s into in_t
+ * [N_SEG][N_TIN][tb] (the block's other tb - n directions 0); scatter the block's seg_t, tot_t
+ * back into out_dot. */
+static void gather_directions(const skc_inputs *in_dot, const int *dirs, int n, int tb, int s,
                               double *in_t)
 {
     const size_t o3 = (size_t)s * N_SEG * 3, o4 = (size_t)s * N_SEG * 4;
     int i, c, d;
     memset(in_t, 0, sizeof(double) * (size_t)N_SEG * N_TIN * (size_t)tb);
     for (d = 0; d < n; d++) {
-        const skc_inputs *v = in_dot + first + d;
+        const skc_inputs *v = in_dot + dirs[d];
         for (i = 0; i < N_SEG; i++) {
             double *row = in_t + (size_t)N_TIN * tb * i + d;
-            for (c = 0; c < 3; c++) {
+            for (c = 0; c < 3; c++)
                 row[(TI_POS + c) * tb] = v->pos[o3 + 3 * i + c];
+            for (c = 0; c < 4; c++)
+                row[(TI_QUAT + c) * tb] = v->quat[o4 + 4 * i + c];
+#ifdef SKC_TANGENT_VELOCITY
+            for (c = 0; c < 3; c++) {
                 row[(TI_VEL + c) * tb] = v->vel[o3 + 3 * i + c];
                 row[(TI_OMEGA + c) * tb] = v->omega[o3 + 3 * i + c];
             }
-            for (c = 0; c < 4; c++)
-                row[(TI_QUAT + c) * tb] = v->quat[o4 + 4 * i + c];
+#endif
         }
     }
 }
 
-static void scatter_directions(const double *seg_t, const double *tot_t, int first, int n,
+static void scatter_directions(const double *seg_t, const double *tot_t, const int *dirs, int n,
                                int tb, int s, skc_outputs *out_dot)
 {
     int d, k;
     for (d = 0; d < n; d++) {
-        double *seg = out_dot[first + d].seg + (size_t)s * N_SEG * SKC_N_SEG_OUT;
-        double *tot = out_dot[first + d].totals + (size_t)s * SKC_N_TOTALS;
+        double *seg = out_dot[dirs[d]].seg + (size_t)s * N_SEG * SKC_N_SEG_OUT;
+        double *tot = out_dot[dirs[d]].totals + (size_t)s * SKC_N_TOTALS;
         for (k = 0; k < N_SEG * SKC_N_SEG_OUT; k++)
             seg[k] = seg_t[(size_t)k * tb + d];
         for (k = 0; k < SKC_N_TOTALS; k++)
             tot[k] = tot_t[(size_t)k * tb + d];
     }
+}
+
+/* The velocity Jacobian of one ski (pass 2 done with the JR_* rows): per segment i the
+ * derivatives of its sub-segments' summed normal force, shear, friction and torque with respect
+ * to the segment's velocity and angular velocity, jac[i][JV_*][6]. A direction's velocity part
+ * enters pass 2 only (the geometry does not depend on it) and linearly, through the velocities
+ * of three points of each sub-segment, so that d Fn = kn (a . A_n), d Fs = ks (a . A_s),
+ * d Ff = sf d Fn + kf (a . A_f) with a = (d v, d omega) of the segment and
+ * A_n = (e_z; r_q x e_z), A_s = (n; r_s x n), A_f = (g; r_q x g); the forces' and torques'
+ * derivatives are then d Fn (e_z; r_q x e_z) + d Fs (n; r_s x n) + d Ff (g; r_q x g) (the
+ * columns of a segment's Jacobian: the same three vectors, weighted). The sums run in blocks of
+ * LANES sub-segments (a partial sum per lane, added up at the segment's end) so that they
+ * vectorise; beyond the segment's last sub-segment the coefficients are taken as 0. */
+/* the lane values of sub-segment j of segment origin (px0, py0, pz0) for vel_jacobian: the
+ * nonzero entries of kn A_n (n*), ks A_s (s*), kf A_f + sf kn A_n (f*) and the torques' lever
+ * arms r_q x e_z (tn*), r_s x n (ts*), r_q x g (tf*); the rows r_* as in vel_jacobian */
+#define VJ_LANE_VALUES                                                                        \
+    const double kn = r_kn[j], ks = r_ks[j], sf = r_sf[j], kf = r_kf[j];                     \
+    const double rqx = r_qx[j] - px0, rqy = r_qy[j] - py0, rqz = r_qz[j] - pz0;              \
+    const double rsx = r_rx[j], rsy = r_ry[j], rsz = r_rz[j];                                \
+    const double gx = r_gx[j], gy = r_gy[j], nx = -gy, ny = gx;                               \
+    const double n2 = kn, n3 = kn * rqy, n4 = -kn * rqx;                                      \
+    const double s0 = ks * nx, s1 = ks * ny, s3 = -ks * (rsz * ny), s4 = ks * (rsz * nx);    \
+    const double s5 = ks * (rsx * ny - rsy * nx);                                             \
+    const double f0 = kf * gx, f1 = kf * gy, f2 = sf * n2;                                    \
+    const double f3 = sf * n3 - kf * (rqz * gy), f4 = sf * n4 + kf * (rqz * gx);              \
+    const double f5 = kf * (rqx * gy - rqy * gx);                                             \
+    const double tn_x = rqy, tn_y = -rqx;                                                     \
+    const double ts_x = -rsz * ny, ts_y = rsz * nx, ts_z = rsx * ny - rsy * nx;               \
+    const double tf_x = -rqz * gy, tf_y = rqz * gx, tf_z = rqx * gy - rqy * gx;              \
+    /* (each group uses some of them) */                                                      \
+    (void)n3; (void)n4; (void)s0; (void)s1; (void)s3; (void)s4; (void)s5; (void)f0; (void)f1; \
+    (void)f2; (void)f3; (void)f4; (void)f5; (void)tn_x; (void)tn_y; (void)ts_x; (void)ts_y;   \
+    (void)ts_z; (void)tf_x; (void)tf_y; (void)tf_z
+
+/* the 43 nonzero entries of a sub-segment's Jacobian, in four groups of at most 13 (each group
+ * a pass over the segment's sub-segments with its partial sums in registers); VJ_GROUPg(X)
+ * applies X(k, row, column, value) to the entries of group g (k: its index in the group) */
+#define VJ_GROUP0(X) X(0, JV_FN, 2, n2) X(1, JV_FN, 3, n3) X(2, JV_FN, 4, n4)                 \
+    X(3, JV_SX, 0, nx * s0) X(4, JV_SX, 1, nx * s1) X(5, JV_SX, 3, nx * s3)                   \
+    X(6, JV_SX, 4, nx * s4) X(7, JV_SX, 5, nx * s5) X(8, JV_SY, 0, ny * s0)                   \
+    X(9, JV_SY, 1, ny * s1) X(10, JV_SY, 3, ny * s3) X(11, JV_SY, 4, ny * s4)                 \
+    X(12, JV_SY, 5, ny * s5)
+#define VJ_GROUP1(X) X(0, JV_FX, 0, gx * f0) X(1, JV_FX, 1, gx * f1) X(2, JV_FX, 2, gx * f2)  \
+    X(3, JV_FX, 3, gx * f3) X(4, JV_FX, 4, gx * f4) X(5, JV_FX, 5, gx * f5)                   \
+    X(6, JV_FY, 0, gy * f0) X(7, JV_FY, 1, gy * f1) X(8, JV_FY, 2, gy * f2)                   \
+    X(9, JV_FY, 3, gy * f3) X(10, JV_FY, 4, gy * f4) X(11, JV_FY, 5, gy * f5)
+#define VJ_GROUP2(X) X(0, JV_TX, 0, ts_x * s0 + tf_x * f0)                                    \
+    X(1, JV_TX, 1, ts_x * s1 + tf_x * f1) X(2, JV_TX, 2, tn_x * n2 + tf_x * f2)               \
+    X(3, JV_TX, 3, tn_x * n3 + ts_x * s3 + tf_x * f3)                                         \
+    X(4, JV_TX, 4, tn_x * n4 + ts_x * s4 + tf_x * f4) X(5, JV_TX, 5, ts_x * s5 + tf_x * f5)   \
+    X(6, JV_TY, 0, ts_y * s0 + tf_y * f0) X(7, JV_TY, 1, ts_y * s1 + tf_y * f1)               \
+    X(8, JV_TY, 2, tn_y * n2 + tf_y * f2) X(9, JV_TY, 3, tn_y * n3 + ts_y * s3 + tf_y * f3)   \
+    X(10, JV_TY, 4, tn_y * n4 + ts_y * s4 + tf_y * f4) X(11, JV_TY, 5, ts_y * s5 + tf_y * f5)
+#define VJ_GROUP3(X) X(0, JV_TZ, 0, ts_z * s0 + tf_z * f0)                                    \
+    X(1, JV_TZ, 1, ts_z * s1 + tf_z * f1) X(2, JV_TZ, 2, tf_z * f2)                           \
+    X(3, JV_TZ, 3, ts_z * s3 + tf_z * f3) X(4, JV_TZ, 4, ts_z * s4 + tf_z * f4)               \
+    X(5, JV_TZ, 5, ts_z * s5 + tf_z * f5)
+
+#define VJ_GROUP_MAX 13
+
+/* one group's pass over the sub-segments [j0, j_end) of a segment, into acc: the whole blocks
+ * of LANES (vectorised, a partial sum per lane; the first block sets them, so that no memset
+ * of them is needed: for so few bytes it costs more than the sums), then the rest one by one */
+#define VJ_PASS(GROUP)                                                                        \
+    do {                                                                                      \
+        double part[VJ_GROUP_MAX][LANES];                                                     \
+        size_t jb = j0, j;                                                                    \
+        int l;                                                                                \
+        if (j0 + LANES <= j_end) {                                                            \
+            SKC_IVDEP for (l = 0; l < LANES; l++) {                                           \
+                j = jb + (size_t)l;                                                           \
+                {                                                                             \
+                    VJ_LANE_VALUES;                                                           \
+                    GROUP(VJ_SET_PART)                                                        \
+                }                                                                             \
+            }                                                                                 \
+            for (jb += LANES; jb + LANES <= j_end; jb += LANES)                               \
+                SKC_IVDEP for (l = 0; l < LANES; l++) {                                       \
+                    j = jb + (size_t)l;                                                       \
+                    {                                                                         \
+                        VJ_LANE_VALUES;                                                       \
+                        GROUP(VJ_ADD_PART)                                                    \
+                    }                                                                         \
+                }                                                                             \
+            GROUP(VJ_SUM_LANES)                                                               \
+        } else {                                                                              \
+            GROUP(VJ_ZERO)                                                                    \
+        }                                                                                     \
+        for (j = jb; j < j_end; j++) {                                                        \
+            VJ_LANE_VALUES;                                                                   \
+            GROUP(VJ_ADD_ONE)                                                                 \
+        }                                                                                     \
+    } while (0)
+#define VJ_SET_PART(k, row, c, v) part[k][l] = (v);
+#define VJ_ADD_PART(k, row, c, v) part[k][l] += (v);
+#if LANES != 4
+#error "VJ_SUM_LANES adds up 4 lanes"
+#endif
+#define VJ_SUM_LANES(k, row, c, v)                                                            \
+    acc[JV_AT(row, c)] = ((part[k][0] + part[k][1]) + part[k][2]) + part[k][3];
+#define VJ_ZERO(k, row, c, v) acc[JV_AT(row, c)] = 0.0;
+#define VJ_ADD_ONE(k, row, c, v) acc[JV_AT(row, c)] += (v);
+
+static SKC_HOT void vel_jacobian(int n_sub, size_t st, const double *work, const double *pos,
+                                 double *jac)
+{
+    const double *restrict r_kn = work + (S_JAC + JR_KN) * st;
+    const double *restrict r_ks = work + (S_JAC + JR_KS) * st;
+    const double *restrict r_sf = work + (S_JAC + JR_SF) * st;
+    const double *restrict r_kf = work + (S_JAC + JR_KF) * st;
+    const double *restrict r_rx = work + (S_JAC + JR_RX) * st;
+    const double *restrict r_ry = work + (S_JAC + JR_RY) * st;
+    const double *restrict r_rz = work + (S_JAC + JR_RZ) * st;
+    const double *restrict r_qx = work + S_QX * st, *restrict r_qy = work + S_QY * st;
+    const double *restrict r_qz = work + S_QZ * st;
+    const double *restrict r_gx = work + W_GX * st, *restrict r_gy = work + W_GY * st;
+    int i;
+    for (i = 0; i < N_SEG; i++) {
+        const size_t j0 = (size_t)i * (size_t)n_sub, j_end = j0 + (size_t)n_sub;
+        const double px0 = pos[3 * i], py0 = pos[3 * i + 1], pz0 = pos[3 * i + 2];
+        double *acc = jac + (size_t)N_JV * 6 * i;
+        /* the structural zeros (the normal force has no v_x, v_y, omega_z column, the shear
+         * no v_z one) */
+        acc[JV_AT(JV_FN, 0)] = acc[JV_AT(JV_FN, 1)] = acc[JV_AT(JV_FN, 5)] = 0.0;
+        acc[JV_AT(JV_SX, 2)] = acc[JV_AT(JV_SY, 2)] = 0.0;
+        VJ_PASS(VJ_GROUP0);
+        VJ_PASS(VJ_GROUP1);
+        VJ_PASS(VJ_GROUP2);
+        VJ_PASS(VJ_GROUP3);
+    }
+}
+#undef VJ_LANE_VALUES
+#undef VJ_GROUP0
+#undef VJ_GROUP1
+#undef VJ_GROUP2
+#undef VJ_GROUP3
+#undef VJ_PASS
+#undef VJ_GROUP_MAX
+#undef VJ_SET_PART
+#undef VJ_ADD_PART
+#undef VJ_SUM_LANES
+#undef VJ_ZERO
+#undef VJ_ADD_ONE
+
+/* Add (add = 1) or write (add = 0: the direction has no pose part) the derivatives of ski s's
+ * outputs along the velocity part of direction v into o: jac and sums4 of the ski, totals its
+ * primal totals (for the derivatives of the norms, as in sums()). */
+static SKC_HOT void velocity_part(const double *jac, const double *sums4, const double *totals,
+                          const skc_inputs *v, int s, int add, skc_outputs *o)
+{
+    const size_t o3 = (size_t)s * N_SEG * 3;
+    double *seg = o->seg + (size_t)s * N_SEG * SKC_N_SEG_OUT;
+    double *tot = o->totals + (size_t)s * SKC_N_TOTALS;
+    double t[N_JV] = {0.0};
+    int i, r, c;
+    for (i = 0; i < N_SEG; i++) {
+        const double *Ji = jac + (size_t)N_JV * 6 * i;
+        double a[6], row[N_JV], *out = seg + SKC_N_SEG_OUT * i;
+        for (c = 0; c < 3; c++) {
+            a[c] = v->vel[o3 + 3 * i + c];
+            a[3 + c] = v->omega[o3 + 3 * i + c];
+        }
+        /* column by column, each row's sum in the order of the columns (the loop over the rows
+         * vectorises) */
+        for (r = 0; r < N_JV; r++)
+            row[r] = 0.0;
+        for (c = 0; c < 6; c++) {
+            if (a[c] == 0.0)
+                continue;           /* (a unit direction has one column) */
+            for (r = 0; r < N_JV; r++)
+                row[r] += Ji[JV_AT(r, c)] * a[c];
+        }
+        for (r = 0; r < N_JV; r++)
+            t[r] += row[r];
+        if (!add) {
+            for (c = 0; c < SKC_N_SEG_OUT; c++)
+                out[c] = 0.0;           /* the depth's derivative too: no velocity in it */
+        }
+        out[0] += row[JV_SX] + row[JV_FX];
+        out[1] += row[JV_SY] + row[JV_FY];
+        out[2] += row[JV_FN];
+        out[3] += row[JV_TX];
+        out[4] += row[JV_TY];
+        out[5] += row[JV_TZ];
+    }
+    if (!add)
+        tot[0] = tot[1] = tot[2] = 0.0;
+    tot[0] += t[JV_FN];
+    tot[1] += totals[1] > 0.0 ? (sums4[0] * t[JV_SX] + sums4[1] * t[JV_SY]) / totals[1] : 0.0;
+    tot[2] += totals[2] > 0.0 ? (sums4[2] * t[JV_FX] + sums4[3] * t[JV_FY]) / totals[2] : 0.0;
 }
 
 /* the passes of one tangent build (the same signatures in both; SKC_TB differs inside) */
@@ -666,7 +918,8 @@ typedef struct tangent_build {
                   double *, double *, const double *, double *, size_t);
     void (*ski_forces)(const kernel_constants *, const double *, const double *,
                        const double *, const double *, double *, int, size_t, double *,
-                       double *, double *, const double *, double *, double *, double *);
+                       double *, double *, int, double *, const double *, double *, double *,
+                       double *);
 } tangent_build;
 
 static const tangent_build TANGENT_ONE = {tan1_frames, tan1_edges, tan1_ski_forces};
@@ -678,6 +931,70 @@ static int arguments_missing(const skc_inputs *in, const skc_outputs *out)
            || in->omega == NULL || out->seg == NULL || out->totals == NULL;
 }
 
+/* 1 if any of x[0 .. n-1] is not 0 (NaN is not 0) */
+static int any_nonzero(const double *x, size_t n)
+{
+    size_t k;
+    for (k = 0; k < n; k++)
+        if (x[k] != 0.0)
+            return 1;
+    return 0;
+}
+
+/* whether direction v has a pose part (pos, quat), a velocity part (vel, omega) on ski s;
+ * with SKC_TANGENT_VELOCITY (see TVEL) the velocity part counts as pose part: every direction
+ * goes whole through the tangent builds */
+static int has_velocity_part(const skc_inputs *v, int s)
+{
+#ifndef SKC_TANGENT_VELOCITY
+    return any_nonzero(v->vel + (size_t)s * N_SEG * 3, N_SEG * 3)
+           || any_nonzero(v->omega + (size_t)s * N_SEG * 3, N_SEG * 3);
+#else
+    (void)v;
+    (void)s;
+    return 0;
+#endif
+}
+
+static int has_pose_part(const skc_inputs *v, int s)
+{
+    return any_nonzero(v->pos + (size_t)s * N_SEG * 3, N_SEG * 3)
+           || any_nonzero(v->quat + (size_t)s * N_SEG * 4, N_SEG * 4)
+#ifdef SKC_TANGENT_VELOCITY
+           || any_nonzero(v->vel + (size_t)s * N_SEG * 3, N_SEG * 3)
+           || any_nonzero(v->omega + (size_t)s * N_SEG * 3, N_SEG * 3)
+#endif
+           ;
+}
+
+/* the directions whose pose flag is kept in a bit of an unsigned long (the first POSE_BITS;
+ * the others' flag is looked up again when needed) */
+#define POSE_BITS 32
+
+/* the next (up to) TB_BLOCK directions from *next on with a pose part on ski s, into blk;
+ * returns how many; sets their bits in *pose (for d < POSE_BITS) */
+static int next_pose_block(const skc_inputs *in_dot, int n_dir, int s, int *next, int *blk,
+                           unsigned long *pose)
+{
+    int n = 0;
+    for (; *next < n_dir && n < TB_BLOCK; ++*next) {
+        if (has_pose_part(in_dot + *next, s)) {
+            blk[n++] = *next;
+            if (*next < POSE_BITS)
+                *pose |= 1UL << *next;
+        }
+    }
+    return n;
+}
+
+/* Directions are split into their pose part (pos, quat: the tangent builds, in blocks of
+ * TB_BLOCK directions, the geometry and pass 2) and their velocity part (vel, omega: the
+ * velocity Jacobian, computed once per ski from the primal's pass 2 and applied to each
+ * direction at the cost of a few products per segment); the tangent is linear in the
+ * direction, so the two parts add up to it. Per ski: a direction without a pose part there
+ * (the engine's velocity directions) costs no tangent pass at all, and if no direction has one
+ * the primal runs alone. The primal outputs come from the ski's first pass (every tangent block
+ * recomputes the primal values its statements need: the same numbers). */
 skc_status skc_evaluate_tangents(skc_model *model, const skc_params *par, const skc_inputs *in,
                                  int n_dir, const skc_inputs *in_dot, skc_outputs *out,
                                  skc_outputs *out_dot, skc_error *err)
@@ -722,34 +1039,65 @@ skc_status skc_evaluate_tangents(skc_model *model, const skc_params *par, const 
         double *seg = out->seg + (size_t)s * N_SEG * SKC_N_SEG_OUT;
         double *totals = out->totals + SKC_N_TOTALS * s;
         double *sub = out->sub != NULL ? out->sub + (size_t)s * n_j * SKC_N_FIELDS : NULL;
-        int first;
-        /* blocks of TB_BLOCK directions; a last single one takes the one-direction build. Each
-         * block computes the primal again (its values feed the tangent statements), so that the
-         * primal outputs are written by every block; the detail rows by the first only. */
-        for (first = 0; first < n_dir; first += TB_BLOCK) {
-            const int n = n_dir - first < TB_BLOCK ? n_dir - first : TB_BLOCK;
+        int blk[TB_BLOCK], next = 0, n, first = 1, seg_bad = -1, have_jac = 0;
+        unsigned long pose_bits = 0;
+        double value = 0.0;
+        /* blocks of TB_BLOCK pose directions; a last single one takes the one-direction build.
+         * The first block writes the primal outputs, the detail rows and the coefficients of
+         * the velocity Jacobian (JR_*). */
+        while ((n = next_pose_block(in_dot, n_dir, s, &next, blk, &pose_bits)) > 0) {
             const int tb = n == 1 ? 1 : TB_BLOCK;
-            int seg_bad = -1;
-            double value = 0.0;
-            const tangent_build *k = tb == 1 ? &TANGENT_ONE : &TANGENT_BLOCK;
-            gather_directions(in_dot, first, n, tb, s, tr.in);
-            st = k->frames(in->pos + o3, in->quat + o4, in->vel + o3, in->omega + o3, model->R,
+            const tangent_build *b = tb == 1 ? &TANGENT_ONE : &TANGENT_BLOCK;
+            gather_directions(in_dot, blk, n, tb, s, tr.in);
+            st = b->frames(in->pos + o3, in->quat + o4, in->vel + o3, in->omega + o3, model->R,
                            model->curve, &seg_bad, &value, tr.in, tr.R, tr.curve);
+            if (st != SKC_OK)
+                break;
+            b->edges(model->curve, runs, n_runs, geo + G_T * stride, geo + G_WIDTH * stride,
+                     geo + G_DW * stride, work + W_EX * stride, work + W_EY * stride,
+                     work + W_EZ * stride, work + W_UPX * stride, work + W_UPY * stride,
+                     work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride,
+                     tr.curve, tr.work, stride);
+            b->ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work,
+                          model->n_sub, stride, seg, totals, model->sums4, first,
+                          first ? sub : NULL, tr.in, tr.work, tr.seg, tr.tot);
+            scatter_directions(tr.seg, tr.tot, blk, n, tb, s, out_dot);
+            first = 0;
+        }
+        if (st == SKC_OK && first) {
+            /* no pose part on this ski: the primal alone, with the JR_* rows */
+            st = frames(in->pos + o3, in->quat + o4, in->vel + o3, in->omega + o3, model->R,
+                        model->curve, &seg_bad, &value);
             if (st == SKC_OK) {
-                k->edges(model->curve, runs, n_runs, geo + G_T * stride, geo + G_WIDTH * stride,
-                         geo + G_DW * stride, work + W_EX * stride, work + W_EY * stride,
-                         work + W_EZ * stride, work + W_UPX * stride, work + W_UPY * stride,
-                         work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride,
-                         tr.curve, tr.work, stride);
-                k->ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work,
-                              model->n_sub, stride, seg, totals, first == 0 ? sub : NULL, tr.in,
-                              tr.work, tr.seg, tr.tot);
+                edges(model->curve, runs, n_runs, geo + G_T * stride, geo + G_WIDTH * stride,
+                      geo + G_DW * stride, work + W_EX * stride, work + W_EY * stride,
+                      work + W_EZ * stride, work + W_UPX * stride, work + W_UPY * stride,
+                      work + W_SIN_BETA * stride, work + W_GX * stride, work + W_GY * stride);
+                ski_forces(&kc, in->pos + o3, in->vel + o3, in->omega + o3, geo, work,
+                           model->n_sub, stride, seg, totals, model->sums4, 1, sub);
             }
-            if (st != SKC_OK) {
-                set_error(err, st, s, seg_bad, -1, value);
-                return (skc_status)st;
+        }
+        if (st != SKC_OK) {
+            set_error(err, st, s, seg_bad, -1, value);
+            return (skc_status)st;
+        }
+        /* each direction's velocity part, added to its pose part (if it has one) */
+        for (d = 0; d < n_dir; d++) {
+            const int pose = d < POSE_BITS ? (int)(pose_bits >> d & 1UL)
+                                           : has_pose_part(in_dot + d, s);
+            if (has_velocity_part(in_dot + d, s)) {
+                if (!have_jac)
+                    vel_jacobian(model->n_sub, stride, work, in->pos + o3, model->jac);
+                have_jac = 1;
+                velocity_part(model->jac, model->sums4, totals, in_dot + d, s, pose,
+                              out_dot + d);
+            } else if (!pose) {
+                /* a zero direction on this ski */
+                memset(out_dot[d].seg + (size_t)s * N_SEG * SKC_N_SEG_OUT, 0,
+                       sizeof(double) * N_SEG * SKC_N_SEG_OUT);
+                memset(out_dot[d].totals + (size_t)s * SKC_N_TOTALS, 0,
+                       sizeof(double) * SKC_N_TOTALS);
             }
-            scatter_directions(tr.seg, tr.tot, first, n, tb, s, out_dot);
         }
     }
     return SKC_OK;

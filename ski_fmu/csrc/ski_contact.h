@@ -80,6 +80,13 @@
  * non-finite direction gives non-finite derivatives. The sub-segment detail has no tangent
  * (out_dot->sub must be NULL); out, out->sub as for skc_evaluate (the same numbers, bit for
  * bit). The model holds the tangent's work rows too (skc_model_size counts them).
+ * Cost: a direction's pose part (pos, quat) takes the tangent passes, in blocks of 4 directions
+ * (each block about 6 primal evaluations); its velocity part (vel, omega), on which the
+ * geometry does not depend and the forces depend linearly, takes a velocity Jacobian per
+ * segment, formed once per call from the primal (about one primal evaluation) and applied to
+ * each direction for a few products per segment. So directions without a pose part (e.g. unit
+ * velocities of all segments, the columns of d forces / d velocities) cost about one primal
+ * evaluation together, and a call of such directions only computes the primal once.
  */
 #ifndef SKI_CONTACT_H
 #define SKI_CONTACT_H

@@ -12,8 +12,13 @@
  * T(x). A tangent build computes the primal too (the same statements, so the same numbers):
  * the tangent statements need its values. Every branch and select decides on primal values
  * only, so the tangent is the exact derivative of the branch the primal takes (at a kink: the
- * one-sided derivative of that branch). Tangent rows are laid out [..][SKC_TB], the directions
- * of one value side by side, so that each TFOR is one vector operation.
+ * one-sided derivative of that branch). The per-segment tangent rows (inputs, R, curve) are
+ * laid out [..][SKC_TB], the directions of one value side by side; the per-sub-segment ones
+ * (tw) [field][SKC_TB][j], each direction a row contiguous in j like the primal's, so that
+ * the loops over blocks of LANES sub-segments vectorise in the tangent builds as in the primal
+ * (each TFOR unrolled, SKC_UNROLL). The tangent builds take a direction's pose part (pos,
+ * quat) only: its velocity part is the velocity Jacobian's (loads() writes its coefficients,
+ * the JR_* rows; see skc_evaluate_tangents), unless SKC_TANGENT_VELOCITY (TVEL).
  *
  * It is a port of the numba kernel (ski_fmu/_numba_oracle.py: frames, surface_point, _edges,
  * _contact_kernel) computing every number with the same floating-point operations in the same
@@ -36,14 +41,26 @@
 #ifdef SKC_TANGENT
 #define TV(x) double x##_t[SKC_TB]
 #define T(x) (x##_t[d_])
-#define TFOR(...) do { int d_; for (d_ = 0; d_ < SKC_TB; d_++) { __VA_ARGS__ } } while (0)
+#define TFOR(...) do { int d_; SKC_UNROLL for (d_ = 0; d_ < SKC_TB; d_++) { __VA_ARGS__ } } \
+    while (0)
 #define TARGS(...) , __VA_ARGS__
-/* the SKC_TB values of field f at sub-segment j of the tangent work rows tw (stride st) */
-#define TROW(f, j) (tw + ((size_t)(f) * st + (j)) * SKC_TB)
+/* TVEL(x) + ...: the terms of a direction's velocity part, there only in a build with
+ * SKC_TANGENT_VELOCITY (a test's reference: every direction whole through the tangent
+ * statements); otherwise the velocity part is the velocity Jacobian's (skc_evaluate_tangents) */
+#ifdef SKC_TANGENT_VELOCITY
+#define TVEL(x) (x) +
+#else
+#define TVEL(x)
+#endif
+/* direction d_ of field f at sub-segment j of the tangent work rows tw[f][SKC_TB][st]: each
+ * direction a row of its own, contiguous in j like the primal's rows, so that the loops over a
+ * block of LANES sub-segments vectorise in the tangent builds as in the primal */
+#define TW(f, j) (tw[((size_t)(f) * SKC_TB + (size_t)d_) * st + (j)])
 #else
 #define TV(x)
 #define TFOR(...) do { } while (0)
 #define TARGS(...)
+#define TVEL(x)
 #endif
 
 /* Rotation matrices R[i] (row-major 3 x 3, columns x_s, y_s, z_s in S) of one ski and its
@@ -260,7 +277,8 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
         memcpy(ct, curve_t + (size_t)N_CURVE * SKC_TB * (size_t)runs[3 * r], sizeof ct);
 #define C_T(k) ct[k][d_]
 #endif
-        for (j0 = (size_t)runs[3 * r + 1]; j0 < j_end; j0 += LANES) for (l = 0; l < LANES; l++) {
+        for (j0 = (size_t)runs[3 * r + 1]; j0 < j_end; j0 += LANES) SKC_IVDEP
+        for (l = 0; l < LANES; l++) {
             const size_t j = j0 + l;
             /* ---- running surface point C, forward tangent T, cross direction Y (DESIGN 4.1):
              * C(t) = sum c_k t^k, T ~ -dC/dt, Y ~ y0 + t dy */
@@ -351,20 +369,19 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
             inv_ng = 1.0 / sqrt(ng2 + none);
             w_gx[j] = gx * inv_ng;
             w_gy[j] = gy * inv_ng;
-            TFOR(double *e = TROW(TW_EX, j) + d_;
-                 const double gx_t = T(ux) + half_dw * T(vx);
+            TFOR(const double gx_t = T(ux) + half_dw * T(vx);
                  const double gy_t = T(uy) + half_dw * T(vy);
                  /* d (1 / |g|) = -(g . dg) / |g|^3; 0 for the vertical tangent (g = 0) */
                  const double inv_ng_t = -(gx * gx_t + (gy - none) * gy_t)
                                          * (inv_ng * inv_ng * inv_ng);
-                 e[0] = T(cx) + hw * T(vx);
-                 e[(TW_EY - TW_EX) * st * SKC_TB] = T(cy) + hw * T(vy);
-                 e[(TW_EZ - TW_EX) * st * SKC_TB] = T(cz) + hw * T(vz);
-                 e[(TW_UPX - TW_EX) * st * SKC_TB] = -side * T(vx);
-                 e[(TW_UPY - TW_EX) * st * SKC_TB] = -side * T(vy);
-                 e[(TW_SB - TW_EX) * st * SKC_TB] = -side * T(vz);   /* d |v_z| */
-                 e[(TW_GX - TW_EX) * st * SKC_TB] = gx_t * inv_ng + gx * inv_ng_t;
-                 e[(TW_GY - TW_EX) * st * SKC_TB] = gy_t * inv_ng + gy * inv_ng_t;);
+                 TW(TW_EX, j) = T(cx) + hw * T(vx);
+                 TW(TW_EY, j) = T(cy) + hw * T(vy);
+                 TW(TW_EZ, j) = T(cz) + hw * T(vz);
+                 TW(TW_UPX, j) = -side * T(vx);
+                 TW(TW_UPY, j) = -side * T(vy);
+                 TW(TW_SB, j) = -side * T(vz);   /* d |v_z| */
+                 TW(TW_GX, j) = gx_t * inv_ng + gx * inv_ng_t;
+                 TW(TW_GY, j) = gy_t * inv_ng + gy * inv_ng_t;);
         }
     }
 #undef C_T
@@ -395,9 +412,9 @@ static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *rest
             const int unloading = hypo && emax_run - eb > DEPTH_TOL;
             if (unloading)
                 D = emax_run - eb;
-            TFOR(const double eb_t = ez < 0.0 ? -TROW(TW_EZ, j)[d_] : 0.0;
-                 TROW(TW_EB, j)[d_] = eb_t;
-                 TROW(TW_D, j)[d_] = unloading ? T(emax_run) - eb_t : 0.0;
+            TFOR(const double eb_t = ez < 0.0 ? -TW(TW_EZ, j) : 0.0;
+                 TW(TW_EB, j) = eb_t;
+                 TW(TW_D, j) = unloading ? T(emax_run) - eb_t : 0.0;
                  T(emax_run) = eb > emax_run ? eb_t : T(emax_run););
             s_emax[j] = emax_run;
             if (eb > emax_run)
@@ -427,7 +444,8 @@ static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *rest
  * Tangent: seg_t the segment's input directions ([N_TIN][SKC_TB]); tw's rows TW_EX .. TW_D in,
  * TW_FN .. TW_TZ out. */
 static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ramp,
-                                        const int full,
+                                        const int full, const int jac,
+                                        double *restrict jr, size_t jst,
                                         size_t j0, int n_sub, const double *p0,
                                         const double *v0, const double *om,
                                         const double *restrict g_width,
@@ -464,45 +482,58 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
     const double wx = om[0], wy = om[1], wz = om[2];
     const size_t j_end = j0 + (size_t)n_sub;
     size_t jb, l;
-    TV(px0); TV(py0); TV(pz0); TV(vx0); TV(vy0); TV(vz0); TV(wx); TV(wy); TV(wz);
+    /* the tangent builds take the directions' pose part only (pos, quat): the velocities'
+     * part, linear, is the velocity Jacobian's (skc_evaluate_tangents; see TVEL) */
+    TV(px0); TV(py0); TV(pz0);
     TFOR(T(px0) = seg_t[(TI_POS + 0) * SKC_TB + d_];
          T(py0) = seg_t[(TI_POS + 1) * SKC_TB + d_];
-         T(pz0) = seg_t[(TI_POS + 2) * SKC_TB + d_];
-         T(vx0) = seg_t[(TI_VEL + 0) * SKC_TB + d_];
+         T(pz0) = seg_t[(TI_POS + 2) * SKC_TB + d_];);
+#ifdef SKC_TANGENT_VELOCITY
+    TV(vx0); TV(vy0); TV(vz0); TV(wx); TV(wy); TV(wz);
+    TFOR(T(vx0) = seg_t[(TI_VEL + 0) * SKC_TB + d_];
          T(vy0) = seg_t[(TI_VEL + 1) * SKC_TB + d_];
          T(vz0) = seg_t[(TI_VEL + 2) * SKC_TB + d_];
          T(wx) = seg_t[(TI_OMEGA + 0) * SKC_TB + d_];
          T(wy) = seg_t[(TI_OMEGA + 1) * SKC_TB + d_];
          T(wz) = seg_t[(TI_OMEGA + 2) * SKC_TB + d_];);
-    for (jb = j0; jb < j_end; jb += LANES) for (l = 0; l < LANES; l++) {
+#endif
+    for (jb = j0; jb < j_end; jb += LANES) SKC_IVDEP for (l = 0; l < LANES; l++) {
         const size_t j = jb + l;
         const double eb = s_eb[j], D = s_D[j];
         const double ex = w_ex[j], ey = w_ey[j], ez = w_ez[j];
         const double upx = w_upx[j], upy = w_upy[j];
         const double sb_raw = w_sb[j], gx = w_gx[j], gy = w_gy[j];
         const double sb = sb_raw > 1.0 ? 1.0 : sb_raw;      /* clipped (round-off) */
+#ifdef SKC_TANGENT
+        const double sb_keep = sb_raw > 1.0 ? 0.0 : 1.0;
+        const double snow = eb > 0.0 ? 1.0 : 0.0;
+#endif
         const double cb = sqrt(1.0 - sb * sb);
         const double w = g_width[j], L = g_len[j];
         const int in_snow = eb > 0.0;
         double Hl = H, pl = p_star, u1, u2, inv_sb, u_lo, dG, Fp, dM, cop, sig_bar;
         double sc, sig_c, sig_max, qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
-        double vex, vey, vez, vqx, vqy, vqz, Fn, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy;
+        double vex, vey, vez, vqx, vqy, vqz, Fn, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy, kn;
         /* the directions of this sub-segment's work rows (all read before any is written) */
         TV(eb); TV(D); TV(ex); TV(ey); TV(ez); TV(upx); TV(upy); TV(sb); TV(gx); TV(gy);
         TV(cb); TV(Hl); TV(pl); TV(u1); TV(u2); TV(inv_sb); TV(sig_max); TV(u_lo); TV(dG);
         TV(dM); TV(Fp); TV(sig_bar); TV(sig_c); TV(qx); TV(qy); TV(qz); TV(rex); TV(rey);
         TV(rez); TV(rqx); TV(rqy); TV(rqz); TV(vex); TV(vey); TV(vez); TV(vqx); TV(vqy);
         TV(vqz); TV(Fn); TV(vl); TV(Fs); TV(sx); TV(sy); TV(Ff); TV(ffx); TV(ffy);
-        TFOR(T(eb) = TROW(TW_EB, j)[d_];
-             T(D) = TROW(TW_D, j)[d_];
-             T(ex) = TROW(TW_EX, j)[d_];
-             T(ey) = TROW(TW_EY, j)[d_];
-             T(ez) = TROW(TW_EZ, j)[d_];
-             T(upx) = TROW(TW_UPX, j)[d_];
-             T(upy) = TROW(TW_UPY, j)[d_];
-             T(sb) = sb_raw > 1.0 ? 0.0 : TROW(TW_SB, j)[d_];
-             T(gx) = TROW(TW_GX, j)[d_];
-             T(gy) = TROW(TW_GY, j)[d_];
+        TFOR(T(eb) = TW(TW_EB, j);
+             /* without the ramp no sub-segment of the segment unloads: D and its direction
+              * are 0 (and not loading them keeps a load out of a conditional use) */
+             T(D) = ramp || full ? TW(TW_D, j) : 0.0;
+             T(ex) = TW(TW_EX, j);
+             T(ey) = TW(TW_EY, j);
+             T(ez) = TW(TW_EZ, j);
+             T(upx) = TW(TW_UPX, j);
+             T(upy) = TW(TW_UPY, j);
+             /* 0 where sb is clipped; a product, not a select of the load (which GCC keeps
+              * as a conditional load, and then a branch: the loop would not vectorise) */
+             T(sb) = TW(TW_SB, j) * sb_keep;
+             T(gx) = TW(TW_GX, j);
+             T(gy) = TW(TW_GY, j);
              /* d sqrt(1 - sb^2); 0 at a vertical base (cb = 0: there is no slope to take) */
              T(cb) = cb > 0.0 ? -sb * T(sb) / cb : 0.0;
              T(Hl) = 0.0;
@@ -605,18 +636,22 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
              T(rqx) = T(qx) - T(px0);
              T(rqy) = T(qy) - T(py0);
              T(rqz) = T(qz) - T(pz0);
-             T(vex) = T(vx0) + T(wy) * rez + wy * T(rez) - T(wz) * rey - wz * T(rey);
-             T(vey) = T(vy0) + T(wz) * rex + wz * T(rex) - T(wx) * rez - wx * T(rez);
-             T(vez) = T(vz0) + T(wx) * rey + wx * T(rey) - T(wy) * rex - wy * T(rex);
-             T(vqx) = T(vex) + T(sig_bar) * (wy * sb - wz * upy)
-                      + sig_bar * (T(wy) * sb + wy * T(sb) - T(wz) * upy - wz * T(upy));
-             T(vqy) = T(vey) + T(sig_bar) * (wz * upx - wx * sb)
-                      + sig_bar * (T(wz) * upx + wz * T(upx) - T(wx) * sb - wx * T(sb));
-             T(vqz) = T(vez) + T(sig_bar) * (wx * upy - wy * upx)
-                      + sig_bar * (T(wx) * upy + wx * T(upy) - T(wy) * upx - wy * T(upx)););
+             T(vex) = TVEL(T(vx0) + T(wy) * rez - T(wz) * rey) wy * T(rez) - wz * T(rey);
+             T(vey) = TVEL(T(vy0) + T(wz) * rex - T(wx) * rez) wz * T(rex) - wx * T(rez);
+             T(vez) = TVEL(T(vz0) + T(wx) * rey - T(wy) * rex) wx * T(rey) - wy * T(rex);
+             T(vqx) = TVEL(sig_bar * (T(wy) * sb - T(wz) * upy))
+                      T(vex) + T(sig_bar) * (wy * sb - wz * upy)
+                      + sig_bar * (wy * T(sb) - wz * T(upy));
+             T(vqy) = TVEL(sig_bar * (T(wz) * upx - T(wx) * sb))
+                      T(vey) + T(sig_bar) * (wz * upx - wx * sb)
+                      + sig_bar * (wz * T(upx) - wx * T(sb));
+             T(vqz) = TVEL(sig_bar * (T(wx) * upy - T(wy) * upx))
+                      T(vez) + T(sig_bar) * (wx * upy - wy * upx)
+                      + sig_bar * (wx * T(upy) - wy * T(upx)););
         /* viscous normal pressure c_n * penetration rate over the loaded area (DESIGN 4.9);
          * the snow cannot pull */
         Fn = Fp - (c_n * cb * sig_c * L) * vqz;
+        kn = Fn < 0.0 ? 0.0 : -(c_n * cb * sig_c * L);      /* d Fn / d v_qz (velocity Jacobian) */
         TFOR(T(Fn) = Fn < 0.0 ? 0.0 : T(Fp) - c_n * L * ((T(cb) * sig_c + cb * T(sig_c)) * vqz
                                                           + cb * sig_c * T(vqz)););
         Fn = Fn < 0.0 ? 0.0 : Fn;
@@ -637,10 +672,12 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
             TFOR(const double hm_t = 0.5 * T(sig_max);
                  const double ax = vex + hm * (wy * sb - wz * upy);
                  const double ay = vey + hm * (wz * upx - wx * sb);
-                 const double ax_t = T(vex) + hm_t * (wy * sb - wz * upy)
-                                     + hm * (T(wy) * sb + wy * T(sb) - T(wz) * upy - wz * T(upy));
-                 const double ay_t = T(vey) + hm_t * (wz * upx - wx * sb)
-                                     + hm * (T(wz) * upx + wz * T(upx) - T(wx) * sb - wx * T(sb));
+                 const double ax_t = TVEL(hm * (T(wy) * sb - T(wz) * upy))
+                                     T(vex) + hm_t * (wy * sb - wz * upy)
+                                     + hm * (wy * T(sb) - wz * T(upy));
+                 const double ay_t = TVEL(hm * (T(wz) * upx - T(wx) * sb))
+                                     T(vey) + hm_t * (wz * upx - wx * sb)
+                                     + hm * (wz * T(upx) - wx * T(sb));
                  const double vl_mid_t = ax_t * nx - ax * T(gy) + ay_t * ny + ay * T(gx);
                  T(vl) = shear_mid * vl_mid_t + (1.0 - shear_mid) * T(vl);
                  T(rex) += shear_mid * (hm_t * upx + hm * T(upx));
@@ -678,30 +715,48 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         s_qx[j] = in_snow ? qx : ex;        /* above the snow: the edge point */
         s_qy[j] = in_snow ? qy : ey;
         s_qz[j] = in_snow ? qz : ez;
-        TFOR(TROW(TW_FN, j)[d_] = in_snow ? T(Fn) : 0.0;
-             TROW(TW_SX, j)[d_] = in_snow ? T(sx) : 0.0;
-             TROW(TW_SY, j)[d_] = in_snow ? T(sy) : 0.0;
-             TROW(TW_FFX, j)[d_] = in_snow ? T(ffx) : 0.0;
-             TROW(TW_FFY, j)[d_] = in_snow ? T(ffy) : 0.0;
-             TROW(TW_TX, j)[d_] = in_snow ? T(rqy) * Fn + rqy * T(Fn) - T(rqz) * ffy
-                                            - rqz * T(ffy) - T(rez) * sy - rez * T(sy) : 0.0;
-             TROW(TW_TY, j)[d_] = in_snow ? T(rqz) * ffx + rqz * T(ffx) - T(rqx) * Fn
-                                            - rqx * T(Fn) + T(rez) * sx + rez * T(sx) : 0.0;
-             TROW(TW_TZ, j)[d_] = in_snow ? T(rqx) * ffy + rqx * T(ffy) - T(rqy) * ffx
-                                            - rqy * T(ffx) + T(rex) * sy + rex * T(sy)
-                                            - T(rey) * sx - rey * T(sx) : 0.0;);
+        if (jac) {
+            /* the coefficients of the velocity Jacobian (vel_jacobian in ski_contact.c): Fn, Fs
+             * and Ff are linear in the velocities of the segment; with a = (v, omega)'s
+             * direction, d Fn = kn (a . (e_z; r_q x e_z)), d Fs = ks (a . (n; r_s x n)),
+             * d Ff = sf d Fn + kf (a . (g; r_q x g)), r_s the shear point (rex, rey, rez) */
+            const double xs = vl * inv_v_star;
+            const double xf = (vqx * gx + vqy * gy) * inv_v_mu;
+            jr[JR_KN * jst + j] = in_snow ? kn : 0.0;
+            jr[JR_KS * jst + j] = in_snow ? -L * pl * eb * smooth_sign_slope(xs) * inv_v_star
+                                          : 0.0;
+            jr[JR_SF * jst + j] = in_snow ? -mu * smooth_sign(xf) : 0.0;
+            jr[JR_KF * jst + j] = in_snow ? -mu * Fn * smooth_sign_slope(xf) * inv_v_mu : 0.0;
+            jr[JR_RX * jst + j] = rex;
+            jr[JR_RY * jst + j] = rey;
+            jr[JR_RZ * jst + j] = rez;
+        }
+        /* above the snow 0: a product with snow (1 or 0), not a select, for the same reason as
+         * sb_keep (these values are finite there: every 0/0 of the primal is selected away) */
+        TFOR(TW(TW_FN, j) = snow * T(Fn);
+             TW(TW_SX, j) = snow * T(sx);
+             TW(TW_SY, j) = snow * T(sy);
+             TW(TW_FFX, j) = snow * T(ffx);
+             TW(TW_FFY, j) = snow * T(ffy);
+             TW(TW_TX, j) = snow * (T(rqy) * Fn + rqy * T(Fn) - T(rqz) * ffy - rqz * T(ffy)
+                                    - T(rez) * sy - rez * T(sy));
+             TW(TW_TY, j) = snow * (T(rqz) * ffx + rqz * T(ffx) - T(rqx) * Fn - rqx * T(Fn)
+                                    + T(rez) * sx + rez * T(sx));
+             TW(TW_TZ, j) = snow * (T(rqx) * ffy + rqx * T(ffy) - T(rqy) * ffx - rqy * T(ffx)
+                                    + T(rex) * sy + rex * T(sy) - T(rey) * sx - rey * T(sx)););
     }
 }
 
 /* loads() of segment i with the rows of the work space (ramp, full as in loads) */
 static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, const int ramp,
-                                                const int full,
+                                                const int full, const int jac,
                                                 int i, int n_sub, const double *pos,
                                                 const double *vel, const double *omega,
                                                 const double *geo, double *w, size_t st
                                                 TARGS(const double *in_t, double *tw))
 {
-    SKC_KNAME(loads)(kc, ramp, full, (size_t)i * (size_t)n_sub, n_sub, pos + 3 * i, vel + 3 * i,
+    SKC_KNAME(loads)(kc, ramp, full, jac, jac ? w + S_JAC * st : NULL, st,
+                     (size_t)i * (size_t)n_sub, n_sub, pos + 3 * i, vel + 3 * i,
                      omega + 3 * i, geo + G_WIDTH * st, geo + G_LEN * st, w + W_EX * st,
                      w + W_EY * st, w + W_EZ * st, w + W_UPX * st, w + W_UPY * st,
                      w + W_SIN_BETA * st, w + W_GX * st, w + W_GY * st, w + S_EB * st,
@@ -711,14 +766,34 @@ static SKC_INLINE void SKC_KNAME(segment_loads)(const kernel_constants *kc, cons
                      w + S_QZ * st TARGS(in_t + (size_t)N_TIN * SKC_TB * (size_t)i, tw, st));
 }
 
+#ifdef SKC_TANGENT
+/* The tangent's sums of segment i (its loads() just done: the rows are still in the cache),
+ * direction by direction, each row in blocks of LANES (lane_sum: vectorised, another order
+ * than the primal's sequential one, the same to round-off), into ss[i][TW_FN .. TW_TZ][SKC_TB]
+ * (fields counted from TW_FN) */
+static SKC_INLINE void SKC_KNAME(segment_sums)(int i, int n_sub, size_t st,
+                                               const double *restrict tw, double *restrict ss)
+{
+    const size_t j0 = (size_t)i * (size_t)n_sub, n = (size_t)n_sub;
+    int d, f;
+    for (d = 0; d < SKC_TB; d++)
+        for (f = TW_FN; f <= TW_TZ; f++)
+            ss[((size_t)(N_TWORK - TW_FN) * (size_t)i + (size_t)(f - TW_FN)) * SKC_TB + d]
+                = lane_sum(tw + ((size_t)f * SKC_TB + (size_t)d) * st + j0, n);
+}
+#endif
+
 /* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments.
  * Tangent: tw's rows TW_EB, TW_FN .. TW_TZ in; seg_t [N_SEG][SKC_N_SEG_OUT][SKC_TB] and
- * tot_t [SKC_N_TOTALS][SKC_TB] out (depth: the direction of the deepest edge; |sum F|: 0 where
- * the sum is 0, the one-sided derivative of a norm there being direction-dependent). */
+ * tot_t [SKC_N_TOTALS][SKC_TB] out (depth: the direction of the deepest edge, the first
+ * sub-segment reaching the maximum; |sum F|: 0 where the sum is 0, the one-sided derivative of
+ * a norm there being direction-dependent). The tangent's sums of each segment are ss
+ * (segment_sums), its totals the sums over the segments. */
 static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *work,
-                                       double *seg, double *totals
-                                       TARGS(const double *restrict tw, double *restrict seg_t,
-                                             double *restrict tot_t))
+                                       double *seg, double *totals, double *sums4
+                                       TARGS(const double *restrict tw,
+                                             const double *restrict ss,
+                                             double *restrict seg_t, double *restrict tot_t))
 {
     const double *s_eb = work + S_EB * stride, *s_fn = work + S_FN * stride;
     const double *s_sx = work + S_SX * stride, *s_sy = work + S_SY * stride;
@@ -728,34 +803,22 @@ static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *w
     double Fn_tot = 0.0, sfx = 0.0, sfy = 0.0, ffx_tot = 0.0, ffy_tot = 0.0;
     int i, k;
 #ifdef SKC_TANGENT
-    const size_t st = stride;       /* for TROW */
+    size_t j_deep[N_SEG];           /* the deepest sub-segment of each segment (n_j: none) */
+    const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
+    int d;
 #endif
-    TV(Fn_tot); TV(sfx); TV(sfy); TV(ffx_tot); TV(ffy_tot);
-    TFOR(T(Fn_tot) = 0.0; T(sfx) = 0.0; T(sfy) = 0.0; T(ffx_tot) = 0.0; T(ffy_tot) = 0.0;);
     for (i = 0; i < N_SEG; i++) {
         double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0, dmax = 0.0;
-        TV(fx); TV(fy); TV(fz); TV(tx); TV(ty); TV(tz); TV(dmax);
-        TFOR(T(fx) = 0.0; T(fy) = 0.0; T(fz) = 0.0; T(tx) = 0.0; T(ty) = 0.0; T(tz) = 0.0;
-             T(dmax) = 0.0;);
+#ifdef SKC_TANGENT
+        size_t jd = n_j;
+#endif
         for (k = 0; k < n_sub; k++) {
             const size_t j = (size_t)(i * n_sub + k);
             const double Fn = s_fn[j], sx = s_sx[j], sy = s_sy[j], ffx = s_ffx[j];
             const double ffy = s_ffy[j];
-            TFOR(const double Fn_t = TROW(TW_FN, j)[d_], sx_t = TROW(TW_SX, j)[d_];
-                 const double sy_t = TROW(TW_SY, j)[d_], ffx_t = TROW(TW_FFX, j)[d_];
-                 const double ffy_t = TROW(TW_FFY, j)[d_];
-                 T(dmax) = s_eb[j] > dmax ? TROW(TW_EB, j)[d_] : T(dmax);
-                 T(fx) += sx_t + ffx_t;
-                 T(fy) += sy_t + ffy_t;
-                 T(fz) += Fn_t;
-                 T(tx) += TROW(TW_TX, j)[d_];
-                 T(ty) += TROW(TW_TY, j)[d_];
-                 T(tz) += TROW(TW_TZ, j)[d_];
-                 T(Fn_tot) += Fn_t;
-                 T(sfx) += sx_t;
-                 T(sfy) += sy_t;
-                 T(ffx_tot) += ffx_t;
-                 T(ffy_tot) += ffy_t;);
+#ifdef SKC_TANGENT
+            jd = s_eb[j] > dmax ? j : jd;
+#endif
             dmax = s_eb[j] > dmax ? s_eb[j] : dmax;
             fx += sx + ffx;
             fy += sy + ffy;
@@ -776,24 +839,47 @@ static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *w
         seg[SKC_N_SEG_OUT * i + 4] = ty;
         seg[SKC_N_SEG_OUT * i + 5] = tz;
         seg[SKC_N_SEG_OUT * i + 6] = dmax;
-        TFOR(double *o = seg_t + (size_t)SKC_N_SEG_OUT * SKC_TB * i + d_;
-             o[0] = T(fx);
-             o[SKC_TB] = T(fy);
-             o[2 * SKC_TB] = T(fz);
-             o[3 * SKC_TB] = T(tx);
-             o[4 * SKC_TB] = T(ty);
-             o[5 * SKC_TB] = T(tz);
-             o[6 * SKC_TB] = T(dmax););
+#ifdef SKC_TANGENT
+        j_deep[i] = jd;
+#endif
     }
     totals[0] = Fn_tot;
     totals[1] = sqrt(sfx * sfx + sfy * sfy);
     totals[2] = sqrt(ffx_tot * ffx_tot + ffy_tot * ffy_tot);
-    TFOR(tot_t[d_] = T(Fn_tot);
-         tot_t[SKC_TB + d_] = totals[1] > 0.0
-                              ? (sfx * T(sfx) + sfy * T(sfy)) / totals[1] : 0.0;
-         tot_t[2 * SKC_TB + d_] = totals[2] > 0.0
-                                  ? (ffx_tot * T(ffx_tot) + ffy_tot * T(ffy_tot)) / totals[2]
-                                  : 0.0;);
+    sums4[0] = sfx;                 /* the sums under the norms, for the velocity Jacobian */
+    sums4[1] = sfy;
+    sums4[2] = ffx_tot;
+    sums4[3] = ffy_tot;
+#ifdef SKC_TANGENT
+    for (d = 0; d < SKC_TB; d++) {
+        double t_fn = 0.0, t_sx = 0.0, t_sy = 0.0, t_fx = 0.0, t_fy = 0.0;
+        for (i = 0; i < N_SEG; i++) {
+            /* segment i's sum of field f (TW_FN .. TW_TZ) */
+#define SS(f) ss[((size_t)(N_TWORK - TW_FN) * (size_t)i + (size_t)((f) - TW_FN)) * SKC_TB + d]
+            double *o = seg_t + (size_t)SKC_N_SEG_OUT * SKC_TB * i + d;
+            o[0] = SS(TW_SX) + SS(TW_FFX);
+            o[SKC_TB] = SS(TW_SY) + SS(TW_FFY);
+            o[2 * SKC_TB] = SS(TW_FN);
+            o[3 * SKC_TB] = SS(TW_TX);
+            o[4 * SKC_TB] = SS(TW_TY);
+            o[5 * SKC_TB] = SS(TW_TZ);
+            /* the deepest edge's direction (TW's layout) */
+            o[6 * SKC_TB] = j_deep[i] < n_j
+                            ? tw[((size_t)TW_EB * SKC_TB + (size_t)d) * stride + j_deep[i]]
+                            : 0.0;
+            t_fn += SS(TW_FN);
+            t_sx += SS(TW_SX);
+            t_sy += SS(TW_SY);
+            t_fx += SS(TW_FFX);
+            t_fy += SS(TW_FFY);
+#undef SS
+        }
+        tot_t[d] = t_fn;
+        tot_t[SKC_TB + d] = totals[1] > 0.0 ? (sfx * t_sx + sfy * t_sy) / totals[1] : 0.0;
+        tot_t[2 * SKC_TB + d] = totals[2] > 0.0 ? (ffx_tot * t_fx + ffy_tot * t_fy) / totals[2]
+                                                : 0.0;
+    }
+#endif
 }
 
 /* The detail rows of one ski, sub[j][SKC_F_*], from the work rows */
@@ -833,29 +919,39 @@ static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const doub
                                           const double *vel, const double *omega,
                                           const double *geo, double *work, int n_sub,
                                           size_t stride, double *seg, double *totals,
-                                          double *sub TARGS(const double *in_t, double *tw,
-                                                            double *seg_t, double *tot_t))
+                                          double *sums4, int jac, double *sub
+                                          TARGS(const double *in_t, double *tw, double *seg_t,
+                                                double *tot_t))
 {
     const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
     const size_t st = stride;
     const int any_full = kc->vary || kc->centroid != 0.0 || kc->shear_mid != 0.0;
     int ramp[N_SEG], flat[N_SEG];
     int i;
+#ifdef SKC_TANGENT
+    double ss[N_SEG * (N_TWORK - TW_FN) * SKC_TB];     /* the segments' tangent sums */
+#endif
     SKC_KNAME(depths)(kc->hypo, n_sub, work + W_EZ * st, work + W_SIN_BETA * st,
                       work + S_EB * st, work + S_D * st, work + S_EMAX * st, ramp, flat
                       TARGS(tw, st));
     for (i = 0; i < N_SEG; i++) {
+        /* jac is a constant at each call (segment_loads and loads are inlined) */
+#define SKC_LOADS_(r, f, jac) SKC_KNAME(segment_loads)(kc, r, f, jac, i, n_sub, pos, vel, omega, \
+                                                       geo, work, st TARGS(in_t, tw))
+#define SKC_LOADS(r, f) do { if (jac) SKC_LOADS_(r, f, 1); else SKC_LOADS_(r, f, 0); } while (0)
         if (any_full || flat[i])
-            SKC_KNAME(segment_loads)(kc, 1, 1, i, n_sub, pos, vel, omega, geo, work, st
-                                     TARGS(in_t, tw));
+            SKC_LOADS(1, 1);
         else if (ramp[i])
-            SKC_KNAME(segment_loads)(kc, 1, 0, i, n_sub, pos, vel, omega, geo, work, st
-                                     TARGS(in_t, tw));
+            SKC_LOADS(1, 0);
         else
-            SKC_KNAME(segment_loads)(kc, 0, 0, i, n_sub, pos, vel, omega, geo, work, st
-                                     TARGS(in_t, tw));
+            SKC_LOADS(0, 0);
+#undef SKC_LOADS
+#undef SKC_LOADS_
+#ifdef SKC_TANGENT
+        SKC_KNAME(segment_sums)(i, n_sub, st, tw, ss);
+#endif
     }
-    SKC_KNAME(sums)(n_sub, stride, work, seg, totals TARGS(tw, seg_t, tot_t));
+    SKC_KNAME(sums)(n_sub, stride, work, seg, totals, sums4 TARGS(tw, ss, seg_t, tot_t));
     if (sub != NULL)
         SKC_KNAME(detail)(n_j, stride, work, sub);
 }
@@ -864,4 +960,5 @@ static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const doub
 #undef T
 #undef TFOR
 #undef TARGS
-#undef TROW
+#undef TVEL
+#undef TW
