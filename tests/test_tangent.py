@@ -251,3 +251,118 @@ def test_tangent_errors_are_statuses(wc):
                                        ctypes.byref(err)) == 10
     assert ck.lib.skc_evaluate_tangents(*args, 0, None, ctypes.byref(out), None,
                                         ctypes.byref(err)) == 0     # the primal alone
+
+
+# ------------------------------------------------------------- the velocity Jacobian (fast path)
+
+# velocity Jacobian against the forward-mode statements, relative to the quantity's scale:
+# round-off only, but of sums that cancel (along a segment the lever arms of omega change sign,
+# and the friction's slope, ~ Fn / v_mu, is large: the sub-segments' terms are up to ~1e3 times
+# their sum, ~1e4 with the shear at the penetrated width's centre), formed in another order by
+# each: measured up to 1e-11 (omega_z, carving, the forms centroid + shear_mid), 1e-12 with the
+# default forms; an error of the Jacobian would show at ~1e-3 or more
+FAST_RTOL = 5e-11
+
+
+@pytest.fixture(scope="module")
+def forward_lib(tmp_path_factory):
+    """The kernel built with SKC_TANGENT_VELOCITY: every direction, its velocity part too, goes
+    whole through the forward-mode tangent statements (the reference of the velocity Jacobian,
+    which the package's build takes for a direction's velocity part)."""
+    import shutil
+    import subprocess
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    lib = tmp_path_factory.mktemp("forward") / "libskc_forward.so"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math",
+                    "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
+                    "-DSKC_TANGENT_VELOCITY", "-shared", "-fPIC", str(ck.CSRC / "ski_contact.c"),
+                    "-o", str(lib), "-lm"], check=True)
+    return ck.load(lib)
+
+
+def tangents_with(lib, model, pose, dirs):
+    """``model.tangents`` through another build ``lib`` of the kernel: (result, [derivative])."""
+    err = ck.Error()
+    size = lib.skc_model_size(model.n_skis, model.n_sub)
+    mem = np.zeros(-(-size // 8))
+    skis = (ck.SkiGeometry * model.n_skis)(*(ck.ski_geometry(s) for s in model.skis))
+    assert lib.skc_model_init(mem.ctypes.data, size, model.n_skis, model.n_sub, skis, None,
+                              ctypes.byref(err)) == 0
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in pose]
+    dirs = [[np.zeros_like(a) if d is None else np.ascontiguousarray(d, dtype=float)
+             for a, d in zip(arrays, direction)] for direction in dirs]
+    res = model.new_result()
+    derivs = [model.new_result(detail=False) for _ in dirs]
+    inp = ck.Inputs(*(a.ctypes.data for a in arrays))
+    out = ck.Outputs(res._seg.ctypes.data, res._tot.ctypes.data, res._sub.ctypes.data)
+    in_dot = (ck.Inputs * len(dirs))(*(ck.Inputs(*(a.ctypes.data for a in d)) for d in dirs))
+    out_dot = (ck.Outputs * len(dirs))(*(ck.Outputs(r._seg.ctypes.data, r._tot.ctypes.data, None)
+                                         for r in derivs))
+    assert lib.skc_evaluate_tangents(mem.ctypes.data, ctypes.byref(model._cpar),
+                                     ctypes.byref(inp), len(dirs), in_dot, ctypes.byref(out),
+                                     out_dot, ctypes.byref(err)) == 0
+    return res, derivs
+
+
+def engine_directions(pose):
+    """The engine's directions: unit v_x, v_y, v_z, omega_x, omega_y, omega_z of every segment
+    at once, then unit p_z and the rotations about the S axes x, y, z of every segment
+    (dquat = 0.5 (0, e_a) * q)."""
+    pos, quat = pose[0], pose[1]
+    dirs = []
+    for part in (2, 3):
+        for c in range(3):
+            d = np.zeros_like(pos)
+            d[..., c] = 1.0
+            dirs.append([None, None, d, None] if part == 2 else [None, None, None, d])
+    dz = np.zeros_like(pos)
+    dz[..., 2] = 1.0
+    dirs.append([dz, None, None, None])
+    w, v = quat[..., :1], quat[..., 1:]
+    for c in range(3):
+        e = np.zeros(3)
+        e[c] = 1.0
+        dq = 0.5 * np.concatenate([-(v @ e)[..., None], w * e + np.cross(e, v)], axis=-1)
+        dirs.append([None, dq, None, None])
+    return dirs
+
+
+@pytest.mark.parametrize("law", ["elastic", "hypoplastic"])
+@pytest.mark.parametrize("options", [{}, {"forms": ("centroid", "shear_mid")},
+                                     {"snow_gradient": 0.5, "hardness_step": (-0.4, 30.0)},
+                                     {"forms": ("shear_mid",), "snow_gradient": -0.9}],
+                         ids=["defaults", "forms", "snow varying", "shear_mid, gradient"])
+def test_velocity_jacobian_equals_the_forward_mode(forward_lib, law, options):
+    """A direction's velocity part (vel, omega) is taken by the velocity Jacobian, computed once
+    per ski from the primal's pass 2 (a direction without a pose part costs no tangent pass);
+    the build with SKC_TANGENT_VELOCITY takes it through the forward-mode statements instead.
+    Both give the same derivatives to round-off: the engine's directions (velocity-only ones,
+    pose-only ones), random velocity-only ones and random mixed ones, one segment's, on every
+    kind of pose; the primal outputs are those of skc_evaluate, bit for bit."""
+    skis = [load_ski("WC"), load_ski("XT")]
+    model = ContactModel(skis, SNOW, law=law, **options)
+    rng = np.random.default_rng(31)
+    worst = 0.0
+    for kind in ("carve", "skid", "flat", "deep") * 3:
+        pose = [np.array(a) for a in random_pose(rng, skis, kind)]
+        dirs = engine_directions(pose)
+        dirs += [[None, None, rng.normal(size=pose[2].shape), rng.normal(size=pose[3].shape)],
+                 [tangent_direction(rng, pose, p) for p in PARTS]]
+        one = [None, None, np.zeros_like(pose[2]), np.zeros_like(pose[3])]
+        one[2][1, 4] = rng.normal(size=3)           # one segment's velocity part only
+        dirs.append(one)
+        res, fast = model.tangents(*pose, dirs)
+        _, ref = tangents_with(forward_lib, model, pose, dirs)
+        primal = model.evaluate(*pose)
+        for name in ("_seg", "_tot", "_sub"):
+            np.testing.assert_array_equal(getattr(res, name), getattr(primal, name))
+        kinds = _kinds(model)
+        for f, r in zip(fast, ref):
+            a, b = _outputs(f), _outputs(r)
+            for q in range(4):
+                sel = kinds == q
+                scale = max(np.abs(b[sel]).max(), 1e-300)
+                worst = max(worst, float(np.abs(a[sel] - b[sel]).max() / scale))
+    print(f"\nlargest difference, relative to the quantity's scale: {worst:.3g}")
+    assert worst <= FAST_RTOL
