@@ -17,13 +17,19 @@
  *   tangent_us      skc_evaluate_tangent: the outputs and their derivative along one direction
  *   tangents_us     {"6": .., "12": .., "24": ..}: skc_evaluate_tangents of that many directions
  *                   in one call (a Jacobian's columns), per call
+ *   engine_us       {"6": .., "10": ..}: skc_evaluate_tangents of the engine's directions (its
+ *                   linearly implicit step): 6 velocity directions (unit v_x, v_y, v_z, omega_x,
+ *                   omega_y, omega_z of every segment at once), then these and 4 pose directions
+ *                   (unit p_z of every segment; the rotations about the S axes x, y, z of every
+ *                   segment, dquat = 0.5 (0, e_a) q)
  *   fmu_dd_us       fmi2GetDirectionalDerivative of the 234 outputs read back along a seed on
  *                   all 494 inputs
  *   *_ratio         each tangent figure over kernel_us (per direction: ratio / n_dir)
  *   rss_growth_kb   resident memory added by CYCLES instantiate/initialise/free cycles
  * Times are medians of 15 batches of REPEAT calls (REPEAT / 10 for the multi-direction calls,
  * at least 1), the kernel, tangent and FMU batches alternating (so a busy machine slows all
- * alike). The directions are fixed pseudo-random numbers on every input.
+ * alike). The directions of tangent_us, tangents_us, fmu_dd_us are fixed pseudo-random numbers
+ * on every input.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -43,6 +49,10 @@
 #define MAX_DIR 24               /* the most directions of one skc_evaluate_tangents call */
 #define N_MULTI 3
 static const int MULTI[N_MULTI] = {6, 12, 24};     /* n_dir of the multi-direction figures */
+#define N_ENGINE 2
+static const int ENGINE[N_ENGINE] = {6, 10};       /* the engine's direction sets (velocity
+                                                      only; velocity and pose) */
+#define N_ENGINE_DIR 10
 #define N_POSE (N_SKIS * 19 * 13)
 
 typedef struct {
@@ -131,14 +141,17 @@ int main(int argc, char **argv)
     double omega[N_SKIS * 19 * 3], seg[N_SKIS * 19 * SKC_N_SEG_OUT];
     double totals[N_SKIS * SKC_N_TOTALS];
     double tk[N_BATCHES], tcs[N_BATCHES], tme[N_BATCHES], tsc[N_BATCHES];
-    double tt1[N_BATCHES], ttm[N_MULTI][N_BATCHES], tdd[N_BATCHES];
+    double tt1[N_BATCHES], ttm[N_MULTI][N_BATCHES], tdd[N_BATCHES], tte[N_ENGINE][N_BATCHES];
     /* the directions: MAX_DIR of the kernel's inputs, their outputs, the FMU's seed */
     static double dpos[MAX_DIR][N_SKIS * 19 * 3], dquat[MAX_DIR][N_SKIS * 19 * 4];
     static double dvel[MAX_DIR][N_SKIS * 19 * 3], domega[MAX_DIR][N_SKIS * 19 * 3];
     static double dseg[MAX_DIR][N_SKIS * 19 * SKC_N_SEG_OUT], dtot[MAX_DIR][N_SKIS * SKC_N_TOTALS];
     static double seed[N_POSE], sens[MAX_VARS];
-    skc_inputs kdin[MAX_DIR];
+    skc_inputs kdin[MAX_DIR], kein[N_ENGINE_DIR];
     skc_outputs kdout[MAX_DIR];
+    /* the engine's directions (see engine_us) */
+    static double epos[N_ENGINE_DIR][N_SKIS * 19 * 3], equat[N_ENGINE_DIR][N_SKIS * 19 * 4];
+    static double evel[N_ENGINE_DIR][N_SKIS * 19 * 3], eomega[N_ENGINE_DIR][N_SKIS * 19 * 3];
     int repeat_multi, m;
     double k_us;
     const char *shipped[1] = {"WC"};
@@ -262,6 +275,29 @@ int main(int argc, char **argv)
         kdout[j].totals = dtot[j];
         kdout[j].sub = NULL;
     }
+    for (j = 0; j < N_ENGINE_DIR; j++) {
+        for (i = 0; i < N_SKIS * 19; i++) {
+            const double *q = quat + 4 * i;
+            double e[3] = {0.0, 0.0, 0.0};
+            if (j < 3)
+                evel[j][3 * i + j] = 1.0;
+            else if (j < 6)
+                eomega[j][3 * i + j - 3] = 1.0;
+            else if (j == 6)
+                epos[j][3 * i + 2] = 1.0;
+            else {                      /* 0.5 (0, e) q: q rotated about the S axis e */
+                e[j - 7] = 1.0;
+                equat[j][4 * i] = -0.5 * (e[0] * q[1] + e[1] * q[2] + e[2] * q[3]);
+                equat[j][4 * i + 1] = 0.5 * (q[0] * e[0] + e[1] * q[3] - e[2] * q[2]);
+                equat[j][4 * i + 2] = 0.5 * (q[0] * e[1] + e[2] * q[1] - e[0] * q[3]);
+                equat[j][4 * i + 3] = 0.5 * (q[0] * e[2] + e[0] * q[2] - e[1] * q[1]);
+            }
+        }
+        kein[j].pos = epos[j];
+        kein[j].quat = equat[j];
+        kein[j].vel = evel[j];
+        kein[j].omega = eomega[j];
+    }
     for (i = 0; i < N_POSE; i++)
         seed[i] = sin(5.0 + 0.31 * i);
     repeat_multi = repeat / 10 > 0 ? repeat / 10 : 1;
@@ -281,6 +317,12 @@ int main(int argc, char **argv)
             for (r = 0; r < repeat_multi; r++)
                 skc_evaluate_tangents(model, &p, &kin, MULTI[m], kdin, &kout, kdout, &err);
             ttm[m][b] = (now() - t0) / repeat_multi * 1e6;
+        }
+        for (m = 0; m < N_ENGINE; m++) {
+            t0 = now();
+            for (r = 0; r < repeat_multi; r++)
+                skc_evaluate_tangents(model, &p, &kin, ENGINE[m], kein, &kout, kdout, &err);
+            tte[m][b] = (now() - t0) / repeat_multi * 1e6;
         }
         t0 = now();
         for (r = 0; r < repeat; r++)
@@ -337,6 +379,12 @@ int main(int argc, char **argv)
     printf("}, \"tangents_ratio\": {");
     for (m = 0; m < N_MULTI; m++)
         printf("%s\"%d\": %.3f", m ? ", " : "", MULTI[m], median(ttm[m], N_BATCHES) / k_us);
+    printf("}, \"engine_us\": {");
+    for (m = 0; m < N_ENGINE; m++)
+        printf("%s\"%d\": %.3f", m ? ", " : "", ENGINE[m], median(tte[m], N_BATCHES));
+    printf("}, \"engine_ratio\": {");
+    for (m = 0; m < N_ENGINE; m++)
+        printf("%s\"%d\": %.3f", m ? ", " : "", ENGINE[m], median(tte[m], N_BATCHES) / k_us);
     printf("}}\n");
     return 0;
 }
