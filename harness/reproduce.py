@@ -230,17 +230,26 @@ def _figures(r, survey, sims, rd, out: Path) -> dict:
 
 
 def _via_fmu(runs, fitted, sims, fmu, log) -> dict:
-    """The final fitted simulations through the container FMU (FMPy master), against the engine."""
+    """The final fitted simulations through the container FMU (FMPy master, explicit coupling at
+    5e-5 s) against the engine at the same scheme and step (``max_track_difference_m``: the
+    plumbing, expected round-off) and against the engine's default run of the report
+    (``..._default_m``: the implicit scheme's own error included)."""
     from fmu_src.run import max_track_difference, simulate_via_fmu
+    from ski_fmu.engine import EngineConfig, simulate
     res = {}
     for r in runs:
         for key, law in (("hypoplastic", "hypoplastic"), ("elastic_refit", "elastic")):
             f = fitted[(r.name, law)]
             log(f"  {r.name} {key} through the container FMU ...")
             fr = simulate_via_fmu(r, law=law, snow=f.snow, fmu=fmu)
-            eng = sims[(r.name, key)]
+            eng = simulate(r, law=law, snow=f.snow, config=EngineConfig(integrator="explicit"),
+                           progress=False)
+            default = sims[(r.name, key)]
             res[f"{r.name}.{key}"] = {
                 "max_track_difference_m": max_track_difference(fr.t, fr.ref, eng.t, eng.ref),
+                "max_track_difference_default_m": max_track_difference(fr.t, fr.ref, default.t,
+                                                                       default.ref),
                 "run_time_fmu_s": fr.run_time, "run_time_engine_s": eng.run_time,
-                "wall_time_fmu_s": fr.wall_time, "wall_time_engine_s": eng.wall_time}
+                "wall_time_fmu_s": fr.wall_time, "wall_time_engine_s": eng.wall_time,
+                "wall_time_engine_default_s": default.wall_time}
     return res

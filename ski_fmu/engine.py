@@ -85,7 +85,7 @@ class EngineConfig:
     theta: float = 1.0
     pose_jacobian: str = "full"
     pose_every: int = 1
-    jacobian: str = "differences"
+    jacobian: str = "tangent"
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:

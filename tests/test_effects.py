@@ -25,10 +25,11 @@ MU = 0.07
 DATA = Path(__file__).parent / "data"
 
 
-def glide(v0=2.0, effects=None, stop_time=2.0):
+def glide(v0=2.0, effects=None, stop_time=2.0, config=None):
     run = replace(load_run("XT"), edge_angle_deg=0.0, phi_deg=0.0)
     sledge = replace(load_sledge("default"), com_lateral=0.0)
-    res = simulate(run, v0=v0, stop_time=stop_time, sledge=sledge, progress=False, effects=effects)
+    res = simulate(run, v0=v0, stop_time=stop_time, sledge=sledge, progress=False, effects=effects,
+                   config=config)
     return res, SledgeModel(run.ski, run.ski, sledge).total_mass
 
 
@@ -56,9 +57,10 @@ def test_slope_offset_changes_the_glide_acceleration():
 
 def test_speed_friction_follows_its_ode():
     """mu = mu0 + k v: dv/dt = g (sin a - (mu0 + k v) cos a); the speed gain over 1.7 s within 1 %
-    of the ODE's (measured 0.14 %); k = 0.005 s/m takes 11 % of it away."""
+    of the ODE's (measured 0.14 %); k = 0.005 s/m takes 11 % of it away. The explicit scheme (the
+    accuracy reference): the implicit step's own bias on flat skis is test_native_engine's."""
     k_mu = 0.005
-    res, _ = glide(effects=Effects(speed_friction=k_mu))
+    res, _ = glide(effects=Effects(speed_friction=k_mu), config=EngineConfig(integrator="explicit"))
     sim, ode = ode_dv(res, lambda v: G * (math.sin(ALPHA) - (MU + k_mu * v) * math.cos(ALPHA)))
     assert sim == pytest.approx(ode, rel=0.01)
     _, ode0 = ode_dv(res, lambda v: G * (math.sin(ALPHA) - MU * math.cos(ALPHA)))

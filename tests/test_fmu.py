@@ -13,7 +13,7 @@ from fmpy import fmi2
 from fmi_helpers import to_step_mode
 from fmu_src.check import check_fmutool, check_lifecycle, check_validate
 from fmu_src.run import max_track_difference, simulate_via_fmu
-from ski_fmu.engine import simulate
+from ski_fmu.engine import EngineConfig, simulate
 
 
 @pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow"])
@@ -29,11 +29,11 @@ def test_lifecycle(built, name):
     assert check_lifecycle(built[name]) == []
 
 
-def test_container_track_equals_the_engine(built, paper_runs):
+def test_container_track_equals_the_engine(built):
     """The WC experiment through SledgeOnSnow.fmu (FMPy's master, fixed step 5e-5 s, the native
-    contact FMU) against the in-process engine at the same step: within 1 mm at every recorded
-    time over the whole run."""
-    eng = paper_runs[("WC", "hypoplastic")]
+    contact FMU) against the in-process engine at the same scheme and step (explicit, 5e-5 s):
+    within 1 mm at every recorded time over the whole run."""
+    eng = simulate("WC", config=EngineConfig(integrator="explicit"), progress=False)
     cos = simulate_via_fmu("WC", fmu=built["SledgeOnSnow"])
     d = max_track_difference(eng.t, eng.ref, cos.t, cos.ref)
     print(f"container vs engine: {1e3 * d:.3f} mm; running time {cos.run_time:.4f} vs {eng.run_time:.4f} s; "
@@ -49,7 +49,7 @@ def test_ssp_through_libcosim_and_fmpy_agree_with_the_engine(built):
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
     ssp = str(built["ssp"])
-    eng = simulate("WC", stop_time=0.5, progress=False)
+    eng = simulate("WC", config=EngineConfig(integrator="explicit"), stop_time=0.5, progress=False)
 
     def engine_at(t):
         k = int(np.argmin(np.abs(eng.t - t)))

@@ -164,12 +164,18 @@ def test_the_plate_exposes_a_flutter_of_the_frontal_rule():
     non-reciprocal (non-conservative) coupling: on the bending plate with the ski file's 2 %
     joint damping it pumps a vibration (the normal force, m g cos(alpha) on average, swings by
     about 100 N); the elastic law on the same plate, the rigid block, or 5x the joint damping
-    are quiet. Coarse settings, 2 s of the WC run."""
-    def sd(**kw):
+    are quiet. 2 s of the WC run, 8 sub-segments, the explicit scheme at 1e-4 s: the flutter is at
+    101 Hz (measured), which the default implicit step (1e-3 s, h omega = 0.63) damps away
+    (normal force sd 0.6 N; 69 N at 1e-4 s): a physical limit cycle of the model that only a
+    step well below 1 ms resolves (README, the engine's step)."""
+    explicit = EngineConfig(integrator="explicit", dt=1e-4, n_sub=8)
+
+    def sd(config=explicit, **kw):
         law = kw.pop("law", "hypoplastic")
-        s = simulate("WC", law=law, form=ModelForm(**kw), config=COARSE, stop_time=2.0, progress=False)
+        s = simulate("WC", law=law, form=ModelForm(**kw), config=config, stop_time=2.0, progress=False)
         return float(np.std(s.Fn[s.t > 0.5].sum(axis=1)))
     assert sd(binding="plate") > 50.0
     assert sd(binding="plate", law="elastic") < 5.0
     assert sd(binding="block") < 5.0
     assert sd(binding="plate", damping_scale=5.0) < 5.0
+    assert sd(binding="plate", config=COARSE) < 5.0             # the implicit step filters it

@@ -145,3 +145,25 @@ def test_stop_time_past_the_track_length_says_when_it_passed():
     full = simulate(run, progress=False)
     assert res.extra["passed_track_length_t_s"] == pytest.approx(full.run_time, abs=0.01)
     assert math.isclose(res.run_time, run.run_time + 0.3, abs_tol=1e-9)
+
+
+def test_flat_ski_glide_bias_of_the_implicit_step():
+    """Straight glide on flat skis down the fall line: a = g (sin a - mu cos a). The explicit
+    reference meets it within 0.5 %; the implicit step at 1e-3 s glides 1.6 % slower (measured):
+    its pose block is lumped (all segments displaced together), which counts a bending vibration
+    of neighbours moving against each other as if they moved together, and on a flat base the
+    roll derivative has a kink (the lower edge changes sides). Accepted within 2.5 %; the carving
+    runs are not affected (README's table)."""
+    from dataclasses import replace
+
+    from ski_fmu.sledge import G, load_sledge
+    run = replace(load_run("XT"), edge_angle_deg=0.0, phi_deg=0.0)
+    sledge = replace(load_sledge("default"), com_lateral=0.0)
+    expected = G * (math.sin(math.radians(13.0)) - 0.07 * math.cos(math.radians(13.0)))
+    acc = {}
+    for name, cfg in (("explicit", EngineConfig(integrator="explicit")), ("implicit", EngineConfig())):
+        res = simulate(run, v0=2.0, stop_time=2.0, sledge=sledge, config=cfg, progress=False)
+        k = res.t > 0.3
+        acc[name] = np.polyfit(res.t[k], res.speed[k], 1)[0] / expected
+    assert acc["explicit"] == pytest.approx(1.0, abs=0.005)
+    assert acc["implicit"] == pytest.approx(1.0, abs=0.025)

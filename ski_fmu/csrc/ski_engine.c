@@ -21,6 +21,11 @@
 #define FD_POS 1e-8              /* m */
 #define FD_ROT 1e-7              /* rad */
 
+/* sub-stepping of a chattering implicit step (see chatter() below) */
+#define CHATTER_FORCE 5.0        /* N */
+#define MAX_LEVEL 3              /* at most 2^3 = 8 sub-steps a step */
+#define HOLD_STEPS 50            /* steps at a level before trying the next larger sub-step */
+
 /* directions of the contact Jacobian: v_x, v_y, v_z, omega_x, omega_y, omega_z of every segment;
  * then the pose: p_z and rotations about the x, y, z axes of S. The plan position (p_x, p_y) is
  * left out: the contact depends on it only through the snow's variation along the slope (a few
@@ -245,6 +250,10 @@ ske_engine *ske_create(const ske_mujoco *mj, const ske_arrays *arr, const ske_co
         memcpy(e->thickness, cfg->thickness, sizeof(double) * (size_t)n_seg);
     }
     e->c.thickness = e->thickness;
+    /* a run starts at the finest sub-step level and earns the full step by quiet steps: the
+     * start (v0 given to a sledge settled at rest) is a jolt, and very hard snow (100x the
+     * paper's) diverged within 3 steps at the full step before the chatter was seen */
+    e->level = MAX_LEVEL;
     e->chat = (double *)calloc(4 * (size_t)n_seg, sizeof(double));
     if (e->chat == NULL || !set_directions(e)) {
         ske_free(e);
@@ -682,9 +691,6 @@ static void assemble(ske_engine *e, int mode, double h)
  * shear's stick zone (|v| < v*, Eq. 6) in one step, where the tangent of the saturated law is 0.
  * Smooth motion changes the forces by < 0.1 N a millisecond (measured on the shipped runs and
  * H x0.5-x3, p* x0.5-x2); the chatter by 50-110 N (XT, p* x1.25-x2 at 1e-3 s) */
-#define CHATTER_FORCE 5.0        /* N */
-#define MAX_LEVEL 3              /* at most 2^3 = 8 sub-steps a step */
-#define HOLD_STEPS 50            /* steps at a level before trying the next larger sub-step */
 
 static int chatter(ske_engine *e)
 {
