@@ -53,10 +53,7 @@ class Sledge(SkiFmuSlave):
         self._pose = self._buf[POSE0:POSE0 + 2 * 19 * 13].reshape(2, 19, 13)
         self._out = self._buf[OUT0:OUT0 + 10]
         self.mbs = None
-        self._force = np.zeros((2, 19, 3))
-        self._torque = np.zeros((2, 19, 3))
         # views made once: a step is tens of microseconds, making a view costs a few tenths
-        self._load_parts = (self._load[..., 0:3], self._load[..., 3:6])
         self._pose_z = self._pose[..., 2]
         self._steps = 0
 
@@ -73,8 +70,11 @@ class Sledge(SkiFmuSlave):
         contact = self.contact_model(self.mbs.skis)
         # settled by the explicit scheme at the FMU's own step, as the engine's explicit scheme
         # does (a co-simulation couples the contact explicitly anyway)
-        start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"),
-                    config=EngineConfig(integrator="explicit", dt=p("dt")))
+        cfg = EngineConfig(integrator="explicit", dt=p("dt"))
+        start_state(self.mbs, contact, p("heading_deg"), p("v0"), p("settle_time"), config=cfg)
+        # the step with the inputs held, natively (ski_fmu/csrc/ski_engine.c, ske_step_loads)
+        self._stepper = cfg.stepper(self.mbs, contact)
+        self._loads = np.zeros((2 * 19, 6))
         # a segment whose base centre is deeper than the ski is thick plus half its width: the run
         # has diverged (the engine checks the edge depth against the thickness, DESIGN 5)
         self._depth_limit = np.stack([s.thickness + 0.25 * (s.width_front + s.width_rear)
@@ -107,13 +107,9 @@ class Sledge(SkiFmuSlave):
     def step(self, t, h):
         mbs = self.mbs
         n = max(1, int(round(h / self._dt)))
-        force, torque = self._force, self._torque
         # the loads are finite: the C guard refuses a non-finite value at fmi2SetReal
-        force[...], torque[...] = self._load_parts
-        for _ in range(n):
-            mbs.apply_forces(force, torque)
-            mbs.step2()
-            mbs.step1()
+        self._loads[...] = self._load.reshape(2 * 19, 6)
+        self._stepper.step_loads(self._loads.ctypes.data, n)
         self._export()
         # divergence: a NaN anywhere in the state reaches the reference point within a step (the
         # joints couple every body), and the travelled length keeps it, so that one number is the

@@ -194,6 +194,13 @@ def _write_json(figures: dict, json_path, default: Path) -> Path:
     return path
 
 
+def _gripping_deviation(sim, ref, grip_t) -> float:
+    """Eq. 8 of the points of ``sim`` up to the reference's grip loss (all if it keeps grip)."""
+    from harness.metrics import max_deviation
+    k = sim.t <= grip_t if grip_t is not None else np.ones(len(sim.t), bool)
+    return max_deviation(sim.ref[k], ref.ref)
+
+
 def _grip_loss(sim):
     from harness.reproduce import grip_loss_time
     return grip_loss_time(sim)
@@ -238,6 +245,7 @@ def bench_run(run: str = "WC", json_path=None, rounds: int = 1) -> dict:
             best = min(sims, key=lambda x: x.wall_time)
             entry[key] = {"integrator": best.config.integrator, "dt_s": best.config.dt,
                           "wall_s": best.wall_time, "max_deviation_m": max_deviation(best.ref, ref.ref),
+                          "max_deviation_gripping_m": _gripping_deviation(best, ref, _grip_loss(ref)),
                           "run_time_error_s": best.run_time - ref.run_time,
                           "reached_track_length": best.reached_length}
         if "legacy_python" in entry:
@@ -267,8 +275,10 @@ def bench_run(run: str = "WC", json_path=None, rounds: int = 1) -> dict:
             print(f"  {r:4} {label:34} {e['dt_s']:8.1e} {e['wall_s']:9.2f} {sp} "
                   f"{100 * e['max_deviation_m']:11.2f} {e['run_time_error_s']:+13.4f}")
     el = figures["elastic"]
-    print(f"  {name} elastic: grip lost at {el['grip_loss_reference_t_s']} s (reference) and "
-          f"{el['grip_loss_default_t_s']} s (default, {el['default_wall_s']:.2f} s wall)")
+    fmt = lambda t: "never" if t is None else f"{t:.2f} s"      # noqa: E731
+    print(f"  {name} elastic (spins out after its grip loss: compared by the time of grip loss, "
+          f"attack > 10 deg): {fmt(el['grip_loss_reference_t_s'])} (reference), "
+          f"{fmt(el['grip_loss_default_t_s'])} (default, {el['default_wall_s']:.2f} s wall)")
     _write_json(figures, json_path, Path("results") / "bench-run.json")
     return figures
 
@@ -277,7 +287,7 @@ def bench_run(run: str = "WC", json_path=None, rounds: int = 1) -> dict:
 CONVERGENCE_SCHEMES = (
     ("explicit 1e-4", dict(integrator="explicit", dt=1e-4)),
     ("explicit 5e-5", dict(integrator="explicit", dt=5e-5)),
-    ("MuJoCo RK4 5e-5 (contact held)", dict(integrator="RK4", dt=5e-5)),
+    ("MuJoCo discrete 2e-4 (contact explicit)", dict(integrator="discrete", dt=2e-4)),
     ("implicit 2e-3", dict(dt=2e-3, check_interval=2e-3)),
     ("implicit 1e-3", dict(dt=1e-3)),
     ("implicit 5e-4", dict(dt=5e-4)),
@@ -290,7 +300,8 @@ CONVERGENCE_SCHEMES = (
 
 def bench_convergence(run: str = "WC", json_path=None, plot: bool = False, out=None) -> dict:
     """The convergence front: Eq. 8 track deviation and running-time error against wall time for
-    the explicit scheme at several steps, MuJoCo's RK4 (the contact held over the step) and the
+    the explicit scheme at several steps, MuJoCo's discrete integrator (joint springs implicit,
+    the contact explicit; MuJoCo's RK4 cannot be split into mj_step1/mj_step2) and the
     implicit scheme at several steps and Jacobian choices, each against the explicit reference
     at 2.5e-5 s (hypoplastic, the paper's snow). A scheme that diverges is reported as such.
     Prints a table, writes JSON (default results/bench-convergence-RUN.json) and, with ``plot``,
@@ -301,23 +312,29 @@ def bench_convergence(run: str = "WC", json_path=None, plot: bool = False, out=N
     name = load_run(run).name
     simulate(name, stop_time=0.01, progress=False)
     ref = simulate(name, config=EngineConfig(integrator="explicit", dt=2.5e-5), progress=False)
+    grip = _grip_loss(ref)
     print(f"{name} hypoplastic, paper snow; reference explicit dt = 2.5e-5 s: running time "
-          f"{ref.run_time:.4f} s, {ref.wall_time:.1f} s wall")
+          f"{ref.run_time:.4f} s, {ref.wall_time:.1f} s wall, grip lost at "
+          f"{'never' if grip is None else f'{grip:.2f} s'} (after it the track is sensitive to "
+          f"any change: Eq. 8 is given for the whole run and up to the grip loss)")
     rows = []
     for label, kw in CONVERGENCE_SCHEMES:
         try:
             r = simulate(name, config=EngineConfig(**kw), progress=False)
             row = {"scheme": label, **{k: v for k, v in kw.items()}, "wall_s": r.wall_time,
                    "max_deviation_m": max_deviation(r.ref, ref.ref),
+                   "max_deviation_gripping_m": _gripping_deviation(r, ref, grip),
                    "run_time_error_s": r.run_time - ref.run_time, "reached": r.reached_length}
-            print(f"  {label:34} {r.wall_time:7.2f} s wall   Eq. 8 {100 * row['max_deviation_m']:7.2f} cm   "
+            print(f"  {label:40} {r.wall_time:7.2f} s wall   Eq. 8 {100 * row['max_deviation_m']:6.2f} cm "
+                  f"(gripping {100 * row['max_deviation_gripping_m']:5.2f} cm)   "
                   f"running time {row['run_time_error_s']:+.4f} s")
         except RuntimeError as exc:
             row = {"scheme": label, **kw, "diverged": str(exc)}
             print(f"  {label:34} diverged: {exc}")
         rows.append(row)
     figures = {"run": name, "reference": {"dt_s": 2.5e-5, "wall_s": ref.wall_time,
-                                          "run_time_s": ref.run_time}, "schemes": rows}
+                                          "run_time_s": ref.run_time, "grip_loss_t_s": grip},
+               "schemes": rows}
     _write_json(figures, json_path, Path("results") / f"bench-convergence-{name}.json")
     if plot:
         png = plot_convergence(figures, Path(out or "results") / f"convergence_{name}.png")
@@ -406,17 +423,28 @@ def plot_convergence(figures: dict, path) -> Path:
         if "wall_s" not in row:
             continue
         implicit = row.get("integrator", "implicit") == "implicit"
-        ax.scatter(row["wall_s"], 100 * max(row["max_deviation_m"], 1e-4),
-                   marker="o" if implicit else "s", color="tab:blue" if implicit else "tab:red")
-        ax.annotate(row["scheme"], (row["wall_s"], 100 * max(row["max_deviation_m"], 1e-4)),
-                    fontsize=7, xytext=(4, 3), textcoords="offset points")
+        color = "tab:blue" if implicit else "tab:red"
+        whole = 100 * max(row["max_deviation_m"], 1e-4)
+        grip = 100 * max(row["max_deviation_gripping_m"], 1e-4)
+        ax.scatter(row["wall_s"], whole, marker="o" if implicit else "s", color=color)
+        ax.scatter(row["wall_s"], grip, marker="o" if implicit else "s", facecolors="none",
+                   edgecolors=color)
+        ax.plot([row["wall_s"]] * 2, [grip, whole], color=color, lw=0.6)
+        ax.annotate(row["scheme"], (row["wall_s"], whole), fontsize=7, xytext=(4, 3),
+                    textcoords="offset points")
     ax.axhline(2.0, color="grey", lw=0.8, ls="--")
     ax.text(ax.get_xlim()[0], 2.0, " 2 cm", va="bottom", fontsize=7, color="grey")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import ScalarFormatter
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(ScalarFormatter())
+        axis.set_minor_formatter(ScalarFormatter())
+    ax.tick_params(which="minor", labelsize=6)
     ax.set_xlabel("wall time of the run [s]")
     ax.set_ylabel("Eq. 8 deviation from explicit dt 2.5e-5 s [cm]")
-    ax.set_title(f"{figures['run']}: track error against cost (circles implicit, squares explicit)")
+    ax.set_title(f"{figures['run']}: track error against cost (circles implicit, squares explicit;\n"
+                 "filled: whole run, open: up to the reference's grip loss)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -294,11 +294,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--p-star", type=float, help="ultimate shear pressure, kPa (default: the paper's fit)")
     s.add_argument("--v0", type=float, help="start speed, m/s (default: Table 1)")
     s.add_argument("--via", choices=["engine", "fmu"], default="engine")
-    s.add_argument("--integrator", choices=["implicit", "explicit", "RK4", "implicitfast", "discrete"],
+    s.add_argument("--integrator", choices=["implicit", "explicit", "implicitfast", "discrete"],
                    default="implicit",
                    help="implicit (default: the snow contact's Jacobian inside a linearly implicit "
                         "step) or explicit (the accuracy reference: --integrator explicit --dt 2.5e-5); "
-                        "RK4, implicitfast, discrete: MuJoCo's, the contact explicit")
+                        "implicitfast, discrete: MuJoCo's, the contact explicit")
     s.add_argument("--dt", type=float, help="step, s (default 1e-3 implicit, 5e-5 otherwise: the "
                                             "converged ones)")
     s.add_argument("--stop-time", type=float, help="stop at this time instead of at the track length s")

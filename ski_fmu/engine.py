@@ -16,8 +16,8 @@ schemes (``EngineConfig.integrator``, DESIGN 5):
         contact    forces and torques of the current segment poses and velocities, in S
         mj_step2   dynamics with the snow forces applied, MuJoCo's Euler step by dt
 
-    MuJoCo's other integrators (``"RK4"``, ``"implicitfast"``, ``"discrete"``) run this explicit
-    coupling with the contact held over the step.
+    MuJoCo's ``"implicitfast"`` and ``"discrete"`` run this explicit coupling with the contact
+    held over the step (MuJoCo's RK4 cannot: its split step mj_step2 falls back to Euler).
 
 Start (DESIGN 5): the skis are carved to Howe's shape, lowered onto the snow and *settled*
 under the snow-normal component of gravity with the sledge at rest (``settle_time``), so that
@@ -56,7 +56,9 @@ class SimulationError(RuntimeError):
     """A simulation that diverged or cannot run; the message is one line for the user."""
 
 
-INTEGRATORS = ("implicit", "explicit", "Euler", "implicitfast", "discrete", "RK4")
+# MuJoCo's RK4 is not offered: mj_step2 (the split step the coupling needs) integrates with Euler
+# when the model asks for RK4, so an "RK4" run was the explicit Euler run bit for bit (measured)
+INTEGRATORS = ("implicit", "explicit", "Euler", "implicitfast", "discrete")
 # s, the default step of each scheme: the implicit one is chosen for accuracy (README, ``ski-fmu
 # bench convergence``), the explicit one is bounded by the joints (Euler: dt < 2 / omega_max,
 # 1.0e-4 s on XT) and the snow contact
@@ -69,8 +71,8 @@ class EngineConfig:
     bench convergence``); tests use coarser ones where they say so.
 
     ``integrator``: ``"implicit"`` (default) or ``"explicit"`` (the reference; also MuJoCo's
-    ``"Euler"``, the same), or MuJoCo's ``"RK4"``, ``"implicitfast"``, ``"discrete"`` with the
-    contact explicit. ``dt`` None: 1e-3 s implicit, 5e-5 s otherwise. ``theta`` (1: implicit
+    ``"Euler"``, the same), or MuJoCo's ``"implicitfast"``, ``"discrete"`` with the contact
+    explicit. ``dt`` None: 1e-3 s implicit, 5e-5 s otherwise. ``theta`` (1: implicit
     Euler), ``pose_jacobian``, ``pose_every`` and ``jacobian`` ("tangent" exact, or
     "differences") tune the implicit step (the convergence study)."""
 

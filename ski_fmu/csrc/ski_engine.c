@@ -372,23 +372,17 @@ static skc_status evaluate(ske_engine *e, const skc_params *p, const double *pos
 
 /* ------------------------------------------------------------------ explicit scheme */
 
-static skc_status explicit_step(ske_engine *e, const skc_params *par, skc_error *err)
+/* segment loads w (force, torque about the segment origin; `stride` values per segment) as
+ * xfrc_applied, which acts at the body's centre of mass: tau_com = tau_o + (o - com) x F
+ * (ski_fmu.sledge._apply_kernel), and the air drag; then mj_step2, mj_step1 */
+static void apply_and_step(ske_engine *e, const double *loads, int stride)
 {
     double *xfrc = e->a.xfrc_applied;
     const double *xpos = e->a.xpos, *xipos = e->a.xipos;
-    skc_params p;
-    skc_status st;
     int k;
-    export_state(e);
-    step_params(e, par, &p);
-    st = evaluate(e, &p, e->pos, e->quat, e->vel, e->omega, e->seg, err);
-    if (st != SKC_OK)
-        return st;
-    /* xfrc_applied acts at the body's centre of mass: tau_com = tau_o + (o - com) x F
-     * (ski_fmu.sledge._apply_kernel) */
     for (k = 0; k < e->n_seg; k++) {
         const int b = e->seg_body[k];
-        const double *w = e->seg + SKC_N_SEG_OUT * k;
+        const double *w = loads + stride * k;
         const double fx = w[0], fy = w[1], fz = w[2];
         const double dx = xpos[3 * b] - xipos[3 * b];
         const double dy = xpos[3 * b + 1] - xipos[3 * b + 1];
@@ -418,6 +412,28 @@ static skc_status explicit_step(ske_engine *e, const skc_params *par, skc_error 
     }
     e->mj.step2(e->a.m, e->a.d);
     e->mj.step1(e->a.m, e->a.d);
+}
+
+static skc_status explicit_step(ske_engine *e, const skc_params *par, skc_error *err)
+{
+    skc_params p;
+    skc_status st;
+    export_state(e);
+    step_params(e, par, &p);
+    st = evaluate(e, &p, e->pos, e->quat, e->vel, e->omega, e->seg, err);
+    if (st != SKC_OK)
+        return st;
+    apply_and_step(e, e->seg, SKC_N_SEG_OUT);
+    return SKC_OK;
+}
+
+int ske_step_loads(ske_engine *e, const double *loads, int n_steps)
+{
+    int s;
+    if (e == NULL || loads == NULL || e->c.scheme != SKE_EXPLICIT)
+        return SKC_ERR_ARGUMENT;
+    for (s = 0; s < n_steps; s++)
+        apply_and_step(e, loads, 6);
     return SKC_OK;
 }
 

@@ -154,6 +154,12 @@ SKC_API void ske_free(ske_engine *eng);
 SKC_API int ske_step(ske_engine *eng, const skc_params *par, int n_steps, int check_at_end,
                      ske_report *rep, skc_error *err);
 
+/* n_steps explicit steps (SKE_EXPLICIT only) with the segment loads held: loads
+ * [n_segments][6], force (N) and torque (N m, about the segment origin) in S, applied as
+ * xfrc_applied, then mj_step2 and mj_step1 (with the air drag if configured); the co-simulation
+ * Sledge FMU's step, whose snow forces come from outside. No contact evaluation, no checks. */
+SKC_API int ske_step_loads(ske_engine *eng, const double *loads, int n_steps);
+
 /* Restart the path of the reference point at its current position, length 0 (after the
  * settling, before the run). */
 SKC_API void ske_reset_path(ske_engine *eng);
