@@ -18,10 +18,10 @@ survey: the theodolite's few cm plus the marking of the reference point. It only
 against the priors: with 20-40 points a fit moves a parameter by several sd when the track asks
 for it (the paper's own fit moved WC's H from 0.67 +- 0.08 to 0.40 N/mm^3, -3.4 sd).
 
-Fits run ``FIT_CONFIG``: the engine's converged default (implicit, dt = 1e-3 s, 16
-sub-segments; records every 20 ms, no energy check), which costs less than the coarse explicit
-settings fits used before the native step (dt = 1e-4 s, 8 sub-segments, 3-7 cm off); the fitted
-parameters are simulated again at ``FINAL_CONFIG`` (the default) for every reported figure.
+Fits run ``FIT_CONFIG``: the explicit scheme at coarse settings (dt = 1e-4 s, 8 sub-segments,
+3-7 cm off the converged track), whose track is a smooth function of the snow (the implicit
+default is not, see FIT_CONFIG); the fitted parameters are simulated again at ``FINAL_CONFIG``
+(the converged default) for every reported figure.
 """
 from __future__ import annotations
 
@@ -38,7 +38,17 @@ from ski_fmu.runs import Run, load_run
 from .metrics import compare
 from .tracks import Track
 
-FIT_CONFIG = EngineConfig(record_interval=0.02, energy_check=False)
+# the explicit scheme, coarse: a fit differentiates the track by finite differences of 3 % in ln H
+# and ln p*, which needs the track to be a smooth function of the snow. The implicit default is
+# not, at the 1-5 % level of the fit's cost (measured on WC near its optimum: costs 35.9-39.0 for
+# H changed by 0.02 % steps, against a linear 394.6, 396.5, 398.5 ... for this scheme): its
+# discrete decisions -- a chattering step redone in sub-steps, the contact Jacobian's branch
+# changes (a sub-segment entering the snow or the hypoplastic unloading band) -- change the
+# track by jumps that the end of the run (grip budget used up) amplifies; WC's fit then stopped
+# at 0.35 m instead of 0.08 m. Native, this is 2-3x cheaper than the same settings in the Python
+# loop before.
+FIT_CONFIG = EngineConfig(integrator="explicit", dt=1e-4, n_sub=8, record_interval=0.02,
+                          energy_check=False)
 FINAL_CONFIG = EngineConfig()
 SIGMA_POINT = 0.05           # m, expected model-to-survey scatter (see module docstring)
 H_BOUNDS = (0.02e9, 3.0e9)   # N/m^3
