@@ -86,7 +86,7 @@ class EngineConfig:
     energy_check: bool = True
     theta: float = 1.0
     pose_jacobian: str = "full"
-    pose_every: int = 2
+    pose_every: int = 1
     jacobian: str = "tangent"
 
     def __post_init__(self):

@@ -58,7 +58,7 @@ struct ske_engine {
     double *Bx;                  /* [n_seg][6][6]: d W / d (p, theta), lumped */
     double *jacp, *jacr;         /* [3][nv] scratch of mj_jacBody */
     int *ncol, *col;             /* per segment: number and list (max nv) of non-zero columns */
-    double *Jc;                  /* [n_seg][nv][6] the segment Jacobians, column by column */
+    double *Jc;                  /* [n_seg][6][nv] the segment Jacobians on their columns */
     double *A, *f, *dv, *vq;     /* [nv][nv], [nv] x 3 */
     int *anc_start, *anc;        /* ancestors of each DOF (dof_parent chain), flat */
     double *G;                   /* [6][nv] scratch: B J */
@@ -463,8 +463,8 @@ static void segment_jacobians(ske_engine *e)
         }
         for (r = 0; r < 3; r++) {
             for (j = 0; j < e->ncol[k]; j++) {
-                Jk[6 * j + r] = e->jacp[r * nv + cols[j]];        /* [column][6]: the */
-                Jk[6 * j + r + 3] = e->jacr[r * nv + cols[j]];    /* dots below are contiguous */
+                Jk[r * nv + j] = e->jacp[r * nv + cols[j]];
+                Jk[(r + 3) * nv + j] = e->jacr[r * nv + cols[j]];
             }
         }
     }
@@ -670,23 +670,25 @@ static void assemble(ske_engine *e, int mode, double h)
             }
             g[r] = h * W[r] + (a2 / th) * s;
         }
-        /* G = Bt J (stored [column][6]), then A[cols][cols] -= J^T G, f[cols] += J^T g */
-        for (j = 0; j < n; j++)
-            for (r = 0; r < 6; r++) {
+        /* G = Bt J (6 x n), then A[cols][cols] -= J^T G, f[cols] += J^T g */
+        for (r = 0; r < 6; r++)
+            for (j = 0; j < n; j++) {
                 double s = 0.0;
                 for (c = 0; c < 6; c++)
-                    s += Bt[6 * r + c] * Jk[6 * j + c];
-                e->G[6 * j + r] = s;
+                    s += Bt[6 * r + c] * Jk[c * nv + j];
+                e->G[r * nv + j] = s;
             }
         for (i = 0; i < n; i++) {
             double *Arow = A + (size_t)cols[i] * nv;
-            const double *Ji = Jk + 6 * i;
-            f[cols[i]] += Ji[0] * g[0] + Ji[1] * g[1] + Ji[2] * g[2] + Ji[3] * g[3]
-                          + Ji[4] * g[4] + Ji[5] * g[5];
+            double s = 0.0;
+            for (r = 0; r < 6; r++)
+                s += Jk[r * nv + i] * g[r];
+            f[cols[i]] += s;
             for (j = 0; j < n; j++) {
-                const double *Gj = e->G + 6 * j;
-                Arow[cols[j]] -= Ji[0] * Gj[0] + Ji[1] * Gj[1] + Ji[2] * Gj[2] + Ji[3] * Gj[3]
-                                 + Ji[4] * Gj[4] + Ji[5] * Gj[5];
+                double t = 0.0;
+                for (r = 0; r < 6; r++)
+                    t += Jk[r * nv + i] * e->G[r * nv + j];
+                Arow[cols[j]] -= t;
             }
         }
     }
