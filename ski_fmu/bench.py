@@ -121,7 +121,7 @@ def legacy_python_run(run="WC", law: str = "hypoplastic", dt: float = 5e-5, stop
     (n, 2), run_time, reached, wall_s."""
     import math
 
-    from .engine import EngineConfig, build_models
+    from .engine import EngineConfig, build_models, launch
     from .runs import load_run
     wall0 = time.perf_counter()
     run = load_run(run)
@@ -136,7 +136,6 @@ def legacy_python_run(run="WC", law: str = "hypoplastic", dt: float = 5e-5, stop
         mbs.step2()
         mbs.step1()
 
-    import mujoco
     mbs.reset(run.phi_deg, 0.0, bend="howe")
     g_full = m.opt.gravity.copy()
     m.opt.gravity[:] = (0.0, 0.0, g_full[2])
@@ -144,14 +143,7 @@ def legacy_python_run(run="WC", law: str = "hypoplastic", dt: float = 5e-5, stop
     for _ in range(int(round(cfg.settle_time / dt))):
         step()
     m.opt.gravity[:] = g_full
-    mujoco.mj_kinematics(m, d)
-    d.qpos[0:2] -= d.xpos[mbs.ref_body, 0:2]
-    d.qvel[:] = 0.0
-    psi = math.radians(run.phi_deg)
-    d.qvel[0:3] = run.v0 * np.array([math.sin(psi), math.cos(psi), 0.0])
-    d.time = 0.0
-    mbs.clear_forces()
-    mujoco.mj_forward(m, d)
+    launch(mbs, run.phi_deg, run.v0)
     t_end = stop_time if stop_time is not None else cfg.time_limit_factor * run.run_time
     n_steps = int(math.ceil(t_end / dt - 1e-9))
     rec_every = int(round(cfg.record_interval / dt))

@@ -249,7 +249,6 @@ def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0:
     the engine's default), then the reference point put at the origin and the
     whole sledge given ``v0`` along the heading. Leaves ``mbs`` at t = 0 with its kinematics
     computed. Shared by the engine and the Sledge FMU."""
-    import mujoco
     m, d = mbs.model, mbs.data
     config = EngineConfig() if config is None else config
     mbs.reset(heading_deg, 0.0, bend="howe" if bend == "howe" else None)
@@ -264,6 +263,15 @@ def start_state(mbs: SledgeModel, contact: ContactModel, heading_deg: float, v0:
     if status != 0 or not np.all(np.isfinite(d.qpos)):
         raise SimulationError(f"the settling phase diverged ({stepper.error_message(status)}); "
                               "try a smaller dt")
+    launch(mbs, heading_deg, v0)
+
+
+def launch(mbs: SledgeModel, heading_deg: float, v0: float) -> None:
+    """The end of the start (DESIGN 5), after the settling: the reference point put at the
+    origin, the whole sledge given ``v0`` along the heading, t = 0, no applied forces, the
+    kinematics computed."""
+    import mujoco
+    m, d = mbs.model, mbs.data
     mujoco.mj_kinematics(m, d)
     d.qpos[0:2] -= d.xpos[mbs.ref_body, 0:2]
     d.qvel[:] = 0.0
