@@ -96,6 +96,17 @@ static double median(double *v, int n)
     return v[n / 2];
 }
 
+/* "name": {"n_dir": median / per, ...} of one set of direction counts and their batches */
+static void print_map(const char *name, const int *n_dir, double (*t)[N_BATCHES], int n,
+                      double per)
+{
+    int m;
+    printf("\"%s\": {", name);
+    for (m = 0; m < n; m++)
+        printf("%s\"%d\": %.3f", m ? ", " : "", n_dir[m], median(t[m], N_BATCHES) / per);
+    printf("}");
+}
+
 static long rss_kb(void)
 {
     long pages = 0, resident = 0;
@@ -372,19 +383,15 @@ int main(int argc, char **argv)
            (unsigned long)nOut, totals[3] == out[nOut - 3] ? "true" : "false", cycles, rss0,
            rss1, rss1 - rss0);
     printf("\"tangent_us\": %.3f, \"tangent_ratio\": %.3f, \"fmu_dd_us\": %.3f, "
-           "\"fmu_dd_ratio\": %.3f, \"tangents_us\": {", median(tt1, N_BATCHES),
+           "\"fmu_dd_ratio\": %.3f, ", median(tt1, N_BATCHES),
            median(tt1, N_BATCHES) / k_us, median(tdd, N_BATCHES), median(tdd, N_BATCHES) / k_us);
-    for (m = 0; m < N_MULTI; m++)
-        printf("%s\"%d\": %.3f", m ? ", " : "", MULTI[m], median(ttm[m], N_BATCHES));
-    printf("}, \"tangents_ratio\": {");
-    for (m = 0; m < N_MULTI; m++)
-        printf("%s\"%d\": %.3f", m ? ", " : "", MULTI[m], median(ttm[m], N_BATCHES) / k_us);
-    printf("}, \"engine_us\": {");
-    for (m = 0; m < N_ENGINE; m++)
-        printf("%s\"%d\": %.3f", m ? ", " : "", ENGINE[m], median(tte[m], N_BATCHES));
-    printf("}, \"engine_ratio\": {");
-    for (m = 0; m < N_ENGINE; m++)
-        printf("%s\"%d\": %.3f", m ? ", " : "", ENGINE[m], median(tte[m], N_BATCHES) / k_us);
-    printf("}}\n");
+    print_map("tangents_us", MULTI, ttm, N_MULTI, 1.0);
+    printf(", ");
+    print_map("tangents_ratio", MULTI, ttm, N_MULTI, k_us);
+    printf(", ");
+    print_map("engine_us", ENGINE, tte, N_ENGINE, 1.0);
+    printf(", ");
+    print_map("engine_ratio", ENGINE, tte, N_ENGINE, k_us);
+    printf("}\n");
     return 0;
 }
