@@ -35,7 +35,7 @@ class MujocoFunctions(ctypes.Structure):
 class Arrays(ctypes.Structure):
     _fields_ = [("m", _P), ("d", _P), ("nv", _I)] + [(n, _P) for n in (
         "qpos", "qvel", "qfrc_passive", "qfrc_bias", "xpos", "xquat", "xipos", "cvel",
-        "subtree_com", "xfrc_applied", "dof_damping", "dof_stiffness", "dof_parent")]
+        "subtree_com", "xfrc_applied", "dof_damping", "dof_stiffness", "dof_parent", "cdof")]
 
 
 class Config(ctypes.Structure):
@@ -133,7 +133,8 @@ class NativeStepper:
         self._arr = Arrays(m._address, d._address, m.nv, ptr(d.qpos), ptr(d.qvel),
                            ptr(d.qfrc_passive), ptr(d.qfrc_bias), ptr(d.xpos), ptr(d.xquat),
                            ptr(d.xipos), ptr(d.cvel), ptr(d.subtree_com), ptr(d.xfrc_applied),
-                           ptr(m.dof_damping), ptr(stiffness), ptr(m.dof_parentid, np.int32))
+                           ptr(m.dof_damping), ptr(stiffness), ptr(m.dof_parentid, np.int32),
+                           ptr(d.cdof))
         body = mbs.seg_body.reshape(-1).astype(np.int32)
         root = m.body_rootid[body].astype(np.int32)
         sb = mbs.sledge_body if hasattr(mbs, "sledge_body") else int(body[0])

@@ -41,7 +41,7 @@ struct ske_engine {
     ske_config c;
     skc_model *contact;
     int n_skis, nv, n_seg;
-    int structure_done;          /* the column lists of the segment Jacobians are known */
+    int structure_done;          /* seg_dof is known */
     long n_implicit;             /* implicit steps taken (the pose block's age) */
     long n_steps;                /* steps taken (for the checks) */
     long fallbacks;              /* implicit steps that fell back to a smaller pose block */
@@ -57,11 +57,11 @@ struct ske_engine {
     double *B;                   /* [n_seg][6][6]: d W / d (v, omega), then the combined matrix */
     double *Bx;                  /* [n_seg][6][6]: d W / d (p, theta), lumped */
     double *jacp, *jacr;         /* [3][nv] scratch of mj_jacBody */
-    int *ncol, *col;             /* per segment: number and list (max nv) of non-zero columns */
-    double *Jc;                  /* [n_seg][6][nv] the segment Jacobians on their columns */
+    int *seg_dof;                /* [n_seg] the deepest DOF of each segment's chain */
+    double *D, *w;               /* [nv][6][6], [nv][6]: the contact's matrix and right-hand
+                                    side in spatial coordinates, summed over the DOF's subtree */
     double *A, *f, *dv, *vq;     /* [nv][nv], [nv] x 3 */
     int *anc_start, *anc;        /* ancestors of each DOF (dof_parent chain), flat */
-    double *G;                   /* [6][nv] scratch: B J */
     /* the tangent's directions (SKE_JAC_TANGENT): N_DIR_VEL velocity and N_DIR_POSE pose
      * directions of all segments at once, their inputs (a shared block of zeros where a
      * direction has none) and outputs */
@@ -125,9 +125,8 @@ void ske_free(ske_engine *e)
     free(e->pos);
     free(e->B);
     free(e->jacp);
-    free(e->ncol);
-    free(e->col);
-    free(e->Jc);
+    free(e->seg_dof);
+    free(e->D);
     free(e->A);
     free(e->anc_start);
     free(e->anc);
@@ -189,7 +188,8 @@ ske_engine *ske_create(const ske_mujoco *mj, const ske_arrays *arr, const ske_co
             || arr->qfrc_bias == NULL || arr->xpos == NULL || arr->xquat == NULL
             || arr->xipos == NULL || arr->cvel == NULL || arr->subtree_com == NULL
             || arr->xfrc_applied == NULL || arr->dof_damping == NULL
-            || arr->dof_stiffness == NULL || arr->dof_parent == NULL || cfg->seg_body == NULL
+            || arr->dof_stiffness == NULL || arr->dof_parent == NULL || arr->cdof == NULL
+            || cfg->seg_body == NULL
             || cfg->seg_root == NULL) {
         set_msg(msg, msg_size, "ske_create: a MuJoCo function or array is NULL");
         return NULL;
@@ -223,14 +223,12 @@ ske_engine *ske_create(const ske_mujoco *mj, const ske_arrays *arr, const ske_co
                               sizeof(double));
     e->B = (double *)calloc(2 * (size_t)n_seg * 36, sizeof(double));
     e->jacp = (double *)calloc(6 * (size_t)nv, sizeof(double));
-    e->ncol = (int *)calloc((size_t)n_seg, sizeof(int));
-    e->col = (int *)calloc((size_t)n_seg * (size_t)nv, sizeof(int));
-    e->Jc = (double *)calloc((size_t)n_seg * 6 * (size_t)nv, sizeof(double));
-    e->A = (double *)calloc((size_t)nv * (size_t)nv + 3 * (size_t)nv + 6 * (size_t)nv,
-                            sizeof(double));
+    e->seg_dof = (int *)calloc((size_t)n_seg, sizeof(int));
+    e->D = (double *)calloc((size_t)nv * 42, sizeof(double));
+    e->A = (double *)calloc((size_t)nv * (size_t)nv + 3 * (size_t)nv, sizeof(double));
     e->anc_start = (int *)calloc((size_t)nv + 1, sizeof(int));
     if (e->seg_body == NULL || e->seg_root == NULL || e->pos == NULL || e->B == NULL
-            || e->jacp == NULL || e->ncol == NULL || e->col == NULL || e->Jc == NULL
+            || e->jacp == NULL || e->seg_dof == NULL || e->D == NULL
             || e->A == NULL || e->anc_start == NULL) {
         ske_free(e);
         set_msg(msg, msg_size, "ske_create: out of memory");
@@ -275,7 +273,7 @@ ske_engine *ske_create(const ske_mujoco *mj, const ske_arrays *arr, const ske_co
     e->f = e->A + (size_t)nv * (size_t)nv;
     e->dv = e->f + nv;
     e->vq = e->dv + nv;
-    e->G = e->vq + nv;
+    e->w = e->D + (size_t)nv * 36;
     /* ancestors of every DOF, nearest first */
     total = 0;
     for (k = 0; k < nv; k++)
@@ -439,34 +437,23 @@ int ske_step_loads(ske_engine *e, const double *loads, int n_steps)
 
 /* ------------------------------------------------------------------ implicit scheme */
 
-/* the Jacobians of the segment origins (mj_jacBody), kept on their non-zero columns; the
- * columns are the segment's DOF chain (a hinge's angular column is its unit axis, a free
- * joint's columns unit vectors: never all zero), found at the first call */
-static void segment_jacobians(ske_engine *e)
+/* the deepest DOF of each segment's chain, found once from mj_jacBody's non-zero columns
+ * (MuJoCo builds a body's Jacobian along the dof_parent chain from the body's last DOF, so its
+ * columns are exactly that DOF and its ancestors; a hinge's angular column is its unit axis, a
+ * free joint's columns unit vectors: never all zero) */
+static void segment_chains(ske_engine *e)
 {
     const int nv = e->nv;
     int k, r, j;
+    if (e->structure_done)
+        return;
     for (k = 0; k < e->n_seg; k++) {
-        double *Jk = e->Jc + (size_t)k * 6 * (size_t)nv;
-        int *cols = e->col + (size_t)k * (size_t)nv;
         e->mj.jac_body(e->a.m, e->a.d, e->jacp, e->jacr, e->seg_body[k]);
-        if (!e->structure_done) {
-            int n = 0;
-            for (j = 0; j < nv; j++) {
-                int nz = 0;
-                for (r = 0; r < 3; r++)
-                    nz |= e->jacp[r * nv + j] != 0.0 || e->jacr[r * nv + j] != 0.0;
-                if (nz)
-                    cols[n++] = j;
-            }
-            e->ncol[k] = n;
-        }
-        for (r = 0; r < 3; r++) {
-            for (j = 0; j < e->ncol[k]; j++) {
-                Jk[r * nv + j] = e->jacp[r * nv + cols[j]];
-                Jk[(r + 3) * nv + j] = e->jacr[r * nv + cols[j]];
-            }
-        }
+        e->seg_dof[k] = -1;
+        for (j = 0; j < nv; j++)
+            for (r = 0; r < 3; r++)
+                if (e->jacp[r * nv + j] != 0.0 || e->jacr[r * nv + j] != 0.0)
+                    e->seg_dof[k] = j;
     }
     e->structure_done = 1;
 }
@@ -645,17 +632,15 @@ static void assemble(ske_engine *e, int mode, double h)
     const double a1 = th * h, a2 = th * th * h * h;
     double *A = e->A, *f = e->f;
     const double *qvel = e->a.qvel;
-    int k, r, c, j, i;
+    int k, r, c, j;
     e->mj.full_m(e->a.m, e->a.d, A);
+    memset(e->D, 0, sizeof(double) * 42 * (size_t)nv);
     for (k = 0; k < nv; k++) {
         const double kd = e->a.dof_stiffness[k];
         A[(size_t)k * nv + k] += a1 * e->a.dof_damping[k] + a2 * kd;
         f[k] = h * (e->a.qfrc_passive[k] - e->a.qfrc_bias[k]) - a2 / th * kd * qvel[k];
     }
     for (k = 0; k < e->n_seg; k++) {
-        const double *Jk = e->Jc + (size_t)k * 6 * (size_t)nv;
-        const int *cols = e->col + (size_t)k * (size_t)nv;
-        const int n = e->ncol[k];
         const double *W = e->seg + SKC_N_SEG_OUT * k;
         double Bt[36], g[6];
         const double *Bv = e->B + 36 * k, *Bx = e->Bx + 36 * k;
@@ -670,26 +655,80 @@ static void assemble(ske_engine *e, int mode, double h)
             }
             g[r] = h * W[r] + (a2 / th) * s;
         }
-        /* G = Bt J (6 x n), then A[cols][cols] -= J^T G, f[cols] += J^T g */
-        for (r = 0; r < 6; r++)
-            for (j = 0; j < n; j++) {
-                double s = 0.0;
-                for (c = 0; c < 6; c++)
-                    s += Bt[6 * r + c] * Jk[c * nv + j];
-                e->G[r * nv + j] = s;
+        /* into spatial coordinates: MuJoCo's DOF motions cdof are (omega, v at c), c the
+         * subtree centre of mass of the root, and a segment moves as nu = P V with
+         * P = [[-[r]x, I], [I, 0]], r = p - c (v_p = v_c + omega x r). Its share of the step,
+         * J^T Bt J and J^T g with J = P S on its chain S, is S^T C S and S^T u with
+         * C = P^T Bt P, u = P^T g: one 6 x 6 block at the chain's deepest DOF, summed over
+         * subtrees below -- instead of a product over the chain's columns per segment */
+        if (e->seg_dof[k] >= 0) {
+            const double *xp = e->a.xpos + 3 * e->seg_body[k];
+            const double *cc = e->a.subtree_com + 3 * e->seg_root[k];
+            const double rv[3] = {xp[0] - cc[0], xp[1] - cc[1], xp[2] - cc[2]};
+            double Q[36], *D = e->D + 36 * (size_t)e->seg_dof[k];
+            double *u = e->w + 6 * (size_t)e->seg_dof[k];
+            for (r = 0; r < 6; r++) {     /* Q = Bt P, row by row: (r x Bv_row + Bw_row, Bv_row) */
+                const double *b = Bt + 6 * r;
+                Q[6 * r] = rv[1] * b[2] - rv[2] * b[1] + b[3];
+                Q[6 * r + 1] = rv[2] * b[0] - rv[0] * b[2] + b[4];
+                Q[6 * r + 2] = rv[0] * b[1] - rv[1] * b[0] + b[5];
+                Q[6 * r + 3] = b[0];
+                Q[6 * r + 4] = b[1];
+                Q[6 * r + 5] = b[2];
             }
-        for (i = 0; i < n; i++) {
-            double *Arow = A + (size_t)cols[i] * nv;
-            double s = 0.0;
-            for (r = 0; r < 6; r++)
-                s += Jk[r * nv + i] * g[r];
-            f[cols[i]] += s;
-            for (j = 0; j < n; j++) {
-                double t = 0.0;
-                for (r = 0; r < 6; r++)
-                    t += Jk[r * nv + i] * e->G[r * nv + j];
-                Arow[cols[j]] -= t;
+            for (c = 0; c < 6; c++) {     /* C = P^T Q, by columns: (r x Q_F + Q_T, Q_F) */
+                const double qf[3] = {Q[c], Q[6 + c], Q[12 + c]};
+                D[c] += rv[1] * qf[2] - rv[2] * qf[1] + Q[18 + c];
+                D[6 + c] += rv[2] * qf[0] - rv[0] * qf[2] + Q[24 + c];
+                D[12 + c] += rv[0] * qf[1] - rv[1] * qf[0] + Q[30 + c];
+                D[18 + c] += qf[0];
+                D[24 + c] += qf[1];
+                D[30 + c] += qf[2];
             }
+            u[0] += rv[1] * g[2] - rv[2] * g[1] + g[3];
+            u[1] += rv[2] * g[0] - rv[0] * g[2] + g[4];
+            u[2] += rv[0] * g[1] - rv[1] * g[0] + g[5];
+            u[3] += g[0];
+            u[4] += g[1];
+            u[5] += g[2];
+        }
+    }
+    /* subtree sums, leaves first (a DOF's parent has a smaller index), then the entries:
+     * A[i][j] -= S_i . D_j S_j and A[j][i] -= S_j . D_j S_i for i = j and its ancestors (the
+     * segments that move with both i and j are those below j), f[j] += S_j . u_j */
+    for (j = nv - 1; j >= 0; j--) {
+        const int par = e->a.dof_parent[j];
+        const double *D = e->D + 36 * (size_t)j, *u = e->w + 6 * (size_t)j;
+        const double *Sj = e->a.cdof + 6 * (size_t)j;
+        double DS[6], DtS[6], s = 0.0;
+        int ii;
+        if (par >= 0) {
+            double *Dp = e->D + 36 * (size_t)par, *up = e->w + 6 * (size_t)par;
+            for (c = 0; c < 36; c++)
+                Dp[c] += D[c];
+            for (c = 0; c < 6; c++)
+                up[c] += u[c];
+        }
+        for (r = 0; r < 6; r++) {
+            double a = 0.0, b = 0.0;
+            for (c = 0; c < 6; c++) {
+                a += D[6 * r + c] * Sj[c];
+                b += D[6 * c + r] * Sj[c];
+            }
+            DS[r] = a;
+            DtS[r] = b;
+            s += Sj[r] * u[r];
+        }
+        f[j] += s;
+        A[(size_t)j * nv + j] -= Sj[0] * DS[0] + Sj[1] * DS[1] + Sj[2] * DS[2] + Sj[3] * DS[3]
+                                 + Sj[4] * DS[4] + Sj[5] * DS[5];
+        for (ii = e->anc_start[j]; ii < e->anc_start[j + 1]; ii++) {
+            const int i = e->anc[ii];
+            const double *Si = e->a.cdof + 6 * (size_t)i;
+            A[(size_t)i * nv + j] -= Si[0] * DS[0] + Si[1] * DS[1] + Si[2] * DS[2]
+                                     + Si[3] * DS[3] + Si[4] * DS[4] + Si[5] * DS[5];
+            A[(size_t)j * nv + i] -= Si[0] * DtS[0] + Si[1] * DtS[1] + Si[2] * DtS[2]
+                                     + Si[3] * DtS[3] + Si[4] * DtS[4] + Si[5] * DtS[5];
         }
     }
     if (e->c.k_drag != 0.0) {          /* air drag, explicit: J_com^T F */
@@ -746,7 +785,7 @@ static skc_status implicit_step(ske_engine *e, const skc_params *par, double h, 
     }
     if (st != SKC_OK)
         return st;
-    segment_jacobians(e);
+    segment_chains(e);
     /* the configured pose block; if the matrix is then not positive definite along the
      * elimination (a pose block that adds energy, e.g. the round-off centre of pressure of a
      * flat base), this step falls back to the restoring diagonal, then to no pose block (the

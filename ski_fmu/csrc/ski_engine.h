@@ -19,7 +19,7 @@
  *                     v+ = v + dv,   q+ = q (+) h (v + theta dv)
  *                 f the generalised force of the current state (passive - bias + J^T W + drag),
  *                 D = df/dv, K = df/dq: the joints' -c and -k on their DOFs, and the contact's
- *                 sum_i J_i^T B_i J_i with J_i the Jacobian of segment i's origin (mj_jacBody)
+ *                 sum_i J_i^T B_i J_i with J_i the Jacobian of segment i's origin (cdof)
  *                 and B_i the 6x6 derivative of its force and torque with respect to its own
  *                 velocity and angular velocity (exact: the contact of a segment depends on its
  *                 own velocities only) and, optionally, with respect to its own pose (the pose
@@ -81,6 +81,8 @@ typedef struct ske_arrays {
     const double *dof_damping;   /* r: [nv] joint damping per DOF */
     const double *dof_stiffness; /* r: [nv] joint stiffness per DOF (0 on the free joint) */
     const int *dof_parent;       /* r: [nv] parent DOF, -1 at a root (mjModel.dof_parentid) */
+    const double *cdof;          /* r: [nv][6] DOF motions (angular, linear at the subtree
+                                    centre of mass of the root), as cvel (mjData.cdof) */
 } ske_arrays;
 
 /* the sledge's contact bodies and the per-step effects (ski_fmu.engine.EffectHook) */
