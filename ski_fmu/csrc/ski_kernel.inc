@@ -298,7 +298,6 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
             const double a = Tx * Tx + Ty * Ty + Tz * Tz;
             const double yt = Yx * Tx + Yy * Ty + Yz * Tz;
             double sa, sy, rr, inv_T, inv_Y, ux, uy, vx, vy, vz;
-            double side, hw, half_dw, gx, gy, ng2, none, inv_ng;
             TV(cx); TV(cy); TV(cz); TV(Tx); TV(Ty); TV(Tz); TV(Yx); TV(Yy); TV(Yz); TV(a);
             TV(sa); TV(sy); TV(rr); TV(vx); TV(vy); TV(vz); TV(ux); TV(uy);
             TFOR(T(cx) = C_T(K_C0) + t * (C_T(K_C1) + t * (C_T(K_C2) + t * C_T(K_C3)));
@@ -346,6 +345,28 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
                      T(vy) = T(Yy) * inv_Y + Yy * inv_Y_t;
                      T(vz) = T(Yz) * inv_Y + Yz * inv_Y_t;
                  });
+#ifndef SKC_TANGENT
+            /* the primal ends the loop here and takes the rest in a second loop over the same
+             * block, the values between the two parked in the output rows (each overwritten at
+             * its own j after it is read): the chain of one sub-segment (two square roots and
+             * a division each) is long, and two shorter loops let the processor overlap more
+             * sub-segments (the same operations: the same numbers) */
+            w_ex[j] = cx;
+            w_ey[j] = cy;
+            w_ez[j] = cz;
+            w_gx[j] = ux;
+            w_gy[j] = uy;
+            w_upx[j] = vx;
+            w_upy[j] = vy;
+            w_sb[j] = vz;
+        }
+        for (j0 = (size_t)runs[3 * r + 1]; j0 < j_end; j0 += LANES) SKC_IVDEP
+        for (l = 0; l < LANES; l++) {
+            const size_t j = j0 + l;
+            const double cx = w_ex[j], cy = w_ey[j], cz = w_ez[j], ux = w_gx[j], uy = w_gy[j];
+            const double vx = w_upx[j], vy = w_upy[j], vz = w_sb[j];
+#endif
+            double side, hw, half_dw, gx, gy;
             /* ---- lower edge, edging angle (DESIGN 4.2): side = +1 if the +y_s (left) edge is
              * the lower one, i.e. unless Y_z > 0; copysign(1, 0 - Y_z) is exactly that (also for
              * Y_z = +-0) without a branch */
@@ -363,6 +384,7 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
             half_dw = side * 0.5 * g_dw[j];
             gx = ux + half_dw * vx;
             gy = uy + half_dw * vy;
+            double ng2, none, inv_ng;
             ng2 = gx * gx + gy * gy;
             none = (double)(ng2 == 0.0);
             gy += none;
