@@ -47,7 +47,7 @@ from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
 from .tracks import Track
 
-TRUTH_CONFIG = EngineConfig()          # converged: finer than the diagnosis's FIT_CONFIG
+TRUTH_CONFIG = EngineConfig()          # converged: FIT_CONFIG's step, recorded every 0.01 s
 OUTSIDE = ("hardness_step", "extra_mass")
 STRENGTH = {                           # typical magnitudes drawn (sign random where it has one)
     "air_drag": lambda g: (g.uniform(0.25, 0.6),),

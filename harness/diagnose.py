@@ -5,8 +5,8 @@ Observations and their noise (whitened residual r, chi^2 = r.r)
 ---------------------------------------------------------------
 * positions: the signed cross-track offset of every survey point from the simulated track,
   over sigma_pos = sqrt(noise^2 + SIGMA_DISC^2) (noise: the survey header's ``noise_m``, else
-  estimated from the residual's point-to-point roughness; SIGMA_DISC: the coarse fit settings'
-  own track error against the converged model, a few cm);
+  estimated from the residual's point-to-point roughness; SIGMA_DISC: the fit settings' own
+  track error, the default step's 1-2 cm against the explicit reference);
 * the total running time (header ``run_time_s``), sigma_T = sqrt(run_time_sd^2 + 0.03^2) s;
 * point times (column ``t_s``) where the survey has them: the simulated time at the nearest
   track point minus t_s, sigma_t = sqrt(0.02^2 + 0.03^2) s;
@@ -57,7 +57,7 @@ from .jobs import default_workers
 from .metrics import compare, track_length
 from .tracks import Track
 
-SIGMA_DISC = 0.04        # m: track error of the coarse fit settings (README: 3-7 cm Eq. 8)
+SIGMA_DISC = 0.02        # m: track error of the fit settings (the default step: 1.0-1.8 cm Eq. 8)
 SIGMA_T_DISC = 0.03      # s: their running-time error (XT 7.96 vs 7.93 s)
 DEFAULT_NOISE = 0.03     # m, a theodolite survey, when the header does not say
 DEFAULT_T_SD = 0.04      # s, video timing of the total running time

@@ -10,7 +10,7 @@ where d_i is the distance of survey point i to the simulated polyline (Eq. 8 is 
 and H_m +- sd_H, p*_m +- sd_p are the run's measured snow (Table 1): the measurements are Gaussian
 priors, and the *tension* of a fit is how far it had to move from them, in their standard
 deviations. The parameters are x = ln(H / H_m), ln(p* / p*_m), bounded to [0.02, 3] N/mm^3 and
-[5, 800] kPa; the Jacobian is a forward difference of 3 % (a simulation costs seconds, so every
+[5, 800] kPa; the Jacobian is a forward difference of 1 % (a simulation costs seconds, so every
 evaluation is counted: a fit stops at ``max_sims`` simulations and returns the best point seen).
 
 ``sigma_point`` (default 0.05 m) is the scatter the fit expects between a good model and the
@@ -18,10 +18,12 @@ survey: the theodolite's few cm plus the marking of the reference point. It only
 against the priors: with 20-40 points a fit moves a parameter by several sd when the track asks
 for it (the paper's own fit moved WC's H from 0.67 +- 0.08 to 0.40 N/mm^3, -3.4 sd).
 
-Fits run ``FIT_CONFIG``: the explicit scheme at coarse settings (dt = 1e-4 s, 8 sub-segments,
-3-7 cm off the converged track), whose track is a smooth function of the snow (the implicit
-default is not, see FIT_CONFIG); the fitted parameters are simulated again at ``FINAL_CONFIG``
-(the converged default) for every reported figure.
+Fits run ``FIT_CONFIG``: the converged default step (implicit, dt = 1e-3 s, 16 sub-segments;
+1.0-1.8 cm Eq. 8 from the explicit dt 2.5e-5 s reference), recorded every 0.02 s: since the
+native implicit step it costs less than the coarse explicit settings fits used before (WC 1.8 s
+against 4.3 s, XT 1.7 against 2.7, side by side), so a fit's track is the reported track; the
+fitted parameters are still simulated again at ``FINAL_CONFIG`` (the same step, recorded every
+0.01 s) for every reported figure.
 """
 from __future__ import annotations
 
@@ -38,22 +40,24 @@ from ski_fmu.runs import Run, load_run
 from .metrics import compare
 from .tracks import Track
 
-# the explicit scheme, coarse: a fit differentiates the track by finite differences of 3 % in ln H
-# and ln p*, which needs the track to be a smooth function of the snow. The implicit default is
-# not, at the 1-5 % level of the fit's cost (measured on WC near its optimum: costs 35.9-39.0 for
-# H changed by 0.02 % steps, against a linear 394.6, 396.5, 398.5 ... for this scheme): its
-# discrete decisions -- a chattering step redone in sub-steps, the contact Jacobian's branch
-# changes (a sub-segment entering the snow or the hypoplastic unloading band) -- change the
-# track by jumps that the end of the run (grip budget used up) amplifies; WC's fit then stopped
-# at 0.35 m instead of 0.08 m. Native, this is 2-3x cheaper than the same settings in the Python
-# loop before.
-FIT_CONFIG = EngineConfig(integrator="explicit", dt=1e-4, n_sub=8, record_interval=0.02,
-                          energy_check=False)
+# the converged default step. A finite-difference Jacobian in ln H, ln p* needs the track to be
+# a smooth function of the snow; the implicit step's discrete decisions (a chattering step redone
+# in sub-steps, the contact tangent's branch changes where a sub-segment enters the snow) make it
+# rough at the 0.1-2 % level of the cost: measured for H in 0.02 % steps, WC at its fitted snow
+# 6.145, 6.149, 6.158, 6.164, 6.170 (smooth), XT at its fitted snow smooth as well, WC at the
+# measured snow (Eq. 8 2.4 m, grip nearly lost) 1366, 1390, 1396, 1386, 1398 (rough, where the
+# explicit dt 1e-4 s scheme gives 3925.5, 3933.8, 3942.1, ...). The fit's valley (H and p* trade
+# off) is narrow, so the difference step is small: 1 % (a 1 % step changes the cost there ~10x
+# more than the roughness). Measured on the shipped surveys, 16 simulations a fit, Eq. 8 at the
+# fit's best point: step 3 % WC 0.37 m (stalled across the valley); 1 %: WC 0.062 m, XT 0.100 m,
+# elastic WC 0.151, XT 0.219; 0.3 %: WC 0.047, XT 0.053 (better here, but within 3x of the
+# roughness where grip is nearly lost).
+FIT_CONFIG = EngineConfig(record_interval=0.02, energy_check=False)
 FINAL_CONFIG = EngineConfig()
 SIGMA_POINT = 0.05           # m, expected model-to-survey scatter (see module docstring)
 H_BOUNDS = (0.02e9, 3.0e9)   # N/m^3
 P_BOUNDS = (5e3, 800e3)      # Pa
-DIFF_STEP = 0.03             # relative forward-difference step (in log space)
+DIFF_STEP = 0.01             # relative forward-difference step (in log space, see FIT_CONFIG)
 MAX_SIMS = 16                # simulations a snow fit may spend
 
 

@@ -236,7 +236,7 @@ REFIT_OFFSETS_DEG = (-4.0, -2.0, 2.0, 4.0)
 def refit_gap(run_name: str, form: ModelForm = REFIT_FORM, report=None) -> dict:
     """What a snow fit makes of a model-form gap: a noise-free survey (a point every 2 m and the
     run time) of the run simulated with ``form`` at the paper's snow, fitted with the default
-    model in H and p* (harness.fit, its coarse fit settings and priors), then with an edge-angle
+    model in H and p* (harness.fit, its fit settings and priors), then with an edge-angle
     offset of each of REFIT_OFFSETS_DEG added and the snow refitted. Returns Eq. 8, RMS, snow and
     tension of each fit."""
     from .fit import fit_snow

@@ -78,7 +78,7 @@ def write_report(doc: dict, figs: dict, path) -> Path:
                   "command that regenerates them. A fit against them tests the pipeline and the model's "
                   "identifiability, not the model against reality.", ""]
     s = doc["settings"]
-    lines += [f"Fits: coarse settings (dt = {s['fit']['dt_s']:g} s, {s['fit']['n_sub']} sub-segments, at most "
+    lines += [f"Fits: the converged step recorded every 0.02 s (dt = {s['fit']['dt_s']:g} s, {s['fit']['n_sub']} sub-segments, at most "
               f"{s['fit']['max_simulations']} simulations per fit); every figure below is a converged "
               f"simulation (dt = {s['final']['dt_s']:g} s, {s['final']['n_sub']} sub-segments) at the fitted values. "
               "Priors: Table 1's measured snow; tension = (fitted − measured) / sd.", "",

@@ -3,7 +3,7 @@
 For each run, against its survey (the shipped virtual surveys unless others are given):
 
 1. fit H and p* of the hypoplastic law to the track (priors: Table 1's measured snow), and refit
-   the elastic law on its own (harness.fit, coarse fit settings);
+   the elastic law on its own (harness.fit: the default step, at most 16 simulations a fit);
 2. simulate at the converged settings: hypoplastic at its fitted snow, elastic at the *same*
    (hypoplastic-fitted) snow as the paper compares, elastic at its own refit snow, and the
    predicted run (Table 1's v0, the paper's fitted snow, hypoplastic);

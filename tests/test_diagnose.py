@@ -109,7 +109,7 @@ def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
     shift explains every position offset, so the evidence is the positions' whole chi^2 on the fit
     points (bounded above by that plus the snow priors' part, which a refit may trade)."""
     from harness.benchmark import _survey_points, truth_evidence
-    from harness.diagnose import Model
+    from harness.diagnose import SIGMA_DISC, Model
     from harness.fit import FIT_CONFIG
     run = load_run("XT")
     snow = run.paper_snow()
@@ -119,7 +119,8 @@ def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
             "baseline": "hypoplastic", "times": False, "spacing_m": 2.0, "noise_m": 0.03}
     pts, _ = _survey_points(ref, shift, case)
     survey = Track(xy=pts, meta={"run": "XT", "run_time_s": f"{ref.run_time:.6f}", "noise_m": "0.03"})
-    doc = {"noise": {"survey_noise_m": 0.03, "fit_settings_error_m": 0.04, "fit_settings_time_error_s": 0.03},
+    doc = {"noise": {"survey_noise_m": 0.03, "fit_settings_error_m": SIGMA_DISC,
+                     "fit_settings_time_error_s": 0.03},
            "baseline_fit": {"H_N_mm3": snow.H * 1e-9, "p_star_kPa": snow.p_star * 1e-3}}
     ev = truth_evidence(case, survey, doc, max_sims=6)
     obs = observations(run, survey)
