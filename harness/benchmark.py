@@ -31,7 +31,6 @@ import json
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +41,7 @@ from ski_fmu.runs import load_run
 
 from .diagnose import Model, diagnose, fit_model, observations, shrink_ratio
 from .fit import FIT_CONFIG
-from .jobs import default_workers
+from .jobs import default_workers, worker_pool
 from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
 from .tracks import Track
@@ -297,7 +296,7 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick \
         else dict(max_sims_baseline=10, max_sims_refit=10)
     results = []
-    pool = ProcessPoolExecutor(default_workers()) if default_workers() > 1 else None
+    pool = worker_pool(default_workers()) if default_workers() > 1 else None
     for case in cases:
         t_build = time.perf_counter()
         case, survey, truth = build_case(case, refs, pool=pool)

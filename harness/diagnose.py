@@ -42,7 +42,6 @@ import json
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,7 +52,7 @@ from ski_fmu.engine import RIGHT, SimulationError
 from ski_fmu.runs import load_run
 
 from .fit import FINAL_CONFIG, FIT_CONFIG, Case, simulate_case, tension_sigma
-from .jobs import default_workers
+from .jobs import default_workers, worker_pool
 from .metrics import compare, track_length
 from .tracks import Track
 
@@ -493,7 +492,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
     obs = observations(run, survey)
     log = log or (lambda m: None)
     workers = default_workers() if workers is None else workers
-    pool = ProcessPoolExecutor(workers) if workers > 1 else None
+    pool = worker_pool(workers) if workers > 1 else None
     bar = None
     if progress is None:
         progress = sys.stderr.isatty()

@@ -35,7 +35,7 @@ import math
 import os
 import shlex
 import sys
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import replace
 from pathlib import Path
 
@@ -46,6 +46,7 @@ from ski_fmu.effects import Effects, parse_effects
 from ski_fmu.engine import EngineConfig, SimResult, simulate
 from ski_fmu.runs import Run, load_run
 
+from .jobs import worker_pool
 from .metrics import track_length
 from .tracks import Track, write_track
 
@@ -263,7 +264,7 @@ def regenerate_shipped(out_dir=SURVEYS_DIR, names=None, executor: Executor | Non
     jobs = [(n, str(out_dir)) for n in names]
     if executor is not None:
         return dict(executor.map(_make_shipped, jobs))
-    with ProcessPoolExecutor(max_workers=min(2, len(jobs))) as pool:
+    with worker_pool(min(2, len(jobs))) as pool:
         return dict(pool.map(_make_shipped, jobs))
 
 
