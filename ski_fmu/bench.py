@@ -78,7 +78,12 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
         par = oracle_par(model._cpar)
         o_out = (np.empty((2, 19, 7)), np.empty((2, 3)), np.empty((2, 19, n_sub, 18)))
         times["numba"] = lambda: _contact_kernel(*pose, oracle.geo, oracle.runs, par, *o_out)
-        np.testing.assert_array_equal(model.evaluate(*pose)._sub, oracle.evaluate(*pose)[1]._sub)
+        # the oracle's numbers to round-off (the kernel computes some values in other forms):
+        # within 1e-12 of each field's scale (its largest |value| over the ski's rows)
+        got, ref = model.evaluate(*pose)._sub, oracle.evaluate(*pose)[1]._sub
+        scale = np.abs(ref).reshape(-1, ref.shape[-1]).max(axis=0)
+        assert np.all(np.abs(got - ref) <= 1e-12 * np.maximum(np.abs(ref), scale)), \
+            float(np.max(np.abs(got - ref) / np.maximum(scale, 1e-300)))
         for fn in times.values():
             fn()                                             # warm-up (numba: compile / cache)
         for name, b in _interleaved(times, repeat).items():

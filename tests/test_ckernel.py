@@ -23,6 +23,19 @@ N_POSES = 1000                      # per law
 # largest |value| of the oracle's forces, torques, depths, ...): round-off only
 PARITY_RTOL = 1e-12
 
+
+
+def assert_round_off(a, b, rtol=PARITY_RTOL):
+    """a equals the reference b to round-off: |a - b| <= rtol max(|b|, the scale of b's field),
+    the scale the largest |value| of that field (last axis) over the whole array (the kernel
+    computes some values in forms other than the oracle's: the same numbers to round-off)"""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape
+    scale = np.abs(b).reshape(-1, b.shape[-1]).max(axis=0)
+    bad = ~(np.abs(a - b) <= rtol * np.maximum(np.abs(b), scale))
+    assert not bad.any(), (np.argwhere(bad)[:5], a[bad][:5], b[bad][:5])
+
+
 NEEDS_GCC = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 
@@ -396,7 +409,8 @@ def evaluate_with(lib, model, pose):
 def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path, defines):
     """The sources compile with the plain flags (no -fno-math-errno, -fno-trapping-math: the
     loops are then not vectorised) into a library depending on libc and libm only, which gives
-    the oracle's numbers too (also without the AVX2 clones: the baseline x86-64 code)."""
+    the oracle's numbers too, to round-off (also without the AVX2 clones: the baseline x86-64
+    code)."""
     lib = tmp_path / "libskc.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
                     *defines, "-shared", "-fPIC", *map(str, SOURCES), "-o", str(lib), "-lm"],
@@ -418,9 +432,9 @@ def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path, defines):
         for kind in ("carve", "skid", "flat", "deep") * 5:
             pose = random_pose(rng, skis, kind)
             res, ref = evaluate_with(other, model, pose), oracle.evaluate(*pose)[1]
-            np.testing.assert_array_equal(res._sub, ref._sub)
-            np.testing.assert_array_equal(res._seg, ref._seg)
-            np.testing.assert_array_equal(res._tot, ref._tot)
+            assert_round_off(res._sub, ref._sub)
+            assert_round_off(res._seg, ref._seg)
+            assert_round_off(res._tot, ref._tot)
 
 
 @NEEDS_GCC

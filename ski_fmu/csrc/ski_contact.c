@@ -4,7 +4,7 @@
  * See ski_contact.h for the API, the array layouts, units and the memory model.
  *
  * C99, libm only. Compile e.g. gcc -std=c99 -O2 -Wall -Wextra -Wpedantic -Werror; add
- * -ffp-contract=off on targets with FMA (for bit-for-bit agreement with the numba oracle) and,
+ * -ffp-contract=off on targets with FMA (for agreement with the numba oracle to round-off) and,
  * for speed, -fno-math-errno -fno-trapping-math (they let -O2 vectorise the loops over the
  * sub-segments and change no result; setup.py builds the Python package's library so).
  */
@@ -221,8 +221,9 @@ static inline double G_int(double u, double u1, double u2, double k, double r1, 
     const double b = u < u2 ? u : u2;
     const double ramp = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1));
     const double g = u > u2 ? ramp + 0.5 * (u * u - u2 * u2) : ramp;
-    const double g0 = 0.5 * (u * u);
-    return u <= u1 ? 0.0 : (D == 0.0 ? g0 : g);
+    /* the oracle takes u^2 / 2 for D = 0; with D = 0 (u1 = u2 = 0, k finite: e1 < e2 < 1) g
+     * is that number bit for bit (ramp = +0, then +0 + 0.5 (u u - 0)), so no select */
+    return u <= u1 ? 0.0 : g;
 }
 
 /* G and M of the loading branch (D = 0, so u1 = 0): what G_int and M_int give then */
@@ -243,8 +244,8 @@ static inline double M_int(double u, double u1, double u2, double k, double r1, 
     const double ramp = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1)
                              - 0.5 * r1 * D * (b * b - u1 * u1));
     const double m = u > u2 ? ramp + (u * u * u - u2 * u2 * u2) * THIRD : ramp;
-    const double m0 = (u * u * u) * THIRD;
-    return u <= u1 ? 0.0 : (D == 0.0 ? m0 : m);
+    /* u^3 / 3 for D = 0 bit for bit, as in G_int */
+    return u <= u1 ? 0.0 : m;
 }
 
 /* Factor on H and p* at y (m, down the fall line in S): the linear gradient
@@ -283,6 +284,27 @@ static inline double lane_sum(const double *restrict x, size_t n)
     for (; j < n; j++)
         sum += x[j];
     return sum;
+}
+
+/* max(0, x[0], .., x[n-1]) in blocks of LANES like lane_sum (the maximum does not depend on
+ * the order: the oracle's number exactly; no NaN here), the four running maxima independent
+ * instead of one chain of compares */
+static inline double lane_max(const double *restrict x, size_t n)
+{
+    double p0 = 0.0, p1 = 0.0, p2 = 0.0, p3 = 0.0, m;
+    size_t j;
+    for (j = 0; j + LANES <= n; j += LANES) {
+        p0 = x[j] > p0 ? x[j] : p0;
+        p1 = x[j + 1] > p1 ? x[j + 1] : p1;
+        p2 = x[j + 2] > p2 ? x[j + 2] : p2;
+        p3 = x[j + 3] > p3 ? x[j + 3] : p3;
+    }
+    p0 = p1 > p0 ? p1 : p0;
+    p2 = p3 > p2 ? p3 : p2;
+    m = p2 > p0 ? p2 : p0;
+    for (; j < n; j++)
+        m = x[j] > m ? x[j] : m;
+    return m;
 }
 
 /* ---- derivatives of the helpers above, for the tangent (forward mode): each is the exact

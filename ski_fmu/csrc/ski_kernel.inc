@@ -23,8 +23,9 @@
  * It is a port of the numba kernel (ski_fmu/_numba_oracle.py: frames, surface_point, _edges,
  * _contact_kernel) computing every number with the same floating-point operations in the same
  * order, so that the two agree to the last bit (no FMA contraction: -ffp-contract=off where the
- * target has FMA). Only the control flow differs: branches the oracle takes per sub-segment are
- * selects here (both sides computed, then one taken), so that the loops vectorise.
+ * target has FMA), except the sums of sums(), taken in blocks of LANES (the same to round-off).
+ * The control flow differs too: branches the oracle takes per sub-segment are selects here
+ * (both sides computed, then one taken), so that the loops vectorise.
  *
  * Per ski: frames() checks the inputs and sets up the running surface (rows of `curve`);
  * pass 1, edges(), finds the lower edge, edging angle and edge tangent of every sub-segment,
@@ -526,11 +527,14 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         const double upx = w_upx[j], upy = w_upy[j];
         const double sb_raw = w_sb[j], gx = w_gx[j], gy = w_gy[j];
         const double sb = sb_raw > 1.0 ? 1.0 : sb_raw;      /* clipped (round-off) */
+        const double cb = sqrt(1.0 - sb * sb);
 #ifdef SKC_TANGENT
         const double sb_keep = sb_raw > 1.0 ? 0.0 : 1.0;
         const double snow = eb > 0.0 ? 1.0 : 0.0;
+        /* d cb / d sb and 1 / (sb dG), once for all directions (a division each) */
+        const double cb_sb = cb > 0.0 ? -sb / cb : 0.0;
+        double r_cop;
 #endif
-        const double cb = sqrt(1.0 - sb * sb);
         const double w = g_width[j], L = g_len[j];
         const int in_snow = eb > 0.0;
         double Hl = H, pl = p_star, u1, u2, inv_sb, u_lo, dG, Fp, dM, cop, sig_bar;
@@ -557,7 +561,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
              T(gx) = TW(TW_GX, j);
              T(gy) = TW(TW_GY, j);
              /* d sqrt(1 - sb^2); 0 at a vertical base (cb = 0: there is no slope to take) */
-             T(cb) = cb > 0.0 ? -sb * T(sb) / cb : 0.0;
+             T(cb) = T(sb) * cb_sb;
              T(Hl) = 0.0;
              T(pl) = 0.0;);
         if (full) {                 /* local H and p* (snow varying along y; factor 1 if off) */
@@ -601,8 +605,11 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         sig_bar = dG > 0.0 ? cop : 0.0;
         sc = (eb - u1) * inv_sb;            /* loaded (p > 0) width along the base */
         sig_c = eb > u1 ? (sc < sig_max ? sc : sig_max) : 0.0;
+#ifdef SKC_TANGENT
+        r_cop = 1.0 / (sb * dG);
+#endif
         TFOR(const double cop_t = ((T(eb) * dG + eb * T(dG) - T(dM))
-                                   - cop * (T(sb) * dG + sb * T(dG))) / (sb * dG);
+                                   - cop * (T(sb) * dG + sb * T(dG))) * r_cop;
              const double sc_t = (T(eb) - T(u1)) * inv_sb + (eb - u1) * T(inv_sb);
              T(Fp) = L * (((T(Hl) * cb + Hl * T(cb)) * dG + Hl * cb * T(dG)) * inv_sb
                           + Hl * cb * dG * T(inv_sb));
@@ -805,7 +812,7 @@ static SKC_INLINE void SKC_KNAME(segment_sums)(int i, int n_sub, size_t st,
 }
 #endif
 
-/* Pass 2c, one ski: the sums per segment and per ski, in the order of the sub-segments.
+/* Pass 2c, one ski: the sums per segment (in blocks of LANES) and per ski (of the segments').
  * Tangent: tw's rows TW_EB, TW_FN .. TW_TZ in; seg_t [N_SEG][SKC_N_SEG_OUT][SKC_TB] and
  * tot_t [SKC_N_TOTALS][SKC_TB] out (depth: the direction of the deepest edge, the first
  * sub-segment reaching the maximum; |sum F|: 0 where the sum is 0, the one-sided derivative of
@@ -823,37 +830,45 @@ static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *w
     const double *s_tx = work + S_TX * stride, *s_ty = work + S_TY * stride;
     const double *s_tz = work + S_TZ * stride;
     double Fn_tot = 0.0, sfx = 0.0, sfy = 0.0, ffx_tot = 0.0, ffy_tot = 0.0;
-    int i, k;
+    int i;
 #ifdef SKC_TANGENT
+    int k;
     size_t j_deep[N_SEG];           /* the deepest sub-segment of each segment (n_j: none) */
     const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
     int d;
 #endif
     for (i = 0; i < N_SEG; i++) {
-        double fx = 0.0, fy = 0.0, fz = 0.0, tx = 0.0, ty = 0.0, tz = 0.0, dmax = 0.0;
+        double fx, fy, fz, tx, ty, tz, dmax = 0.0;
 #ifdef SKC_TANGENT
         size_t jd = n_j;
 #endif
-        for (k = 0; k < n_sub; k++) {
-            const size_t j = (size_t)(i * n_sub + k);
-            const double Fn = s_fn[j], sx = s_sx[j], sy = s_sy[j], ffx = s_ffx[j];
-            const double ffy = s_ffy[j];
+        /* each field's sum over the segment in blocks of LANES (lane_sum: vectorised, an
+         * order other than the oracle's sequential one, the same to round-off), the ski's
+         * totals the sums of the segments' (the oracle: of the sub-segments', in order) */
+        const size_t j0 = (size_t)i * (size_t)n_sub, n = (size_t)n_sub;
+        const double sx = lane_sum(s_sx + j0, n), sy = lane_sum(s_sy + j0, n);
+        const double ffx = lane_sum(s_ffx + j0, n), ffy = lane_sum(s_ffy + j0, n);
+        const double Fn = lane_sum(s_fn + j0, n);
+        fx = sx + ffx;
+        fy = sy + ffy;
+        fz = Fn;
+        tx = lane_sum(s_tx + j0, n);
+        ty = lane_sum(s_ty + j0, n);
+        tz = lane_sum(s_tz + j0, n);
+        Fn_tot += Fn;
+        sfx += sx;
+        sfy += sy;
+        ffx_tot += ffx;
+        ffy_tot += ffy;
 #ifdef SKC_TANGENT
+        for (k = 0; k < n_sub; k++) {
+            const size_t j = j0 + (size_t)k;
             jd = s_eb[j] > dmax ? j : jd;
-#endif
             dmax = s_eb[j] > dmax ? s_eb[j] : dmax;
-            fx += sx + ffx;
-            fy += sy + ffy;
-            fz += Fn;
-            tx += s_tx[j];
-            ty += s_ty[j];
-            tz += s_tz[j];
-            Fn_tot += Fn;
-            sfx += sx;
-            sfy += sy;
-            ffx_tot += ffx;
-            ffy_tot += ffy;
         }
+#else
+        dmax = lane_max(s_eb + j0, n);
+#endif
         seg[SKC_N_SEG_OUT * i] = fx;
         seg[SKC_N_SEG_OUT * i + 1] = fy;
         seg[SKC_N_SEG_OUT * i + 2] = fz;
