@@ -115,3 +115,75 @@ def test_sledge_fmu_state_save_and_restore(built):
     s.freeFMUstate(state)
     s.terminate()
     s.freeInstance()
+
+
+def _python_calls(fn):
+    """(file, function) of every Python function of the FMU's slave (fmu_src, ski_fmu, pythonfmu)
+    that runs during fn(): pythonfmu calls the slave in this interpreter, on this thread."""
+    import sys
+    seen = []
+
+    def prof(frame, event, arg):
+        if event == "call":
+            f = frame.f_code.co_filename
+            if any(k in f for k in ("fmu_src", "ski_fmu", "pythonfmu")):
+                seen.append((f, frame.f_code.co_name))
+    sys.setprofile(prof)
+    try:
+        fn()
+    finally:
+        sys.setprofile(None)
+    return seen
+
+
+def test_sledge_fmu_steps_without_python(built):
+    """The guard calls the Sledge's C step itself (ske_cosim_step through Block.set_step): a
+    doStep runs no Python of the slave at all, while a call that pythonfmu serves (a String
+    getter) does, so the probe can see the slave. The step still moves the outputs, keeps
+    fmi2LastSuccessfulTime, and its divergence check ends a run pushed through the snow with
+    fmi2Discard and a message naming the segment."""
+    import ctypes
+
+    from fmi_helpers import Log
+    from fmpy.fmi1 import FMICallException
+    path = str(built["Sledge"])
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    log = Log()
+    s = fmi2.FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Sledge", instanceName="s")
+    s.instantiate(callbacks=log.callbacks)
+    to_step_mode(s)
+    vz = [vr["sledge.vel.z"]]
+    vz0 = s.getReal(vz)[0]
+    state = {"t": 0.0}
+    h = 5e-5
+
+    def steps():
+        for _ in range(200):
+            s.doStep(state["t"], h)
+            state["t"] += h
+    assert _python_calls(steps) == []
+    assert _python_calls(lambda: s.getString([vr["ski_left"]])) != []
+    # no snow forces given: the whole sledge's centre of mass falls freely for 10 ms, whatever
+    # its skis do inside (the joints' forces are internal): dv_z = -g cos(slope) t. Tolerance
+    # 1e-4: in a discrete step the momentum is exact only to first order while the released skis
+    # spring back (the map from joint velocities to momentum moves within the step; 2.3e-5 here)
+    g_n = 9.81 * math.cos(math.radians(s.getReal([vr["slope_deg"]])[0]))
+    assert s.getReal(vz)[0] - vz0 == pytest.approx(-g_n * 200 * h, rel=1e-4)
+    t_last = fmi2.fmi2Real()
+    s.fmi2GetRealStatus(s.component, fmi2.fmi2LastSuccessfulTime, ctypes.byref(t_last))
+    assert t_last.value == pytest.approx(200 * h)
+    # a downward force of 1e4 N on every segment drives the skis through the snow within a few ms
+    s.setReal([vr[f"ski[{k}].seg[{i}].force.z"] for k in (1, 2) for i in range(19)], [-1e4] * 38)
+    status = None
+    for _ in range(2000):
+        try:
+            s.doStep(state["t"], h)
+        except FMICallException as e:
+            status = e.status
+            break
+        state["t"] += h
+    assert status == 2                                          # fmi2Discard
+    assert any("below the snow" in m and "ski[" in m for m in log.messages())
+    s.terminate()
+    s.freeInstance()

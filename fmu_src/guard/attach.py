@@ -8,8 +8,10 @@ per FMU instance *before* it calls pythonfmu's ``fmi2Instantiate``::
         uint32 version;          4      BLOCK_VERSION
         uint32 n_vars;           8      number of variables (value references 0 .. n_vars-1)
         int32  error;            12     0 none, 1 -> fmi2Error, 2 -> fmi2Discard (set by Block.fail)
-        char   message[4096];    16     UTF-8, NUL-terminated
-        double real[n_vars];     4112   Real values by value reference (other slots unused)
+        int  (*step)(...);       16     the slave's native doStep, or NULL (set by Block.set_step)
+        void  *step_ctx;         24     its first argument
+        char   message[4096];    32     UTF-8, NUL-terminated
+        double real[n_vars];     4128   Real values by value reference (other slots unused)
     }
 
 The slave's ``__init__`` calls ``attach(resources, model_identifier, n_vars)`` and, when it gets a
@@ -30,6 +32,13 @@ Contract for the slave while attached:
   through the host's logger (even with logging off) and returns fmi2Error; the instance then only
   allows fmi2Reset/fmi2FreeInstance/fmi2Terminate/getters. ``block.fail(message, discard=True)``
   gives fmi2Discard instead (from do_step: the step failed, the host may stop cleanly).
+* A slave whose step is native C may hand it to the guard (``Block.set_step(fn, ctx)``): the guard
+  then calls ``fn(ctx, t, h, msg, msg_size)`` in fmi2DoStep instead of pythonfmu's (no Python per
+  step). ``fn`` reads its inputs from and writes its outputs into ``block.real`` as ``do_step``
+  would, and returns 0 (done), 1 (the step failed: fmi2Discard) or 2 (fmi2Error) with its message
+  written into ``msg``. ``ctx`` must live until ``Block.set_step(None)`` or fmi2FreeInstance; the
+  guard clears the hook at fmi2Reset (pythonfmu then makes a new slave). Call ``set_step(None)``
+  before the context goes away (e.g. before rebuilding the physics).
 * Integer, Enumeration, Boolean and String variables still go through pythonfmu's
   ``get_integer``/``set_integer``/... (the guard checks range, causality and state first).
 * Never raise: pythonfmu turns an exception into fmi2Fatal, which kills the instance.
@@ -52,9 +61,9 @@ import os
 import numpy as np
 
 BLOCK_MAGIC = 0x42474B53          # b"SKGB" little-endian
-BLOCK_VERSION = 1
+BLOCK_VERSION = 2
 MESSAGE_SIZE = 4096
-REAL_OFFSET = 16 + MESSAGE_SIZE
+REAL_OFFSET = 32 + MESSAGE_SIZE
 ERROR_NONE, ERROR_ERROR, ERROR_DISCARD = 0, 1, 2
 PENDING_SYMBOL = "skifmu_guard_pending_block"
 CONFIRM_SYMBOL = "skifmu_guard_confirm"
@@ -62,7 +71,8 @@ CONFIRM_SYMBOL = "skifmu_guard_confirm"
 
 class _Header(ctypes.Structure):
     _fields_ = [("magic", ctypes.c_uint32), ("version", ctypes.c_uint32), ("n_vars", ctypes.c_uint32),
-                ("error", ctypes.c_int32), ("message", ctypes.c_char * MESSAGE_SIZE)]
+                ("error", ctypes.c_int32), ("step", ctypes.c_void_p), ("step_ctx", ctypes.c_void_p),
+                ("message", ctypes.c_char * MESSAGE_SIZE)]
 
 
 assert ctypes.sizeof(_Header) == REAL_OFFSET
@@ -92,6 +102,15 @@ class Block:
             data = data[:MESSAGE_SIZE - 1].decode("utf-8", "ignore").encode("utf-8")
         h.message = data                          # copies and NUL-terminates
         h.error = ERROR_ERROR if (h.error == ERROR_ERROR or not discard) else ERROR_DISCARD
+
+    def set_step(self, fn: int | None, ctx: int | None = None) -> None:
+        """Hand the guard a native step (the address of a C function
+        ``int fn(void *ctx, double t, double h, char *msg, size_t msg_size)`` and its ``ctx``), or
+        take it back (``None``): fmi2DoStep then calls the slave's ``do_step`` again."""
+        h = self._header
+        h.step = None                 # never a new fn with the old ctx, even for a moment
+        h.step_ctx = ctx if fn else None
+        h.step = fn if fn else None
 
     @property
     def error(self) -> int:

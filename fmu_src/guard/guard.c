@@ -14,6 +14,8 @@
  *     fmu_src/guard/attach.py) without calling Python; only an fmi2GetReal of a direct-feedthrough
  *     output after an input changed calls pythonfmu's fmi2GetReal (one value) so that the Python
  *     side recomputes its outputs into the block;
+ *   - calls the slave's native step (a C function the slave hands over in the block, Block.set_step)
+ *     in fmi2DoStep instead of pythonfmu's, when there is one: then a step runs no Python;
  *   - reports errors the Python side writes into the block (Block.fail) as fmi2Error/fmi2Discard
  *     through the host's logger, whether logging is on or not;
  *   - never dereferences NULL or out-of-range arguments, and refuses every call except
@@ -56,20 +58,31 @@ typedef struct {
 
 /* ---- the block shared with the Python side (attach.py mirrors this layout) ------------------- */
 #define SKIFMU_BLOCK_MAGIC 0x42474B53u /* "SKGB" in memory order */
-#define SKIFMU_BLOCK_VERSION 1u
+#define SKIFMU_BLOCK_VERSION 2u
 #define SKIFMU_MESSAGE_SIZE 4096
 enum { BLOCK_OK = 0, BLOCK_ERROR = 1, BLOCK_DISCARD = 2 };
+
+/* A slave's native doStep (the hook): 0 done, 1 the step failed (fmi2Discard), 2 an error
+ * (fmi2Error), with the message written into msg. It reads its inputs from and writes its outputs
+ * into the block's real[] like the Python do_step, so the guard calls it instead of pythonfmu's
+ * fmi2DoStep and a step costs no Python at all (about 20 us a call through pythonfmu, measured,
+ * against steps of a few tens of us). */
+typedef int (*skifmu_step_fn)(void* ctx, double t, double h, char* msg, size_t msg_size);
 
 typedef struct {
     uint32_t magic;
     uint32_t version;
     uint32_t n_vars;
-    int32_t error; /* 0 none, 1 fmi2Error, 2 fmi2Discard: set by Block.fail, cleared by the guard */
+    int32_t error;       /* 0 none, 1 fmi2Error, 2 fmi2Discard: set by Block.fail, cleared by the guard */
+    skifmu_step_fn step; /* the slave's native step, or NULL: set by Block.set_step, cleared at reset */
+    void* step_ctx;      /* its first argument */
     char message[SKIFMU_MESSAGE_SIZE];
-    double real[]; /* indexed by value reference; non-Real slots unused */
+    double real[];       /* indexed by value reference; non-Real slots unused */
 } skifmu_block;
 
-_Static_assert(offsetof(skifmu_block, real) == 16 + SKIFMU_MESSAGE_SIZE, "block layout");
+_Static_assert(offsetof(skifmu_block, step) == 16 && offsetof(skifmu_block, step_ctx) == 24,
+               "block layout");
+_Static_assert(offsetof(skifmu_block, real) == 32 + SKIFMU_MESSAGE_SIZE, "block layout");
 
 /* ---- instance ---------------------------------------------------------------------------------- */
 #define GUARD_MAGIC 0x53474955u
@@ -97,6 +110,7 @@ typedef struct {
     fmi2Component inner;
     guard_mode mode;
     int dirty; /* an input/parameter changed since the Python side last computed its outputs */
+    double last_time; /* end of the last successful doStep (fmi2LastSuccessfulTime), or the start */
     char* name;
     fmi2CallbackFunctions* cb; /* our copy, also handed to pythonfmu */
     skifmu_block* block;
@@ -107,6 +121,7 @@ typedef struct {
     fmi2FMUstate inner;
     guard_mode mode;
     int dirty;
+    double last_time;
 } guard_state_t;
 
 /* ---- the inner (pythonfmu) library ------------------------------------------------------------ */
@@ -649,6 +664,7 @@ SKIFMU_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolera
         glog(g, fmi2Error, "fmi2SetupExperiment: tolerance = %s is not a positive number", num(a, sizeof a, tolerance));
         return fail_error(g);
     }
+    g->last_time = startTime;
     return after(g, "fmi2SetupExperiment",
                  F.SetupExperiment(g->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
 }
@@ -685,6 +701,10 @@ SKIFMU_EXPORT fmi2Status fmi2Reset(fmi2Component c)
     GUARD("fmi2Reset", ANY_LIVE)
     g->block->error = BLOCK_OK;
     g->block->message[0] = '\0';
+    /* the hook's context belongs to the Python object pythonfmu is about to replace */
+    g->block->step = NULL;
+    g->block->step_ctx = NULL;
+    g->last_time = 0.0;
     pthread_mutex_lock(&g_lock);
     g_pending = g->block; /* pythonfmu re-creates the Python object, which re-attaches */
     g_taken = 0;
@@ -910,6 +930,7 @@ SKIFMU_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate
     }
     w->mode = g->mode;
     w->dirty = g->dirty;
+    w->last_time = g->last_time;
     *FMUstate = w;
     return st;
 }
@@ -929,6 +950,7 @@ SKIFMU_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     if (st <= fmi2Warning && !g->block->error) {
         g->mode = w->mode;
         g->dirty = 1;
+        g->last_time = w->last_time;
     }
     return after(g, fn, st);
 }
@@ -953,7 +975,8 @@ SKIFMU_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* FMUstat
     return g->mode == M_FATAL ? st : after(g, fn, st);
 }
 
-#define SER_HEADER 16 /* magic, version, mode, dirty (uint32 each), then pythonfmu's bytes */
+#define SER_VERSION 2u
+#define SER_HEADER 24 /* magic, version, mode, dirty (uint32 each), last_time, then pythonfmu's bytes */
 
 SKIFMU_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t* size)
 {
@@ -989,8 +1012,9 @@ SKIFMU_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMU
              size, n + SER_HEADER);
         return fail_error(g);
     }
-    uint32_t h[4] = {STATE_MAGIC, 1u, (uint32_t)w->mode, (uint32_t)w->dirty};
+    uint32_t h[4] = {STATE_MAGIC, SER_VERSION, (uint32_t)w->mode, (uint32_t)w->dirty};
     memcpy(serializedState, h, sizeof h);
+    memcpy(serializedState + sizeof h, &w->last_time, sizeof w->last_time);
     return after(g, fn, F.SerializeFMUstate(g->inner, w->inner, serializedState + SER_HEADER, n));
 }
 
@@ -1005,7 +1029,7 @@ SKIFMU_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte
         return fail_error(g);
     }
     memcpy(h, serializedState, sizeof h);
-    if (h[0] != STATE_MAGIC || h[1] != 1u || h[2] > M_ERROR) {
+    if (h[0] != STATE_MAGIC || h[1] != SER_VERSION || h[2] > M_ERROR) {
         glog(g, fmi2Error, "%s: these bytes are not a state serialized by this FMU", fn);
         return fail_error(g);
     }
@@ -1017,6 +1041,7 @@ SKIFMU_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte
     w->magic = STATE_MAGIC;
     w->mode = (guard_mode)h[2];
     w->dirty = h[3] != 0;
+    memcpy(&w->last_time, serializedState + sizeof h, sizeof w->last_time);
     fmi2Status st = after(g, fn, F.DeSerializeFMUstate(g->inner, serializedState + SER_HEADER, size - SER_HEADER,
                                                        &w->inner));
     if (st > fmi2Warning || !w->inner) {
@@ -1085,10 +1110,23 @@ SKIFMU_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicati
              num(a, sizeof a, communicationStepSize));
         return fail_error(g);
     }
-    fmi2Status st = after(g, fn, F.DoStep(g->inner, currentCommunicationPoint, communicationStepSize,
-                                          noSetFMUStatePriorToCurrentPoint));
-    if (st <= fmi2Warning)
+    fmi2Status st;
+    skifmu_block* b = g->block;
+    if (b->step) {
+        /* the slave's native step: no Python */
+        int rc = b->step(b->step_ctx, currentCommunicationPoint, communicationStepSize, b->message,
+                         SKIFMU_MESSAGE_SIZE);
+        if (rc != 0)
+            b->error = rc == 1 ? BLOCK_DISCARD : BLOCK_ERROR;
+        st = after(g, fn, fmi2OK);
+    } else {
+        st = after(g, fn, F.DoStep(g->inner, currentCommunicationPoint, communicationStepSize,
+                                   noSetFMUStatePriorToCurrentPoint));
+    }
+    if (st <= fmi2Warning) {
         g->dirty = 0; /* do_step leaves the outputs consistent with the inputs */
+        g->last_time = currentCommunicationPoint + communicationStepSize;
+    }
     else if (st == fmi2Discard)
         g->mode = M_STEP_FAILED;
     return st;
@@ -1109,7 +1147,8 @@ SKIFMU_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind
         glog(g, fmi2Error, "%s: only fmi2LastSuccessfulTime with a non-NULL value is supported", fn);
         return fmi2Error;
     }
-    return after(g, fn, F.GetRealStatus(g->inner, s, value));
+    *value = g->last_time; /* kept here: a native step does not pass through pythonfmu */
+    return fmi2OK;
 }
 
 SKIFMU_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* value)

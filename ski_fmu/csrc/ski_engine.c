@@ -815,6 +815,87 @@ static skc_status implicit_step(ske_engine *e, const skc_params *par, double h, 
     return SKC_OK;
 }
 
+/* ------------------------------------------------------------------ co-simulation */
+
+void ske_cosim_export(ske_cosim *cs)
+{
+    ske_engine *e = cs->engine;
+    const double *xy = cs->xpos + 3 * cs->ref_body;
+    const double *v;
+    double *o = cs->outputs;
+    int k, c;
+    export_state(e);
+    for (k = 0; k < e->n_seg; k++) {
+        double *row = cs->state + 13 * k;
+        for (c = 0; c < 3; c++) {
+            row[c] = e->pos[3 * k + c];
+            row[7 + c] = e->vel[3 * k + c];
+            row[10 + c] = e->omega[3 * k + c];
+        }
+        for (c = 0; c < 4; c++)
+            row[3 + c] = e->quat[4 * k + c];
+    }
+    cs->length += hypot(xy[0] - cs->last_xy[0], xy[1] - cs->last_xy[1]);
+    cs->last_xy[0] = xy[0];
+    cs->last_xy[1] = xy[1];
+    cs->subtree_vel(cs->m, cs->d);
+    for (c = 0; c < 3; c++) {
+        o[c] = cs->subtree_com[3 * cs->sledge_body + c];
+        o[3 + c] = cs->subtree_linvel[3 * cs->sledge_body + c];
+    }
+    o[6] = xy[0];
+    o[7] = xy[1];
+    v = e->vel + 3 * cs->ref_segment;
+    o[8] = hypot(v[0], v[1]);
+    o[9] = cs->length;
+}
+
+int ske_cosim_step(void *ctx, double t, double h, char *msg, size_t msg_size)
+{
+    ske_cosim *cs = (ske_cosim *)ctx;
+    double n_real;
+    int n, k;
+    if (cs == NULL || cs->engine == NULL || !(cs->dt > 0.0) || !(h > 0.0)) {
+        set_msg(msg, msg_size, "ske_cosim_step: no engine, or a step or dt that is not positive");
+        return 2;
+    }
+    /* the multibody steps in this communication step: a whole number, at least one */
+    n_real = floor(h / cs->dt + 0.5);
+    n = n_real < 1.0 ? 1 : (n_real > 1e9 ? 1000000000 : (int)n_real);
+    if (ske_step_loads(cs->engine, cs->loads, n) != SKC_OK) {
+        set_msg(msg, msg_size, "ske_cosim_step: the engine is not an explicit one");
+        return 2;
+    }
+    ske_cosim_export(cs);
+    if (!isfinite(cs->length)) {
+        if (msg != NULL && msg_size > 0)
+            snprintf(msg, msg_size, "the multibody state diverged (NaN) at t = %.6g s; reduce dt",
+                     t + h);
+        return 1;
+    }
+    cs->steps += n;
+    if (cs->steps >= cs->check_every) {
+        int worst = -1;
+        double over = 0.0;
+        cs->steps = 0;
+        for (k = 0; k < cs->engine->n_seg; k++) {
+            const double o = -cs->state[13 * k + 2] - cs->depth_limit[k];
+            if (o > 0.0 && (worst < 0 || o > over)) {
+                worst = k;
+                over = o;
+            }
+        }
+        if (worst >= 0) {
+            if (msg != NULL && msg_size > 0)
+                snprintf(msg, msg_size, "the simulation diverged at t = %.6g s: ski[%d].seg[%d] is "
+                         "%.1f mm below the snow; reduce dt or use harder snow", t + h,
+                         worst / N_SEG + 1, worst % N_SEG, -cs->state[13 * worst + 2] * 1e3);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 void ske_reset_path(ske_engine *e)
 {
     if (e != NULL) {

@@ -162,6 +162,42 @@ SKC_API int ske_step(ske_engine *eng, const skc_params *par, int n_steps, int ch
  * Sledge FMU's step, whose snow forces come from outside. No contact evaluation, no checks. */
 SKC_API int ske_step_loads(ske_engine *eng, const double *loads, int n_steps);
 
+/* The multibody side of one co-simulation step (the Sledge FMU's doStep, whose snow forces come
+ * from outside): round(h / dt) (at least 1) steps of ske_step_loads with the loads held, then
+ * the segment state and the run's outputs of the new state; the plan path of the reference
+ * point grows by the chord of the step. Divergence: a non-finite path (a NaN anywhere in the
+ * state reaches the reference point within a step: the joints couple every body), and, every
+ * check_every multibody steps, a segment origin deeper below the snow than depth_limit[k].
+ * All arrays are the caller's (e.g. slots of an FMU's value buffer), in S, SI units. */
+typedef struct ske_cosim {
+    ske_engine *engine;          /* SKE_EXPLICIT, made for the sledge's model */
+    const void *m;               /* mjModel * (for subtree_vel) */
+    void *d;                     /* mjData * */
+    void (*subtree_vel)(const void *m, void *d);   /* mj_subtreeVel */
+    const double *subtree_com;   /* mjData arrays: [nbody][3] */
+    const double *subtree_linvel;                  /* [nbody][3] */
+    const double *xpos;          /* [nbody][3] */
+    const double *loads;         /* in: [n_segments][6] force (N), torque about the origin (N m) */
+    double *state;               /* out: [n_segments][13] pos, quat (w, x, y, z), vel, omega */
+    double *outputs;             /* out: [10] the sledge body's subtree centre of mass (3) and
+                                    its velocity (3), reference point x, y, its speed |v_xy|
+                                    (of segment ref_segment), the path length */
+    const double *depth_limit;   /* [n_segments], m (> 0) */
+    int sledge_body, ref_body, ref_segment, check_every;
+    double dt;                   /* s, the multibody step */
+    /* the run so far (FMU state: saved and restored by the caller) */
+    double length, last_xy[2];
+    long steps;                  /* multibody steps since the last depth check */
+} ske_cosim;
+
+/* Outputs of the current state (after the kinematics were computed), the path unchanged. */
+SKC_API void ske_cosim_export(ske_cosim *cs);
+
+/* One co-simulation step from time t of size h: 0, or 1 (the run diverged: the step failed,
+ * message in msg) or 2 (bad arguments, message in msg). The signature is that of the FMU
+ * guard's native step hook (fmu_src/guard). */
+SKC_API int ske_cosim_step(void *cs, double t, double h, char *msg, size_t msg_size);
+
 /* Restart the path of the reference point at its current position, length 0 (after the
  * settling, before the run). */
 SKC_API void ske_reset_path(ske_engine *eng);
