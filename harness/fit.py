@@ -131,8 +131,95 @@ class SnowFit:
         return d
 
 
-class _Budget(Exception):
-    pass
+class Budget(Exception):
+    """Raised by a fit's evaluation when its simulation budget is spent (the best point seen is
+    returned)."""
+
+
+@dataclass
+class LsqResult:
+    """What :func:`least_squares_fit` found: the best point seen (not necessarily the last
+    iterate), its residual vector and payload, and the Jacobian there if one was computed."""
+
+    x: np.ndarray
+    cost: float                  # r . r at x
+    r: np.ndarray
+    payload: object
+    J: np.ndarray | None         # d r / d x (forward differences) at x, or at the iterate nearest
+                                 # to x when none was taken at x; None if none was taken at all
+    message: str
+    budget_spent: bool
+
+    def covariance(self) -> np.ndarray | None:
+        """(J^T J)^-1: the covariance of x when r is whitened (unit variance) and the model is
+        linear near x; None without a Jacobian or if J^T J is singular."""
+        if self.J is None:
+            return None
+        JTJ = self.J.T @ self.J
+        try:
+            cov = np.linalg.inv(JTJ)
+        except np.linalg.LinAlgError:
+            return None
+        return cov if np.all(np.isfinite(cov)) and np.all(np.diag(cov) >= 0) else None
+
+
+def least_squares_fit(evaluate_many, x0, lo, hi, steps, *, ftol=1e-3, xtol=1e-3, gtol=1e-8,
+                      max_nfev=None) -> LsqResult:
+    """The one least-squares loop of the fits (the snow fits of reproduce and the diagnosis's
+    fits of snow and effects): scipy's trust-region reflective method on a residual that is a
+    simulated track, with forward differences of ``steps`` (towards the inside of the bounds:
+    scipy's own steps are ~1e-8 relative, far below what a simulated track resolves).
+
+    ``evaluate_many(xs)`` returns ``[(r, payload), ...]`` for a list of points (a point and its
+    Jacobian columns come together, so that a caller can simulate them side by side); it raises
+    :class:`Budget` when the simulation budget is spent. Returns the best point seen."""
+    from scipy.optimize import least_squares
+    lo, hi, steps = (np.asarray(a, float) for a in (lo, hi, steps))
+    best: dict = {}
+    jacobians: dict = {}
+
+    def many(xs):
+        out = evaluate_many(xs)
+        for x, (r, payload) in zip(xs, out):
+            cost = float(r @ r)
+            if not best or cost < best["cost"]:
+                best.update(x=np.array(x, float), cost=cost, r=r, payload=payload)
+        return [r for r, _ in out]
+
+    def fun(x):
+        return many([x])[0]
+
+    def jac(x):
+        x = np.array(x, float)
+        xs = [x]
+        h = np.where(x + steps <= hi, steps, -steps)
+        for k in range(len(x)):
+            xk = x.copy()
+            xk[k] += h[k]
+            xs.append(xk)
+        rs = many(xs)
+        J = np.empty((len(rs[0]), len(x)))
+        for k in range(len(x)):
+            J[:, k] = (rs[k + 1] - rs[0]) / h[k]
+        jacobians[x.tobytes()] = J
+        return J
+
+    spent = False
+    try:
+        sol = least_squares(fun, np.asarray(x0, float), jac=jac, bounds=(lo, hi), method="trf",
+                            x_scale=1.0, ftol=ftol, xtol=xtol, gtol=gtol, max_nfev=max_nfev)
+        message = sol.message
+    except Budget as exc:
+        message, spent = str(exc) or "stopped at the simulation budget (best point returned)", True
+    x = best["x"]
+    J = jacobians.get(x.tobytes())
+    if J is None and jacobians:
+        # the best point was a trial step (or the budget ran out before its Jacobian): the
+        # Jacobian of the nearest iterate, a linear estimate all the same
+        near = min(jacobians, key=lambda k: float(np.sum((np.frombuffer(k) - x) ** 2)))
+        J = jacobians[near]
+    return LsqResult(x=x, cost=best["cost"], r=best["r"], payload=best["payload"], J=J,
+                     message=message, budget_spent=spent)
 
 
 def fit_snow(run, survey: Track, law: str = "hypoplastic", *, v0: float | None = None,
@@ -143,8 +230,6 @@ def fit_snow(run, survey: Track, law: str = "hypoplastic", *, v0: float | None =
 
     ``start`` (H, p*) in SI defaults to the measured snow; ``report(n_sims, best_eq8)`` is called
     after every simulation (progress display)."""
-    from scipy.optimize import least_squares
-
     run = load_run(run)
     Hm, pm = run.H_measured, run.p_star_measured
     lo = np.log([H_BOUNDS[0] / Hm, P_BOUNDS[0] / pm])
@@ -153,14 +238,14 @@ def fit_snow(run, survey: Track, law: str = "hypoplastic", *, v0: float | None =
     x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
     cache: dict = {}
     history: list = []
-    best: dict = {}
+    best_row: dict = {}
 
     def evaluate(x):
         key = tuple(np.round(x, 12))
         if key in cache:
             return cache[key]
         if len(history) >= max_sims:
-            raise _Budget
+            raise Budget(f"stopped at the budget of {max_sims} simulations (best point returned)")
         H, p = Hm * math.exp(x[0]), pm * math.exp(x[1])
         case = Case(run=run, law=law, H=H, p_star=p, v0=v0, effects=effects,
                     config=config)
@@ -179,38 +264,21 @@ def fit_snow(run, survey: Track, law: str = "hypoplastic", *, v0: float | None =
             r = np.concatenate([r, [(H - Hm) / run.H_sd, (p - pm) / run.p_star_sd]])
         row["cost"] = 0.5 * float(r @ r)
         history.append(row)
-        if not best or row["cost"] < best["row"]["cost"]:
-            best.update(x=np.array(x), row=row)
-        cache[key] = r
+        if not best_row or row["cost"] < best_row["cost"]:
+            best_row.update(row)
+        cache[key] = (r, row)
         if report is not None:
-            report(len(history), best["row"]["max_deviation_m"])
-        return r
+            report(len(history), best_row["max_deviation_m"])
+        return cache[key]
 
-    def jacobian(x):
-        # forward differences of DIFF_STEP in ln H, ln p* (towards the inside of the bounds);
-        # scipy's own steps are ~1e-8 relative here, far below what a simulated track resolves
-        r0 = evaluate(x)
-        J = np.empty((len(r0), 2))
-        for k in range(2):
-            h = DIFF_STEP if x[k] + DIFF_STEP <= hi[k] else -DIFF_STEP
-            xk = np.array(x, dtype=float)
-            xk[k] += h
-            J[:, k] = (evaluate(xk) - r0) / h
-        return J
-
-    message = ""
-    try:
-        sol = least_squares(evaluate, x0, jac=jacobian, bounds=(lo, hi), method="trf",
-                            x_scale=1.0, ftol=1e-3, xtol=1e-3, gtol=1e-6)
-        message = sol.message
-    except _Budget:
-        message = f"stopped at the budget of {max_sims} simulations (best point returned)"
-    x, row = best["x"], best["row"]
+    res = least_squares_fit(lambda xs: [evaluate(x) for x in xs], x0, lo, hi, [DIFF_STEP] * 2,
+                            gtol=1e-6)
+    x, row = res.x, res.payload
     H, p = Hm * math.exp(x[0]), pm * math.exp(x[1])
     return SnowFit(run=run.name, law=law, H=H, p_star=p, v0=run.v0 if v0 is None else v0,
                    tension=tension_sigma(run, H, p), max_deviation=row["max_deviation_m"],
                    rms=row["rms_m"], run_time=row["run_time_s"], n_sims=len(history),
-                   message=message, history=history)
+                   message=res.message, history=history)
 
 
 def fit_v0(run, law: str, snow: Snow, run_time: float, *, config: EngineConfig = FIT_CONFIG,
@@ -253,5 +321,6 @@ def progress_printer(label: str, enabled: bool | None = None):
     return report
 
 
-__all__ = ["Case", "FINAL_CONFIG", "FIT_CONFIG", "SnowFit", "fit_snow", "fit_v0", "largest_tension",
+__all__ = ["Budget", "Case", "FINAL_CONFIG", "FIT_CONFIG", "LsqResult", "SnowFit", "fit_snow",
+           "least_squares_fit", "fit_v0", "largest_tension",
            "simulate_case", "tension_sigma"]

@@ -47,6 +47,41 @@ Physics effects (the diagnosis library)
     tail keeps carving where the elastic law loses grip after the fall line (metres), deeper
     tail penetration.
 
+Construction terms (in the library: what our ski and sledge files only estimate)
+--------------------------------------------------------------------------------
+The ski and sledge data are estimates (the paper publishes none; DESIGN 3), and the model-form
+study (``ski-fmu bench model-form``) found each of these moving the track by 0.3-1.3 m at
+defensible values, as much as the physics effects above. Each is a factor on, or an offset to,
+an estimate of the shipped files, applied through :class:`ski_fmu.modelform.ModelForm` (the
+field named in brackets); a survey's model-form gap is fitted with them.
+
+``bend_fore=factor`` (typical 0.8-1.2, allowed 0.3..3) [bend_scale_fore]
+    Bending stiffness of the joints in front of the binding block (their dampers with them).
+    Signature: a stiffer forebody carves a longer radius from the start (XT x1.3: 0.38 m while
+    gripping, 1.17 m at the end, +0.20 s); WC x1.3: 0.38 m.
+``bend_tail=factor`` (typical 0.8-1.2, allowed 0.3..3) [bend_scale_tail]
+    The same behind the binding block. Signature: the tail's grip late in the turn (WC x1.3:
+    0.63 m while gripping, the grip lost at 9.04 s; x0.7: 0.64 m, kept).
+``torsion=factor`` (typical 0.8-1.2, allowed 0.3..3) [torsion_scale]
+    Every torsion spring. Signature: the edging angle the snow sees along the ski (WC x0.7:
+    0.42 m while gripping, 0.60 m at the end).
+``camber=factor`` (typical 0.7-1.3, allowed 0..3) [camber_scale]
+    The ski file's camber (the unloaded arch). Signature: where the load sits along the ski
+    from the start (WC x0: 1.09 m; x1.5: 0.56 m while gripping, the grip lost at 8.74 s).
+``com_height=m`` (typical -0.03..0.03, allowed -0.2..0.3) [com_height_offset]
+    Added to the sledge's centre-of-mass height: the load transfer between the skis in the turn
+    (XT +3 cm: 0.20 m while gripping, 0.89 m at the end).
+``com_lateral=m`` (typical -0.02..0.02, allowed -0.15..0.15) [com_lateral_offset]
+    Added to the centre of mass's shift towards the turn centre: the share of the load on the
+    inner ski (XT +2 cm outwards: 0.12 m while gripping, 0.93 m at the end, +0.25 s).
+``extra_mass=kg`` (kg; allowed -40..100)
+    Added to the rigid sledge body's mass (at its centre of mass; inertia unchanged); the start is
+    settled with it (0.8 s instead of 0.3 s, engine.EXTRA_MASS_SETTLE_TIME). Signature: deeper
+    penetration, hardly any change of run time (gravity and friction scale with the mass; WC
+    +20 kg: -0.02 s), but the grip at the end changes (WC holds it: 0.48 m at the end). A heavier
+    sledge and a larger edging angle leave nearly the same track (both deepen the edge): a
+    verdict naming one of them flags the other.
+
 Measurement effect (in the library, but not physics)
 ----------------------------------------------------
 ``survey_bias=dx,dy,rot_deg`` (m, m, deg; typical |d| < 0.5 m, |rot| < 2 deg; allowed 5 m, 10 deg)
@@ -63,11 +98,6 @@ Outside the library (blind benchmarks: effects the diagnosis does not know)
     H and p* multiplied by (1 + rel) for contact points with y > y_m, a smooth (C1) step
     centred on y_m over 0.5 m (ski_fmu.contact.STEP_WIDTH). Signature: a residual with an onset
     where the track crosses y = y_m (WC -0.2 at 20 m: 6 cm while gripping, 0.43 m at the end).
-``extra_mass=kg`` (kg; allowed -40..100)
-    Added to the rigid sledge body's mass (at its centre of mass; inertia unchanged); the start is
-    settled with it (0.8 s instead of 0.3 s, engine.EXTRA_MASS_SETTLE_TIME). Signature: deeper
-    penetration, hardly any change of run time (gravity and friction scale with the mass; WC
-    +20 kg: -0.02 s), but the grip at the end changes (WC holds it: 0.48 m at the end).
 """
 from __future__ import annotations
 
@@ -91,6 +121,7 @@ class EffectInfo:
     signature: str
     library: bool = True     # False: outside the diagnosis library (blind benchmarks only)
     measurement: bool = False  # True: a measurement effect (applied to the survey, not physics)
+    construction: bool = False  # True: a construction term (an estimate of the ski/sledge files)
 
 
 EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
@@ -130,13 +161,44 @@ EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
                "H and p* times (1 + rel) for y > y_m (smooth step over 0.5 m centred on y_m)",
                "residual with an onset where the track crosses y = y_m (WC -0.2 at 20 m: 6 cm while "
                "gripping, 0.43 m at the end)", library=False),
+    EffectInfo("bend_fore", ("factor",), ("1",), ((0.3, 3.0),), "0.8-1.2",
+               "factor on the bending stiffness (and damping) of the joints in front of the binding",
+               "carving radius from the start (XT x1.3: 0.38 m while gripping, 1.17 m at the end, "
+               "+0.20 s)", construction=True),
+    EffectInfo("bend_tail", ("factor",), ("1",), ((0.3, 3.0),), "0.8-1.2",
+               "factor on the bending stiffness (and damping) of the joints behind the binding",
+               "the tail's grip late in the turn (WC x1.3: 0.63 m while gripping, grip lost at "
+               "9.04 s)", construction=True),
+    EffectInfo("torsion", ("factor",), ("1",), ((0.3, 3.0),), "0.8-1.2",
+               "factor on every torsion spring (and damper)",
+               "the edging angle along the ski (WC x0.7: 0.42 m while gripping, 0.60 m at the end)",
+               construction=True),
+    EffectInfo("camber", ("factor",), ("1",), ((0.0, 3.0),), "0.7-1.3",
+               "factor on the ski file's camber",
+               "where the load sits along the ski, from the start (WC x0: 1.09 m; x1.5: 0.56 m "
+               "while gripping, grip lost at 8.74 s)", construction=True),
+    EffectInfo("com_height", ("m",), ("m",), ((-0.2, 0.3),), "-0.03..0.03 m",
+               "added to the sledge's centre-of-mass height",
+               "load transfer between the skis (XT +3 cm: 0.20 m while gripping, 0.89 m at the end)",
+               construction=True),
+    EffectInfo("com_lateral", ("m",), ("m",), ((-0.15, 0.15),), "-0.02..0.02 m",
+               "added to the centre of mass's shift towards the turn centre",
+               "the inner ski's share of the load (XT 2 cm outwards: 0.12 m while gripping, 0.93 m "
+               "at the end, +0.25 s)", construction=True),
     EffectInfo("extra_mass", ("kg",), ("kg",), ((-40.0, 100.0),), "0-20 kg",
                "added to the rigid sledge body's mass (inertia unchanged)",
                "deeper penetration; run time hardly changes (WC +20 kg: -0.02 s), the end's grip "
-               "changes (0.48 m at the end)", library=False),
+               "changes (0.48 m at the end); mimics a larger edging angle", construction=True),
 )}
 
+#: construction term -> (ModelForm field, how it combines: "scale" multiplies, "offset" adds)
+FORM_FIELDS = {"bend_fore": ("bend_scale_fore", "scale"), "bend_tail": ("bend_scale_tail", "scale"),
+               "torsion": ("torsion_scale", "scale"), "camber": ("camber_scale", "scale"),
+               "com_height": ("com_height_offset", "offset"),
+               "com_lateral": ("com_lateral_offset", "offset")}
+
 LIBRARY = tuple(n for n, e in EFFECTS.items() if e.library)
+CONSTRUCTION = tuple(n for n, e in EFFECTS.items() if e.construction)
 
 
 @dataclass(frozen=True)
@@ -151,7 +213,13 @@ class Effects:
     plastic_snow: float | None = None        # e2_ratio (e1 = e2_ratio - 0.01), None: the law as asked
     survey_bias: tuple = (0.0, 0.0, 0.0)     # dx m, dy m, rot_deg
     hardness_step: tuple | None = None       # (rel, y_m), outside the library
-    extra_mass: float = 0.0                  # kg, outside the library
+    bend_fore: float = 1.0                   # construction terms: factors and offsets (m)
+    bend_tail: float = 1.0
+    torsion: float = 1.0
+    camber: float = 1.0
+    com_height: float = 0.0
+    com_lateral: float = 0.0
+    extra_mass: float = 0.0                  # kg
 
     def __post_init__(self):
         for f in fields(self):
@@ -178,6 +246,21 @@ class Effects:
     def physics_active(self) -> list[str]:
         """The active effects that change the simulation (not the survey)."""
         return [n for n in self.active() if not EFFECTS[n].measurement]
+
+    def apply_form(self, form):
+        """``form`` (a :class:`ski_fmu.modelform.ModelForm`, None: the default) with the
+        construction terms that are on folded in (the same object when none is)."""
+        from dataclasses import replace
+
+        from .modelform import ModelForm
+        form = ModelForm() if form is None else form
+        change = {}
+        for name, (fld, how) in FORM_FIELDS.items():
+            v = getattr(self, name)
+            if v != _DEFAULTS[name]:
+                base = getattr(form, fld)
+                change[fld] = base * v if how == "scale" else base + v
+        return replace(form, **change) if change else form
 
     def to_specs(self) -> list[str]:
         """The active effects as ``NAME=V[,V...]`` strings (``parse_effects`` reads them back)."""

@@ -286,7 +286,7 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
                  sledge=None, effects: Effects | None = None, form=None):
     """The models of a run with the set-up part of the effects: ``(law, snow, mbs, contact,
     hook)``. slope_offset / edge_angle_offset go into the RunSetup, extra_mass into the sledge
-    body, plastic_snow switches the law to hypoplastic with its e-ratios, snow_gradient and
+    body, the other construction terms into the model form, plastic_snow switches the law to hypoplastic with its e-ratios, snow_gradient and
     hardness_step into the contact model; ``hook`` (an :class:`EffectHook`, or None when no
     per-step effect is on) holds speed friction and air drag for the native step. ``form``
     (:class:`ski_fmu.modelform.ModelForm`) goes into the sledge model and the contact's forms."""
@@ -310,7 +310,7 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
                              f"({sl.mass:g} kg) without mass")
         sledge = replace(sl, mass=sl.mass + effects.extra_mass)
     mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.mujoco_integrator,
-                      dt=config.dt, form=form)   # energy() computes it on demand: no per-step cost
+                      dt=config.dt, form=effects.apply_form(form))   # energy() computes it on demand: no per-step cost
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub,
                            snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step,
                            forms=mbs.form.contact_forms)

@@ -239,7 +239,9 @@ def test_parse_effects_and_json_round_trip():
     assert Effects().active() == [] and Effects().to_json() == {} and Effects.from_json({}) == Effects()
     assert set(LIBRARY) >= {"plastic_snow", "snow_gradient", "air_drag", "speed_friction",
                             "edge_angle_offset", "slope_offset", "survey_bias"}
-    assert not EFFECTS["hardness_step"].library and not EFFECTS["extra_mass"].library
+    # the sledge's load is a construction term of the library since the diagnosis's v2 (the issue:
+    # "sledge mass / load"); the hardness step stays outside
+    assert not EFFECTS["hardness_step"].library and EFFECTS["extra_mass"].construction
 
 
 @pytest.mark.parametrize("spec, match", [
@@ -289,3 +291,27 @@ def test_readme_effect_table_lists_every_effect():
         row = next((l for l in sec.splitlines() if l.startswith(f"| `{e.name}={','.join(e.params)}`")), None)
         assert row is not None, e.name
         assert f"| {', '.join(e.units)} | {e.typical} |" in row
+
+
+def test_construction_terms_are_the_model_form_fields():
+    """A construction term (ski_fmu.effects: what our ski and sledge files only estimate) is its
+    ModelForm field: the run with Effects(bend_tail=1.2, camber=0.8, com_lateral=0.01) is the run
+    with ModelForm(bend_scale_tail=1.2, camber_scale=0.8, com_lateral_offset=0.01), bit for bit;
+    folded into a form it multiplies its factors and adds its offsets; out-of-range values are
+    refused with the term's name."""
+    from ski_fmu.effects import CONSTRUCTION
+    from ski_fmu.modelform import ModelForm
+    eff = Effects(bend_tail=1.2, camber=0.8, com_lateral=0.01)
+    a = simulate("XT", effects=eff, stop_time=1.0, progress=False)
+    b = simulate("XT", form=ModelForm(bend_scale_tail=1.2, camber_scale=0.8, com_lateral_offset=0.01),
+                 stop_time=1.0, progress=False)
+    assert np.array_equal(a.ref, b.ref) and a.extra["model_form"] == b.extra["model_form"]
+    f = eff.apply_form(ModelForm(bend_scale_tail=0.5, com_lateral_offset=-0.02))
+    assert (f.bend_scale_tail, f.camber_scale, f.com_lateral_offset) == (0.6, 0.8, pytest.approx(-0.01))
+    assert Effects().apply_form(None) == ModelForm()
+    assert set(CONSTRUCTION) == {"bend_fore", "bend_tail", "torsion", "camber", "com_height",
+                                 "com_lateral", "extra_mass"} and set(CONSTRUCTION) <= set(LIBRARY)
+    with pytest.raises(ValueError, match="bend_fore"):
+        Effects(bend_fore=0.1)
+    with pytest.raises(ValueError, match="camber"):
+        parse_effects(["camber=-1"])

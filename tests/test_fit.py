@@ -110,3 +110,33 @@ def test_fit_v0_matches_a_running_time():
 def _paper(run):
     s = run.paper_snow()
     return s.H, s.p_star
+
+
+def test_the_fits_one_least_squares_loop_on_a_linear_model():
+    """harness.fit.least_squares_fit (the loop of the snow fits and of the diagnosis's fits) on a
+    whitened linear residual r = A x - b: the least-squares solution, and (A^T A)^-1 as the
+    covariance of x (forward differences are exact on a linear model, so to round-off); a budget
+    that runs out returns the best point seen, flagged."""
+    g = np.random.default_rng(1)
+    A, b = g.normal(size=(30, 3)), g.normal(size=30)
+    seen = []
+
+    def evaluate(xs):
+        seen.extend(xs)
+        return [(A @ x - b, len(seen)) for x in xs]
+    res = fitmod.least_squares_fit(evaluate, np.zeros(3), [-10.0] * 3, [10.0] * 3, [1e-3] * 3,
+                                   ftol=1e-12, xtol=1e-12, gtol=1e-12)
+    x_ls = np.linalg.lstsq(A, b, rcond=None)[0]
+    assert np.allclose(res.x, x_ls, atol=1e-9) and not res.budget_spent
+    assert res.cost == pytest.approx(float((A @ x_ls - b) @ (A @ x_ls - b)), rel=1e-12)
+    assert np.allclose(res.covariance(), np.linalg.inv(A.T @ A), rtol=1e-6)
+    costs = []
+
+    def short(xs):
+        if len(costs) + len(xs) > 5:
+            raise fitmod.Budget("five evaluations")
+        out = [(A @ x - b, None) for x in xs]
+        costs.extend(float(r @ r) for r, _ in out)
+        return out
+    res = fitmod.least_squares_fit(short, np.zeros(3), [-10.0] * 3, [10.0] * 3, [1e-3] * 3)
+    assert res.budget_spent and res.message == "five evaluations" and res.cost == min(costs)
