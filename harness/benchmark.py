@@ -1,5 +1,27 @@
 """``ski-fmu diagnose-benchmark``: blind virtual surveys, diagnosed without being told the truth.
 
+Two populations (``--population``):
+
+``perturbed`` (the default, benchmark v2): every survey is made by a *perturbed* simulator, a
+different but honest implementation of the same design: per case, its modelling choices
+(binding, joint rule, plate cells, damping, pre-bend, edge roll, contact forms) and its
+construction values (bending and torsion scales, camber, masses, inertia, centre of mass) are
+drawn within their uncertainty (NUISANCE below) and not told to the diagnosis. A case holds no
+effect (nuisance only), one or two library effects (physics or the survey frame, at a strength
+drawn from the effect's typical range), or one effect outside the library (a hardness step);
+half have point times. Rules fixed before the run (DESIGN 8, the issue's rulings): a case counts
+towards the accuracy figure when the survey's own evidence for its truth (the true effects
+refitted from their true strengths with the snow, on the diagnosis's points, noise and priors)
+removes chi^2 >= FLOOR_CHI2; below it a verdict is right when it is ``none``, ``unexplained``,
+the truth or a group that holds it. Right: no effect -> ``none`` or construction terms only;
+library effects -> every true effect named (alone or in a group, order free), no other
+physics term (construction terms may join: the perturbed ski is not ours); an outside effect ->
+``none``/``unexplained``, construction terms only, or a verdict whose report flags its
+attribution (a close alternative, a mixed group, the snow's tension beyond 3 sigma), never a
+confident single name. Shrink against the noise-free truth (the sim-to-real gap), and against
+the survey beside it.
+
+``own`` (the first benchmark, kept for comparison): surveys of our own model.
 Each case: a run (WC or XT), a truth (one library effect at a random strength, no effect, or an
 effect outside the library: a step change of hardness or a heavier sledge), random survey noise
 (2-5 cm) and spacing (1.5-3 m), point times in half of the cases. A library effect's strength is
@@ -39,7 +61,8 @@ from ski_fmu.effects import EFFECTS, LIBRARY, Effects
 from ski_fmu.engine import EngineConfig, simulate
 from ski_fmu.runs import load_run
 
-from .diagnose import Model, diagnose, fit_model, observations, shrink_ratio
+from .diagnosis_report import verdict_text
+from .diagnose import PARAM, Model, diagnose, fit_model, observations, shrink_ratio
 from .fit import FIT_CONFIG
 from .jobs import default_workers, worker_pool
 from .metrics import compare, track_length
@@ -47,7 +70,12 @@ from .synth import sample_along, survey_from_result
 from .tracks import Track
 
 TRUTH_CONFIG = EngineConfig()          # converged: FIT_CONFIG's step, recorded every 0.01 s
-OUTSIDE = ("hardness_step", "extra_mass")
+OUTSIDE = ("hardness_step", "extra_mass")   # the own population's outside effects (extra_mass
+                                            # is a construction term of the library since v2)
+# the own population's library: the physics and measurement effects of the first benchmark
+OWN_LIBRARY = ("air_drag", "speed_friction", "edge_angle_offset", "slope_offset", "snow_gradient",
+               "plastic_snow", "survey_bias")
+FLOOR_CHI2 = 25.0                      # perturbed population: the evidence a case needs to count
 STRENGTH = {                           # typical magnitudes drawn (sign random where it has one)
     "air_drag": lambda g: (g.uniform(0.25, 0.6),),
     "speed_friction": lambda g: (g.uniform(0.003, 0.008),),
@@ -79,7 +107,7 @@ def make_cases(n: int, seed: int, quick: bool = False) -> list[dict]:
     n_none = max(1, round(n / 6))
     n_out = max(1, round(n / 8)) if n >= 4 else 0
     kinds = ["none"] * n_none + [OUTSIDE[k % 2] for k in range(n_out)]
-    lib = list(LIBRARY)
+    lib = list(OWN_LIBRARY)
     g.shuffle(lib)
     while len(kinds) < n:
         kinds.append(lib[(len(kinds) - n_none - n_out) % len(lib)])
@@ -249,6 +277,9 @@ def gap_to_truth(sim, eff: Effects, truth: dict, times: bool) -> dict:
 
 
 def correct(case: dict, doc: dict) -> bool:
+    """The own population's rule (the first benchmark): see the module docstring."""
+    if case.get("population") == "perturbed":
+        return correct_perturbed(case, doc)
     v, kind = doc["verdict"], case["truth"]
     if kind == "none":
         return v == "none"
@@ -275,60 +306,233 @@ def case_shrink(case: dict, doc: dict, key: str = "shrink"):
     run-time / point-time error for speed effects (``key``: against the survey, ``shrink``, or
     against the case's noise-free truth, ``shrink_to_truth``)."""
     sh = doc[key]
-    if case["truth"] in ("air_drag", "speed_friction", "slope_offset"):
+    names = list(case["effects"]) if case.get("population") == "perturbed" else [case["truth"]]
+    if names and all(n in ("air_drag", "speed_friction", "slope_offset") for n in names):
         vals = [x for x in (sh.get("time_rms"), sh["run_time_error"]) if x is not None]
         return max(vals) if vals else None
     return sh["max_deviation"]
 
 
+# ---------------------------------------------------------------------------------------------
+# benchmark v2: the perturbed simulator
+
+PHYSICS = ("air_drag", "speed_friction", "edge_angle_offset", "slope_offset", "snow_gradient",
+           "survey_bias")        # the library effects a perturbed case may hold (hypoplastic truth)
+
+
+def draw_form(g) -> dict:
+    """The perturbed simulator's modelling choices and construction values (ModelForm fields),
+    each within its uncertainty: the choices DESIGN 3-5 leave open (the model-form study's
+    alternatives) and the estimates of the ski and sledge files (about +-15 %, camber +-25 %,
+    centre of mass +-2 cm high and +-1 cm sideways)."""
+    from ski_fmu.contact import CONTACT_FORMS
+    plate = bool(g.random() < 0.25)
+    return {
+        # a plate bending under the boot flutters unless its joints are damped more (the study)
+        "binding": "plate" if plate else "block",
+        "damping_scale": 5.0 if plate else float(np.exp(g.uniform(math.log(0.5), math.log(2.0)))),
+        "plate_cells": bool(g.random() < 0.5),
+        "joint_rule": str(g.choice(["joint", "cell"])),
+        "prebend": str(g.choice(["howe", "rest"])),
+        "edge_roll": str(g.choice(["centre", "edge"])),
+        "contact_forms": [f for f in CONTACT_FORMS if g.random() < 0.3],
+        "bend_scale_fore": float(g.uniform(0.85, 1.15)),
+        "bend_scale_tail": float(g.uniform(0.85, 1.15)),
+        "torsion_scale": float(g.uniform(0.85, 1.15)),
+        "camber_scale": float(g.uniform(0.75, 1.25)),
+        "ski_mass_scale": float(g.uniform(0.9, 1.1)),
+        "binding_mass_scale": float(g.uniform(0.85, 1.15)),
+        "sledge_inertia_scale": float(g.uniform(0.85, 1.15)),
+        "com_height_offset": float(g.uniform(-0.02, 0.02)),
+        "com_lateral_offset": float(g.uniform(-0.01, 0.01)),
+    }
+
+
+def make_perturbed_cases(n: int, seed: int) -> list[dict]:
+    """The v2 cases: about 1/6 nuisance only, 1/8 an outside effect, 1/5 two library effects,
+    1/12 the paper's case (an elastic baseline on the hypoplastic survey: plastic_snow is
+    missing), the rest one effect (every PHYSICS effect in turn); half with point times; each
+    with its own perturbed simulator (draw_form)."""
+    g = np.random.default_rng(seed)
+    n_none, n_out = max(1, round(n / 6)), max(1, round(n / 8))
+    n_two = max(1, round(n / 5)) if n >= 5 else 0
+    n_paper = max(1, round(n / 12)) if n >= 8 else 0
+    kinds = ["none"] * n_none + ["outside"] * n_out + ["two"] * n_two + ["paper"] * n_paper
+    kinds += ["one"] * max(0, n - len(kinds))
+    kinds = kinds[:n]
+    g.shuffle(kinds)
+    lib = list(PHYSICS)
+    g.shuffle(lib)
+    cases, k1 = [], 0
+    for k, kind in enumerate(kinds):
+        if kind in ("none", "paper"):
+            effects = {}
+        elif kind == "outside":
+            effects = {"hardness_step": [float(g.choice([-1, 1]) * g.uniform(0.25, 0.4)), float(g.uniform(0.3, 0.8))]}
+        elif kind == "one":
+            name = lib[k1 % len(lib)]
+            k1 += 1
+            effects = {name: [float(v) for v in STRENGTH[name](g)]}
+        else:
+            a, b = (str(x) for x in g.choice(lib, size=2, replace=False))
+            effects = {a: [float(v) for v in STRENGTH[a](g)], b: [float(v) for v in STRENGTH[b](g)]}
+        terms = ["plastic_snow"] if kind == "paper" else [n for n in effects if n in LIBRARY]
+        truth = "+".join(sorted(terms)) or ("none" if kind == "none" else "+".join(effects))
+        cases.append({"case": k, "population": "perturbed", "kind": kind, "truth": truth,
+                      "effects": effects, "truth_terms": terms,
+                      "baseline": "elastic" if kind == "paper" else "hypoplastic",
+                      "run": "XT" if g.random() < 0.5 else "WC",
+                      "noise_m": float(g.uniform(0.02, 0.05)), "spacing_m": float(g.uniform(1.5, 3.0)),
+                      "times": bool(k % 2 == 0), "seed": int(g.integers(1 << 30)),
+                      "form": draw_form(g)})
+    return cases
+
+
+def _effects_json(effects: dict) -> dict:
+    return {n: (v if len(v) > 1 else v[0]) for n, v in effects.items()}
+
+
+def build_perturbed_case(case: dict, refs: dict, config=TRUTH_CONFIG):
+    """The case's truth by its perturbed simulator, and its survey: ``(case, survey, truth)``."""
+    from ski_fmu.modelform import ModelForm
+    run = load_run(case["run"])
+    effects = {n: list(v) for n, v in case["effects"].items()}
+    if "hardness_step" in effects:     # drawn as a fraction of the track's extent down the slope
+        rel, frac = effects["hardness_step"]
+        effects["hardness_step"] = [rel, frac * float(np.max(refs[run.name].ref[:, 1]))]
+    eff = Effects.from_json(_effects_json(effects))
+    form = ModelForm(**dict(case["form"], contact_forms=tuple(case["form"]["contact_forms"])))
+    res = simulate(run, effects=eff, form=form, config=config, progress=False, on_divergence="stop")
+    case = dict(case, effects=effects, truth_reached_length=bool(res.reached_length))
+    survey, truth = survey_from_result(res, eff, noise=case["noise_m"], spacing=case["spacing_m"],
+                                       times=case["times"], seed=case["seed"])
+    survey.meta.update({"run": run.name, "synthetic": "true", "noise_m": f"{case['noise_m']:.3f}",
+                        "run_time_noise_s": "0.04",
+                        "source": "diagnose-benchmark (blind case, perturbed simulator)"})
+    survey.path = f"case {case['case']}"
+    truth["effects"] = eff.to_json()
+    return case, survey, truth
+
+
+def evidence_perturbed(case: dict, survey: Track, doc: dict, pool=None, max_sims: int = EVIDENCE_SIMS):
+    """The survey's evidence for its truth in the perturbed population: the chi^2 (on the
+    diagnosis's fit points, noise and priors) that the true library effects remove, refitted
+    from their true strengths together with the snow, against the diagnosis's baseline at its
+    fitted snow. None without a library effect."""
+    lib = {n: (case["effects"][n] if n in case["effects"] else PARAM[n]["start"])
+           for n in case.get("truth_terms", [])}
+    if not lib:
+        return None
+    run = load_run(case["run"])
+    obs = observations(run, survey)
+    nz = doc["noise"]
+    obs.set_noise(noise_pos=nz["survey_noise_m"], disc_pos=nz["fit_settings_error_m"],
+                  disc_T=nz["fit_settings_time_error_s"])
+    model = Model(run, case["baseline"], obs, config=FIT_CONFIG, pool=pool)
+    H, p = doc["baseline_fit"]["H_N_mm3"] * 1e9, doc["baseline_fit"]["p_star_kPa"] * 1e3
+    (sim0,) = model.sims([(H, p, Effects())])
+    r0 = model.residual(sim0, Effects(), H, p, mask=~obs.held)
+    if "plastic_snow" in lib:          # the law switch: refitted from the truth's snow
+        snow = run.paper_snow()
+        H, p = snow.H, snow.p_star
+    fit = fit_model(model, tuple(lib), H0=H, p0=p, theta0={n: tuple(v) for n, v in lib.items()},
+                    max_sims=max_sims, score=False)
+    return float(r0 @ r0 - fit.chi2_fit)
+
+
+def _verdict_terms(doc: dict) -> list:
+    """The verdict's terms, each a list of names (a group or a single name)."""
+    return [t if isinstance(t, list) else [t] for t in doc.get("verdict_terms", [])]
+
+
+def correct_perturbed(case: dict, doc: dict) -> bool:
+    """The v2 rules (module docstring): construction terms are never wrong, an extra physics
+    term is."""
+    terms = _verdict_terms(doc)
+    physics_terms = [t for t in terms if not all(EFFECTS[n].construction for n in t)]
+    kind, truth = case["kind"], list(case["truth_terms"])
+    quiet = doc["verdict"] in ("none", "unexplained") or not physics_terms
+    if kind == "none":
+        return doc["verdict"] == "none" or (bool(terms) and not physics_terms)
+    if kind == "outside":
+        return quiet or bool(doc.get("attribution_flags"))
+    found = all(any(t in term for term in physics_terms) for t in truth) and \
+        all(any(n in truth for n in term) for term in physics_terms)
+    ev = case.get("truth_evidence_chi2")
+    if ev is not None and ev < FLOOR_CHI2:          # below the floor: quiet is right too
+        return found or quiet
+    return found
+
+
 def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = False, progress=True,
-                  log=print, cases: list | None = None, evidence_fit: bool | None = None) -> dict:
-    """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases'); after each
-    diagnosis, unless ``evidence_fit`` is false (default: not in quick mode), the survey's own
-    evidence for its truth (``truth_evidence``)."""
-    evidence_fit = not quick if evidence_fit is None else evidence_fit
+                  log=print, cases: list | None = None, evidence_fit: bool | None = None,
+                  population: str = "perturbed") -> dict:
+    """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases' or
+    make_perturbed_cases'), each diagnosed; then the survey's own evidence for its truth (the
+    perturbed population always: its floor needs it; the own one unless ``evidence_fit`` is
+    false, default: not in quick mode)."""
+    if population not in ("perturbed", "own"):
+        raise ValueError(f"population must be 'perturbed' or 'own', got {population!r}")
     wall0 = time.perf_counter()
-    cases = make_cases(n, seed, quick=quick) if cases is None else [dict(c) for c in cases]
+    if cases is None:
+        cases = make_perturbed_cases(n, seed) if population == "perturbed" else make_cases(n, seed, quick=quick)
+    cases = [dict(c) for c in cases]
+    perturbed = bool(cases) and cases[0].get("population") == "perturbed"
+    evidence_fit = (perturbed or not quick) if evidence_fit is None else (evidence_fit or perturbed)
     refs = {name: simulate(name, config=TRUTH_CONFIG, progress=False)
             for name in sorted({c["run"] for c in cases})}
     # budgets: the CI-sized version XT only with small fit budgets; the full one a little
-    # leaner than a single diagnosis's defaults (14 / 14) so that 24 cases take about an hour
+    # leaner than a single diagnosis's defaults (12 / 10)
     kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick \
         else dict(max_sims_baseline=10, max_sims_refit=10)
+    # the CI-sized own population: the first benchmark's library (its surveys hold nothing of
+    # the construction terms), which keeps it at its old size
+    own_quick = quick and not perturbed
     results = []
     pool = worker_pool(default_workers()) if default_workers() > 1 else None
     for case in cases:
         t_build = time.perf_counter()
-        case, survey, truth = build_case(case, refs, pool=pool)
+        if perturbed:
+            case, survey, truth = build_perturbed_case(case, refs)
+        else:
+            case, survey, truth = build_case(case, refs, pool=pool)
         t0 = time.perf_counter()
         case["build_time_s"] = t0 - t_build
-        doc = diagnose(case["run"], survey, baseline=case["baseline"], progress=False, **kw)
+        cands = [n for n in OWN_LIBRARY if n != "plastic_snow" or case["baseline"] == "elastic"] \
+            if own_quick else None
+        doc = diagnose(case["run"], survey, baseline=case["baseline"], progress=False, candidates=cands, **kw)
         sims = doc.pop("_sims", None) or {}
         gap_before = gap_to_truth(sims.get("before"), Effects(), truth, case["times"])
         gap_after = gap_before if sims.get("after") is None else \
             gap_to_truth(sims["after"], sims["winner_effects"], truth, case["times"])
         doc["shrink_to_truth"] = _shrinks(gap_before, gap_after)
         t_ev = time.perf_counter()
-        evidence = truth_evidence(case, survey, doc, pool=pool) if evidence_fit else None
+        evidence = None
+        if evidence_fit:
+            evidence = (evidence_perturbed if perturbed else truth_evidence)(case, survey, doc, pool=pool)
+        case["truth_evidence_chi2"] = evidence
         t_ev = time.perf_counter() - t_ev
         ok = correct(case, doc)
-        row = dict(case, verdict=doc["verdict"], correct=ok, shrink=case_shrink(case, doc),
-                   shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
+        row = dict(case, verdict=doc["verdict"], verdict_terms=doc.get("verdict_terms"),
+                   attribution_flags=doc.get("attribution_flags"), correct=ok,
+                   above_floor=None if not perturbed else (evidence is not None and evidence >= FLOOR_CHI2),
+                   shrink=case_shrink(case, doc), shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
                    gap_to_truth_before=gap_before, gap_to_truth_after=gap_after,
                    max_deviation_before_m=doc["max_deviation_before_m"],
                    max_deviation_after_m=doc["max_deviation_after_m"],
                    run_time_error_before_s=doc["run_time_error_before_s"],
                    run_time_error_after_s=doc["run_time_error_after_s"],
+                   waterfall=[{k: w[k] for k in ("added", "max_deviation_m", "shrink_max_deviation")}
+                              for w in doc.get("waterfall", [])],
                    simulations=doc["simulations"], wall_time_s=time.perf_counter() - t0 - t_ev,
-                   truth_evidence_chi2=evidence, noise=doc["noise"])
+                   evidence_time_s=t_ev, noise=doc["noise"])
         results.append(row)
-        v = doc["verdict"]
-        log(f"case {case['case']:2d} {case['run']} truth {case['truth']:<17} "
-            f"({'times' if case['times'] else 'no times'}, {case['observed_change_noise']:.0f}x noise, "
-            f"{case['observed_change_net_noise']:.0f}x beyond the snow) -> "
-            f"{'/'.join(v) if isinstance(v, list) else v:<30} {'ok' if ok else 'WRONG'} "
-            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s]"
-            + ("" if evidence is None else f"; the truth's own fit gains chi^2 {evidence:.1f}"))
+        seen = (f"evidence chi^2 {evidence:.0f}" if evidence is not None else "no library effect") if perturbed \
+            else (f"{case['observed_change_noise']:.0f}x noise, {case['observed_change_net_noise']:.0f}x beyond the snow")
+        log(f"case {case['case']:2d} {case['run']} truth {case['truth']:<28} "
+            f"({'times' if case['times'] else 'no times'}, {seen}) -> "
+            f"{verdict_text(doc):<34} {'ok' if ok else 'WRONG'} "
+            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s, evidence {t_ev:.0f} s]")
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             (Path(out) / f"case{case['case']:02d}.json").write_text(json.dumps(doc, default=str, indent=1))
@@ -349,13 +553,18 @@ def _label(v) -> str:
     return "group" if isinstance(v, list) else str(v)
 
 
+EVIDENCE_BANDS = ((0.0, FLOOR_CHI2), (FLOOR_CHI2, 100.0), (100.0, 400.0), (400.0, math.inf))
+
+
 def summarise(results) -> dict:
+    if results and results[0].get("population") == "perturbed":
+        return summarise_perturbed(results)
     truths = sorted({r["truth"] for r in results})
     labels = sorted({_label(r["verdict"]) for r in results})
     matrix = {t: {lab: 0 for lab in labels} for t in truths}
     for r in results:
         matrix[r["truth"]][_label(r["verdict"])] += 1
-    lib = [r for r in results if r["truth"] in LIBRARY]
+    lib = [r for r in results if r["truth"] in OWN_LIBRARY]
     def median(key):
         v = [r[key] for r in lib if r.get(key) is not None and math.isfinite(r[key])]
         return float(np.median(v)) if v else None
@@ -374,7 +583,41 @@ def summarise(results) -> dict:
             "by_visibility": bands, "matrix": matrix, "labels": labels}
 
 
+def summarise_perturbed(results) -> dict:
+    """The v2 figures: accuracy among the cases above the floor, no-effect cases called none or
+    construction, two-effect cases, the median shrink against the truth, the detection curve."""
+    def share(rows):
+        return sum(r["correct"] for r in rows) / len(rows) if rows else None
+    lib = [r for r in results if r["kind"] in ("one", "two", "paper")]
+    above = [r for r in lib if r.get("above_floor")]
+    none = [r for r in results if r["kind"] == "none"]
+    two = [r for r in above if r["kind"] == "two"]
+    shr = [r["shrink_to_truth"] for r in lib if r.get("shrink_to_truth") is not None
+           and math.isfinite(r["shrink_to_truth"])]
+    shs = [r["shrink"] for r in lib if r.get("shrink") is not None and math.isfinite(r["shrink"])]
+    bands = []
+    for lo, hi in EVIDENCE_BANDS:
+        rows = [r for r in lib if r.get("truth_evidence_chi2") is not None and lo <= r["truth_evidence_chi2"] < hi]
+        bands.append({"evidence_from": lo, "evidence_to": hi if math.isfinite(hi) else None,
+                      "cases": len(rows), "correct": sum(r["correct"] for r in rows)})
+    kinds = sorted({r["kind"] for r in results})
+    return {"population": "perturbed", "cases": len(results),
+            "correct": sum(r["correct"] for r in results), "accuracy": share(results),
+            "above_floor": len(above), "accuracy_above_floor": share(above),
+            "none_cases": len(none), "none_right": share(none),
+            "two_effect_above_floor": len(two), "two_effect_right": share(two),
+            "outside_right": share([r for r in results if r["kind"] == "outside"]),
+            "paper_right": share([r for r in results if r["kind"] == "paper"]),
+            "median_shrink_to_truth_library": float(np.median(shr)) if shr else None,
+            "median_shrink_library": float(np.median(shs)) if shs else None,
+            "by_evidence": bands,
+            "by_kind": {k: {"cases": sum(r["kind"] == k for r in results),
+                            "correct": sum(r["correct"] for r in results if r["kind"] == k)} for k in kinds}}
+
+
 def format_summary(s: dict) -> str:
+    if s.get("population") == "perturbed":
+        return format_summary_perturbed(s)
     labels = s["labels"]
     w = max(8, *(len(x) for x in labels))
     lines = ["", f"confusion matrix (rows: truth, columns: verdict; 'group' = a named group)",
@@ -394,6 +637,27 @@ def format_summary(s: dict) -> str:
             f"{b['net_noise_from']:g}-{b['net_noise_to']:g}: {b['correct']}/{b['cases']}"
             if b["net_noise_to"] is not None else f">= {b['net_noise_from']:g}: {b['correct']}/{b['cases']}"
             for b in bands))
+    return "\n".join(lines)
+
+
+def format_summary_perturbed(s: dict) -> str:
+    def pc(v):
+        return "–" if v is None else f"{100 * v:.0f} %"
+
+    def fx(v):
+        return "–" if v is None else f"{v:.1f}x"
+    lines = ["", f"perturbed simulator, {s['cases']} cases: correct {s['correct']}/{s['cases']} ({pc(s['accuracy'])})",
+             f"  above the floor (evidence chi^2 >= {FLOOR_CHI2:g}): {s['above_floor']} cases, {pc(s['accuracy_above_floor'])} right",
+             f"  no effect (nuisance only) called none or construction: {pc(s['none_right'])} of {s['none_cases']}",
+             f"  two effects above the floor, both named: {pc(s['two_effect_right'])} of {s['two_effect_above_floor']}",
+             f"  outside the library right: {pc(s['outside_right'])}; the paper's case (elastic "
+             f"baseline -> plastic_snow): {pc(s.get('paper_right'))}",
+             f"  median shrink (library effects): {fx(s['median_shrink_to_truth_library'])} against the noise-free "
+             f"truth, {fx(s['median_shrink_library'])} against the survey",
+             "  by evidence chi^2: " + "; ".join(
+                 f"{b['evidence_from']:g}-{b['evidence_to']:g}: {b['correct']}/{b['cases']}" if b["evidence_to"]
+                 else f">= {b['evidence_from']:g}: {b['correct']}/{b['cases']}" for b in s["by_evidence"]),
+             "  by kind: " + "; ".join(f"{k} {v['correct']}/{v['cases']}" for k, v in s["by_kind"].items())]
     return "\n".join(lines)
 
 

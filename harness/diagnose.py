@@ -28,13 +28,25 @@ Method
    (the refits side by side in the pool), then each fitted point simulated at the converged
    settings and scored on the held-out third: score = chi^2_heldout (scaled to all points) +
    chi^2 of the run time + the snow's tension^2 + k ln(N) (a BIC-like penalty per parameter).
-5. *Verdict*: ``none`` when the baseline is at noise level (or no candidate gains NONE_GAIN and
-   the residual is near it); ``unexplained`` when the best candidate removes less than half of
-   the excess chi^2; a group of candidates when their scores are within GROUP_DELTA of each
-   other (the data cannot separate them); without point times, a speed-effect winner is grouped
-   with the other speed effects that remove SPEED_SHARE of its gain (all three are refitted then:
-   positions and one running time cannot tell drag, speed friction and a slope offset apart);
-   else the winning effect.
+5. *Verdict* of the first term: ``none`` when the baseline is at noise level (or no candidate
+   gains NONE_GAIN and the residual is near it); ``unexplained`` when the best candidate removes
+   less than half of the excess chi^2; a group of candidates when their scores are within
+   GROUP_DELTA of each other (the data cannot separate them); without point times, a
+   speed-effect winner is grouped with the other speed effects that remove SPEED_SHARE of its
+   gain (all three are refitted then: positions and one running time cannot tell drag, speed
+   friction and a slope offset apart); else the winning effect.
+6. *Forward selection*: with the first term in the model, steps 3-5 again for the others (each
+   candidate refitted together with the terms found so far and the snow, from their fitted
+   values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty;
+   at most MAX_TERMS terms. The verdict is then the ordered list of the terms found, and the
+   ``waterfall`` the gap after each (baseline -> +A -> +A+B). Every fitted strength carries its
+   standard deviation from the fit's Jacobian, (J^T J)^-1 of the whitened residual (a linear
+   estimate: where the track responds non-linearly, as near a grip loss, take it as a scale).
+
+The library holds physics effects, construction terms (the ski's bending and torsion scales,
+camber, the sledge's load and centre of mass: what our ski and sledge files only estimate) and a
+measurement effect (``ski_fmu.effects``). A verdict made of construction terms alone says that
+the survey differs from our estimated ski and sledge, not that an unmodelled effect acts.
 """
 from __future__ import annotations
 
@@ -51,7 +63,7 @@ from ski_fmu.effects import EFFECTS, LIBRARY, Effects
 from ski_fmu.engine import RIGHT, SimulationError
 from ski_fmu.runs import load_run
 
-from .fit import FINAL_CONFIG, FIT_CONFIG, Case, simulate_case, tension_sigma
+from .fit import FINAL_CONFIG, FIT_CONFIG, Budget, Case, least_squares_fit, simulate_case, tension_sigma
 from .jobs import default_workers, worker_pool
 from .metrics import compare, track_length
 from .tracks import Track
@@ -70,6 +82,10 @@ NONE_GAIN = 10.0         # a candidate must gain this much score (strong evidenc
 NONE_CHI2_WEAK = 3.0     # ... else a residual below this chi^2 per observation is called none
 SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
 SPEED_SHARE = 0.9        # without point times: a speed effect removing this share of the winner's gain is grouped
+MAX_TERMS = 3            # terms a forward selection may find
+NEXT_REFITS = 2          # candidates refitted with the terms found so far, per further step
+CLOSE_DELTA = 10.0       # a candidate scoring within this of the winner is reported as a close alternative
+TENSION_FLAG = 3.0       # sigma: the snow's tension beyond which the attribution is flagged
 
 # per effect: start value, scale (finite-difference step), span (the size of a first step: the
 # optimiser's unit, so that its initial trust region reaches typical values), probe (screening)
@@ -85,6 +101,14 @@ PARAM = {
     "plastic_snow": dict(start=(0.90,), scale=(0.02,), span=(0.05,), probe=(0.90,), fixed=True,
                          from_measured=True),
     "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), span=(0.3, 0.3, 1.0), probe=None),
+    # construction terms: factors on the files' estimates (start 1) and offsets (start 0)
+    "bend_fore": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,)),
+    "bend_tail": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,)),
+    "torsion": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,)),
+    "camber": dict(start=(1.0,), scale=(0.1,), span=(0.5,), probe=(1.4,)),
+    "com_height": dict(start=(0.0,), scale=(0.005,), span=(0.03,), probe=(0.02,)),
+    "com_lateral": dict(start=(0.0,), scale=(0.003,), span=(0.02,), probe=(0.015,)),
+    "extra_mass": dict(start=(0.0,), scale=(3.0,), span=(15.0,), probe=(10.0,)),
 }
 
 
@@ -202,21 +226,27 @@ def _safe_sim(case):
         return None
 
 
-def _effects_for(name: str | None, theta) -> Effects:
-    if name is None:
-        return Effects()
-    vals = [float(v) for v in theta]
-    lo_hi = EFFECTS[name].ranges
-    vals = [min(max(v, lo), hi) for v, (lo, hi) in zip(vals, lo_hi)]
-    return Effects.from_json({name: vals if len(vals) > 1 else vals[0]})
+def effects_of(values: dict) -> Effects:
+    """The Effects of fitted term values {name: (v, ...)}, each value clipped to its range."""
+    out = {}
+    for name, theta in values.items():
+        vals = [min(max(float(v), lo), hi) for v, (lo, hi) in zip(theta, EFFECTS[name].ranges)]
+        out[name] = vals if len(vals) > 1 else vals[0]
+    return Effects.from_json(out)
+
+
+def _terms(terms) -> tuple:
+    if terms is None:
+        return ()
+    return (terms,) if isinstance(terms, str) else tuple(terms)
 
 
 @dataclass
 class Fit:
-    effect: str | None
+    terms: tuple                       # the library terms in the model, in the order found
+    values: dict                       # name -> fitted parameter values (tuple)
     H: float
     p_star: float
-    theta: tuple
     chi2_fit: float
     chi2_held: float
     score: float
@@ -224,83 +254,93 @@ class Fit:
     sims: int
     sim: object = field(repr=False, default=None)
     coarse_score: float | None = None
+    sd: dict = field(default_factory=dict)     # name -> standard deviations (tuple; nan: unknown)
+    snow_sd: tuple = (math.nan, math.nan)      # of ln H, ln p* (relative sd of H, p*)
 
     @property
     def effects(self) -> Effects:
-        return _effects_for(self.effect, self.theta)
+        return effects_of(self.values)
+
+    @property
+    def effect(self) -> str | None:
+        """The term this fit added last (None for the baseline)."""
+        return self.terms[-1] if self.terms else None
+
+    @property
+    def theta(self) -> tuple:
+        return self.values[self.effect] if self.terms else ()
 
 
-def fit_model(model: Model, effect: str | None, *, H0, p0, theta0=None, max_sims=14,
-              score: bool = True) -> Fit:
-    """Least squares over ln H, ln p* and the effect's parameters on the fit points (the
-    Jacobian's columns simulated in parallel); returns the best point seen within ``max_sims``
-    (scored on the held-out points unless ``score`` is false: then chi2_held and score are nan)."""
-    from scipy.optimize import least_squares
+def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: bool = True) -> Fit:
+    """Least squares over ln H, ln p* and the parameters of ``terms`` (None, a library name or a
+    tuple of names) on the fit points, with the Jacobian's columns simulated side by side
+    (:func:`harness.fit.least_squares_fit`, the loop of every fit). ``theta0``: the start values,
+    a tuple for a single term or {name: tuple}. Returns the best point seen within ``max_sims``
+    (scored on the held-out points unless ``score`` is false: then chi2_held and score are nan),
+    with its parameters' standard deviations."""
+    terms = _terms(terms)
+    if isinstance(theta0, dict):
+        start = dict(theta0)
+    else:
+        start = {terms[0]: tuple(theta0)} if (theta0 is not None and terms) else {}
     obs = model.obs
     fitmask = ~obs.held
-    info = PARAM.get(effect) if effect else None
-    fixed = None
-    if info and info.get("fixed"):
-        fixed, info = tuple(theta0 if theta0 is not None else info["start"]), None
-    scale = np.array([SNOW_SPAN, SNOW_SPAN] + (list(info["span"]) if info else []))
-    fd = np.array([SNOW_FD, SNOW_FD] + (list(info["scale"]) if info else [])) / scale
-    t0 = list(theta0 if theta0 is not None else (info["start"] if info else ())) if info else []
-    lo = [math.log(0.02e9 / H0), math.log(5e3 / p0)] + ([r[0] for r in EFFECTS[effect].ranges] if info else [])
-    hi = [math.log(3e9 / H0), math.log(800e3 / p0)] + ([r[1] for r in EFFECTS[effect].ranges] if info else [])
-    x0 = np.clip(np.array([0.0, 0.0] + t0) / scale, np.array(lo) / scale + 1e-9, np.array(hi) / scale - 1e-9)
+    free, fixed = [], {}                 # free: (name, k) per free parameter
+    spans, fds, los, his, t0 = [SNOW_SPAN] * 2, [SNOW_FD] * 2, [], [], []
+    for name in terms:
+        info = PARAM[name]
+        vals = tuple(start.get(name, info["start"]))
+        if info.get("fixed"):
+            fixed[name] = vals
+            continue
+        for k, (v, (lo, hi)) in enumerate(zip(vals, EFFECTS[name].ranges)):
+            free.append((name, k))
+            spans.append(info["span"][k])
+            fds.append(info["scale"][k])
+            los.append(lo)
+            his.append(hi)
+            t0.append(v)
+    scale = np.array(spans)
+    lo = np.array([math.log(0.02e9 / H0), math.log(5e3 / p0)] + los) / scale
+    hi = np.array([math.log(3e9 / H0), math.log(800e3 / p0)] + his) / scale
+    x0 = np.clip(np.array([0.0, 0.0] + t0) / scale, lo + 1e-9, hi - 1e-9)
     start_sims = model.n_sims
-    best = {}
+    seen = []
 
     def unpack(z):
-        x = z * scale
-        th = fixed if fixed is not None else tuple(x[2:])
-        return H0 * math.exp(x[0]), p0 * math.exp(x[1]), _effects_for(effect, th), th
+        x = np.asarray(z) * scale
+        values = {name: list(v) for name, v in fixed.items()}
+        for name in terms:
+            if name not in fixed:
+                values[name] = list(PARAM[name]["start"])
+        for (name, k), v in zip(free, x[2:]):
+            values[name][k] = float(v)
+        values = {name: tuple(values[name]) for name in terms}
+        return H0 * math.exp(x[0]), p0 * math.exp(x[1]), values
 
-    class Stop(Exception):
-        pass
-
-    def resid_many(zs):
+    def evaluate_many(zs):
         pts = [unpack(z) for z in zs]
-        new = sum(1 for (H, p, e, _) in pts if model._key(H, p, e) not in model.cache)
-        if model.n_sims - start_sims + new > max_sims and best:
-            raise Stop
-        sims = model.sims([(H, p, e) for (H, p, e, _) in pts])
-        out = []
-        for (H, p, e, th), sim in zip(pts, sims):
-            r = model.residual(sim, e, H, p, mask=fitmask)
-            cost = float(r @ r)
-            if not best or cost < best["cost"]:
-                best.update(cost=cost, H=H, p=p, theta=th, sim=sim, eff=e)
-            out.append(r)
-        return out
+        effs = [effects_of(v) for _, _, v in pts]
+        new = len({model._key(H, p, e) for (H, p, _), e in zip(pts, effs)} - set(model.cache))
+        if model.n_sims - start_sims + new > max_sims and seen:
+            raise Budget(f"stopped at the budget of {max_sims} simulations (best point returned)")
+        sims = model.sims([(H, p, e) for (H, p, _), e in zip(pts, effs)])
+        seen.append(True)
+        return [(model.residual(sim, e, H, p, mask=fitmask), (H, p, v, sim, e))
+                for (H, p, v), e, sim in zip(pts, effs, sims)]
 
-    def fun(z):
-        return resid_many([z])[0]
-
-    def jac(z):
-        zs = [np.array(z, float)]
-        for k in range(len(z)):
-            zk = np.array(z, float)
-            step = fd[k] if zk[k] + fd[k] <= hi[k] / scale[k] else -fd[k]
-            zk[k] += step
-            zs.append(zk)
-        rs = resid_many(zs)
-        J = np.empty((len(rs[0]), len(z)))
-        for k in range(len(z)):
-            J[:, k] = (rs[k + 1] - rs[0]) / (zs[k + 1][k] - z[k])
-        return J
-
-    try:
-        least_squares(fun, x0, jac=jac, bounds=(np.array(lo) / scale, np.array(hi) / scale),
-                      method="trf", ftol=1e-3, xtol=1e-3, max_nfev=50)
-    except Stop:
-        pass
-    H, p, eff, sim = best["H"], best["p"], best["eff"], best["sim"]
-    n_params = 2 + (len(EFFECTS[effect].params) if effect else 0)
+    res = least_squares_fit(evaluate_many, x0, lo, hi, np.array(fds) / scale, max_nfev=50)
+    H, p, values, sim, eff = res.payload
+    cov = res.covariance()
+    sd_x = np.sqrt(np.diag(cov)) * scale if cov is not None else np.full(len(scale), math.nan)
+    sd = {name: [math.nan] * len(EFFECTS[name].params) for name in terms}
+    for (name, k), v in zip(free, sd_x[2:]):
+        sd[name][k] = float(v)
+    n_params = 2 + sum(len(EFFECTS[n].params) for n in terms)
     chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
-    return Fit(effect=effect, H=H, p_star=p, theta=best["theta"], chi2_fit=best["cost"],
-               chi2_held=chi2_held, score=total, n_params=n_params,
-               sims=model.n_sims - start_sims, sim=sim)
+    return Fit(terms=terms, values=values, H=H, p_star=p, chi2_fit=res.cost, chi2_held=chi2_held,
+               score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
+               sd={n: tuple(v) for n, v in sd.items()}, snow_sd=(float(sd_x[0]), float(sd_x[1])))
 
 
 START_GRID = ((0.6, 1.0, 1.6), (0.75, 1.0, 1.33))   # x measured H, x measured p*
@@ -322,10 +362,10 @@ def best_start(model: Model, eff: Effects, points) -> tuple:
     return points[int(np.argmin(costs))]
 
 
-def _refit_job(run, law, obs, config, effect, H0, p0, theta0, max_sims):
+def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims):
     """One candidate's refit in a worker process (its own Model and cache)."""
     m = Model(run, law, obs, config=config, pool=None)
-    f = fit_model(m, effect, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims)
+    f = fit_model(m, terms, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims)
     return f, m.n_sims
 
 
@@ -474,12 +514,9 @@ def separating_measurement(names) -> str:
     return "speed and penetration measurements along the track (times, groove depth)"
 
 
-def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
-             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
-             n_refit: int = 3, final_config=FINAL_CONFIG) -> dict:
-    """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
-    wall0 = time.perf_counter()
-    run = load_run(run)
+def check_candidates(baseline: str, candidates) -> list:
+    """The candidate terms (default: the whole library; plastic_snow for an elastic baseline
+    only), checked."""
     if baseline not in ("elastic", "hypoplastic"):
         raise DiagnosisError(f"unknown baseline {baseline!r}: use elastic or hypoplastic")
     cands = list(candidates) if candidates else [n for n in LIBRARY if not (n == "plastic_snow" and baseline == "hypoplastic")]
@@ -489,6 +526,182 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         if n == "plastic_snow" and baseline == "hypoplastic":
             raise DiagnosisError("plastic_snow is a candidate for an elastic baseline only "
                                  "(the hypoplastic law has it)")
+    return cands
+
+
+def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
+    """Step 1: H and p* of the baseline law, from the best of the start grid, continued once from
+    its best point with a candidate's budget (every candidate's refit also continues the snow
+    fit, so without this an unconverged baseline would make any extra parameter look useful)."""
+    run, obs, survey = model.run, model.obs, model.obs.survey
+    H0, p0 = best_start(model, Effects(), start_grid(run))
+    base = fit_model(model, None, H0=H0, p0=p0, max_sims=max_sims)
+    cont = fit_model(model, None, H0=base.H, p0=base.p_star, max_sims=max_sims_continue)
+    if cont.chi2_fit < base.chi2_fit:
+        base = cont
+    if obs.noise_source.startswith("default") and base.sim is not None:
+        est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
+        obs.set_noise(noise_pos=max(est, 0.01))
+        obs.noise_source = f"estimated from the residual's roughness ({est:.3f} m)"
+    return base
+
+
+def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool) -> list:
+    """Which candidates to refit: the n_refit most promising (a law switch always at the first
+    step), and without point times every speed effect once one of them is among them."""
+    order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
+    always = [n for n in order if PARAM[n].get("from_measured")] if first else []
+    names = (always + [n for n in order if screen[n]["predicted_gain"] > 0
+                       and n not in always])[:max(n_refit, len(always))]
+    if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
+        # without point times the speed effects leave nearly the same signature (DESIGN 8):
+        # refit them all, so that the verdict can name the group they form
+        names += [n for n in SPEED_EFFECTS if n in cands and n not in names]
+    return names
+
+
+def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int) -> dict:
+    """Each candidate refitted together with the terms of ``cur`` and the snow, from their fitted
+    values and the screening's estimate, side by side in the pool (one refit per worker: a fit's
+    own Jacobian columns would keep only some of the cores busy). {name: Fit}."""
+    run, obs = model.run, model.obs
+    args = {}
+    for n in names:
+        H0, p0 = cur.H, cur.p_star
+        theta0 = dict(cur.values)
+        theta0[n] = tuple(screen[n]["theta"])
+        if PARAM[n].get("from_measured"):
+            # a law switch: the best of the start grid and the current snow
+            H0, p0 = best_start(model, effects_of(theta0), start_grid(run) + [(cur.H, cur.p_star)])
+        args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims)
+    if model.pool is not None and len(names) > 1:
+        futs = {n: model.pool.submit(_refit_job, *a) for n, a in args.items()}
+        done = {n: f.result() for n, f in futs.items()}
+    else:
+        done = {n: _refit_job(*a) for n, a in args.items()}
+    fits = {}
+    for n, (f, k) in done.items():
+        fits[n] = f
+        model.n_sims += k
+        for _ in range(k):
+            if model.report:
+                model.report()
+    return fits
+
+
+def _group(best: Fit, ranked: list, cur_score: float, obs: Observations) -> list:
+    """The candidates the data cannot separate from ``best`` (names, best first)."""
+    limit = 2 if obs.sigma_t else 3
+    gain = cur_score - best.score
+    # without point times the speed effects differ only where the skis skid, by less than the
+    # refits' own error: those that remove nearly as much as the winner (SPEED_SHARE of its
+    # gain) join its group
+    speed = not obs.sigma_t and best.effect in SPEED_EFFECTS
+    return [f.effect for f in ranked if f.score - best.score < GROUP_DELTA
+            or (speed and f.effect in SPEED_EFFECTS and cur_score - f.score >= SPEED_SHARE * gain)][:limit]
+
+
+def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int, max_sims: int,
+                 max_terms: int, final_config, at_noise: bool, chi2_per: float, log) -> list:
+    """Steps 3-6: screening, refits and the decision, first for one term, then for each further
+    term with those found so far in the model (forward selection). Returns the steps: dicts with
+    the screening, the refitted fits, the decision (``term``: a name, a group list or None;
+    ``note``) and the chosen fit."""
+    obs = model.obs
+    steps, cur, remaining = [], base, list(cands)
+    for level in range(max_terms):
+        first = level == 0
+        screen = screen0 if first else _screen(model, cur, remaining)
+        names = _refit_names(screen, remaining, n_refit if first else NEXT_REFITS, obs, first)
+        log(("screening: " if first else f"term {level + 1}, screening with {', '.join(cur.terms)}: ")
+            + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}"
+                        for n in sorted(screen, key=lambda n: -screen[n]["predicted_gain"])))
+        if not names:
+            if first:
+                term, note, winner = _verdict(base, {}, at_noise, obs, chi2_per)
+                steps.append(dict(screen=screen, fits={}, term=term, note=note, fit=winner))
+            break
+        log(f"refits: {', '.join(names)} ...")
+        fits = refit_candidates(model, cur, names, screen, max_sims=max_sims)
+        if final_config is not None:
+            rescore_converged(model, list(fits.values()), config=final_config)
+        if first:
+            term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per, provisional=max_terms > 1)
+            if note == "weak":
+                # on its own it removes less than half of the excess: kept while further terms
+                # are sought; judged with them at the end (explained_share)
+                ranked = sorted(fits.values(), key=lambda f: f.score)
+                group = _group(winner, ranked, base.score, obs)
+                term = group if len(group) > 1 else winner.effect
+                note = ""
+            if winner is None:
+                steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
+                break
+        else:
+            ranked = sorted(fits.values(), key=lambda f: f.score)
+            best = ranked[0]
+            gain = cur.score - best.score
+            if gain < NONE_GAIN:
+                steps.append(dict(screen=screen, fits=fits, term=None, fit=None,
+                                  note=f"no further term gains {NONE_GAIN:g} in score (best: "
+                                       f"{best.effect}, {gain:+.1f})"))
+                break
+            group = _group(best, ranked, cur.score, obs)
+            term, note, winner = (group if len(group) > 1 else best.effect), "", best
+            if len(group) > 1:
+                note = "the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)
+        steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=winner))
+        cur = winner
+        named = term if isinstance(term, list) else [term]
+        remaining = [n for n in remaining if n not in named and n not in cur.terms]
+        if not remaining:
+            break
+    found = [st for st in steps if st["fit"] is not None]
+    if found:
+        excess = base.score - obs.n_obs
+        share = (base.score - found[-1]["fit"].score) / excess if excess > 0 else 0.0
+        if share < EXPLAINED_MIN:
+            terms = " + ".join("/".join(t) if isinstance(t, list) else t for t in (st["term"] for st in found))
+            steps.insert(0, dict(screen=steps[0]["screen"], fits=steps[0]["fits"], term="unexplained",
+                                 fit=None, unexplained=True,
+                                 note=f"the best terms found ({terms}) remove {100 * max(share, 0):.0f} % of "
+                                      "the excess chi^2 (less than half)"))
+    return steps
+
+
+def attribution_flags(run, steps: list, final: Fit | None) -> list:
+    """What the verdict cannot vouch for: close alternatives to a term found, a group mixing a
+    construction term with an effect, the final snow's tension beyond TENSION_FLAG sigma (the
+    terms may stand in for something the library lacks)."""
+    flags = []
+    for st in steps:
+        win = st.get("fit")
+        if win is None:
+            continue
+        named = st["term"] if isinstance(st["term"], list) else [st["term"]]
+        if len(named) > 1 and len({EFFECTS[n].construction for n in named}) > 1:
+            flags.append(f"{' / '.join(named)}: a construction estimate and an effect leave the same "
+                         "track here; which one acts the survey cannot say")
+        close = [(f.effect, f.score - win.score) for f in st["fits"].values()
+                 if f.effect not in named and f.score - win.score < CLOSE_DELTA]
+        for name, d in sorted(close, key=lambda x: x[1]):
+            flags.append(f"{win.effect}: {name} fits nearly as well (score +{d:.1f})")
+    if final is not None:
+        tn = tension_sigma(run, final.H, final.p_star)
+        worst = max(tn, key=lambda k: abs(tn[k]))
+        if abs(tn[worst]) > TENSION_FLAG:
+            flags.append(f"the fitted snow's {'H' if worst == 'H' else 'p*'} is {tn[worst]:+.1f} sigma from its "
+                         "measurement: the terms found may stand in for something the library lacks")
+    return flags
+
+
+def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
+             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
+             n_refit: int = 3, final_config=FINAL_CONFIG, max_terms: int = MAX_TERMS) -> dict:
+    """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
+    wall0 = time.perf_counter()
+    run = load_run(run)
+    cands = check_candidates(baseline, candidates)
     obs = observations(run, survey)
     log = log or (lambda m: None)
     workers = default_workers() if workers is None else workers
@@ -504,98 +717,31 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         model = Model(run, baseline, obs, config=config, pool=pool)
         if bar is not None:
             def tick():
+                if bar.n >= bar.total:
+                    bar.total += 10
                 bar.update(1)
             model.report = tick
-        # 1. baseline
         log(f"baseline {baseline}: fitting H and p* ...")
-        H0, p0 = best_start(model, Effects(), start_grid(run))
-        base = fit_model(model, None, H0=H0, p0=p0, max_sims=max_sims_baseline)
-        # continued from its best point with a candidate's budget: every candidate's refit also
-        # continues the snow fit, so without this an unconverged baseline would make any extra
-        # parameter look useful
-        cont = fit_model(model, None, H0=base.H, p0=base.p_star, max_sims=max_sims_refit)
-        if cont.chi2_fit < base.chi2_fit:
-            base = cont
-        if obs.noise_source.startswith("default") and base.sim is not None:
-            est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
-            obs.set_noise(noise_pos=max(est, 0.01))
-            obs.noise_source = f"estimated from the residual's roughness ({est:.3f} m)"
-        chi2_per, _ = _noise_test(model, base)
-        log(f"baseline: chi2/obs {chi2_per:.1f} (coarse settings)")
-        ranking = []
-        # 2. screening (one simulation per candidate, in parallel)
-        screen = _screen(model, base, cands)
-        order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
-        # a law switch (plastic_snow) is always refitted: one probe at the baseline's snow, which
-        # compensates the missing law, cannot predict what it does at its own snow
-        always = [n for n in order if PARAM[n].get("from_measured")]
-        refit_names = (always + [n for n in order if screen[n]["predicted_gain"] > 0
-                                 and n not in always])[:max(n_refit, len(always))]
-        if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in refit_names):
-            # without point times the speed effects leave nearly the same signature (DESIGN 8):
-            # refit them all, so that the verdict can name the group they form
-            refit_names += [n for n in SPEED_EFFECTS if n in cands and n not in refit_names]
-        if bar is not None and len(refit_names) > n_refit:
-            bar.total += (len(refit_names) - n_refit) * max_sims_refit
-            bar.refresh()
-        log("screening: " + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}" for n in order))
-        # 3. refits
-        fits = {}
-        starts = {}
-        for n in refit_names:
-            H0, p0 = base.H, base.p_star
-            if PARAM[n].get("from_measured"):
-                # a law switch: the best of the start grid and the baseline's snow
-                H0, p0 = best_start(model, _effects_for(n, screen[n]["theta"]),
-                                    start_grid(run) + [(base.H, base.p_star)])
-            starts[n] = (H0, p0)
-        # the refits run side by side, one per worker (each simulates serially): a fit's own
-        # Jacobian columns would keep only some of the cores busy
-        log(f"refits: {', '.join(refit_names)} ...")
-        args = {n: (run, baseline, obs, config, n, *starts[n], screen[n]["theta"], max_sims_refit)
-                for n in refit_names}
-        if pool is not None and len(refit_names) > 1:
-            futs = {n: pool.submit(_refit_job, *a) for n, a in args.items()}
-            done = {n: f.result() for n, f in futs.items()}
-        else:
-            done = {n: _refit_job(*a) for n, a in args.items()}
-        for n, (f, k) in done.items():
-            fits[n] = f
-            model.n_sims += k
-            for _ in range(k):
-                if model.report:
-                    model.report()
-        if final_config is not None:
-            log("converged simulations of the baseline and the refitted candidates ...")
-            rescore_converged(model, [base] + list(fits.values()), config=final_config)
+        base = fit_baseline(model, max_sims=max_sims_baseline, max_sims_continue=max_sims_refit)
         chi2_per, at_noise = _noise_test(model, base)
-        loc = where(model, base)
-        before = _metrics(base, survey)
-        for n in cands:
-            f = fits.get(n)
-            row = {"effect": n, "screened_gain": screen[n]["predicted_gain"], "refitted": f is not None}
-            if f is not None:
-                m = _metrics(f, survey)
-                row.update(params=dict(zip(EFFECTS[n].params, [float(v) for v in f.theta])),
-                           score=f.score, score_gain=base.score - f.score,
-                           max_deviation_after_m=m["max_deviation_m"],
-                           heldout_rms_after_m=_heldout_rms(f, model),
-                           run_time_error_after_s=m["run_time_error_s"], time_rms_after_s=m["time_rms_s"],
-                           tension_sigma=tension_sigma(run, f.H, f.p_star),
-                           fitted_snow={"H_N_mm3": f.H / 1e9, "p_star_kPa": f.p_star / 1e3})
-            else:
-                row.update(params=dict(zip(EFFECTS[n].params, [float(v) for v in screen[n]["theta"]])),
-                           score=None, score_gain=None, max_deviation_after_m=None,
-                           heldout_rms_after_m=None)
-            ranking.append(row)
-        ranking.sort(key=lambda r: (r["score"] is None, r["score"] if r["score"] is not None else -r["screened_gain"]))
-        verdict, group_note, winner = _verdict(base, fits, at_noise, obs, chi2_per)
+        log(f"baseline: chi2/obs {chi2_per:.1f} (fit settings)")
+        screen0 = _screen(model, base, cands)
+        if final_config is not None:
+            rescore_converged(model, [base], config=final_config)
+        chi2_per, at_noise = _noise_test(model, base)
+        steps = select_terms(model, base, cands, screen0, n_refit=n_refit, max_sims=max_sims_refit,
+                             max_terms=max_terms, final_config=final_config, at_noise=at_noise,
+                             chi2_per=chi2_per, log=log)
+        found = [st for st in steps if st["fit"] is not None]
+        if steps and steps[0].get("unexplained"):
+            found = []
+        final = found[-1]["fit"] if found else None
+        first = found[0]["fit"] if found else None
         same_snow = None
-        if winner is not None and final_config is not None:
-            # the paper's comparison: the baseline law at the winner's (fitted) snow
-            case = Case(run, baseline, winner.H, winner.p_star, config=final_config,
-                        on_divergence="stop")
-            sim = _safe_sim(case)
+        if first is not None and final_config is not None:
+            # the paper's comparison: the baseline law at the first term's (fitted) snow
+            sim = _safe_sim(Case(run, baseline, first.H, first.p_star, config=final_config,
+                                 on_divergence="stop"))
             if sim is not None:
                 same_snow = compare(sim.ref, survey.xy).max_deviation
     finally:
@@ -603,20 +749,105 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
             pool.shutdown()
         if bar is not None:
             bar.close()
-    after = _metrics(winner, survey) if winner is not None else before
+    return _document(run, survey, baseline, model, base, steps, final, same_snow, config,
+                     final_config, cands, time.perf_counter() - wall0)
+
+
+def _params(fit: Fit, name: str) -> dict:
+    return dict(zip(EFFECTS[name].params, [float(v) for v in fit.values[name]]))
+
+
+def _params_sd(fit: Fit, name: str) -> dict:
+    return dict(zip(EFFECTS[name].params, [float(v) for v in fit.sd.get(name, ())]))
+
+
+def _document(run, survey, baseline, model, base, steps, final, same_snow, config, final_config,
+              cands, wall) -> dict:
+    """Step 7: the JSON document (DESIGN 9) from the steps."""
+    obs = model.obs
+    chi2_per, _ = _noise_test(model, base)
+    loc = where(model, base)
+    before = _metrics(base, survey)
+    first = steps[0] if steps else {"screen": {}, "fits": {}, "term": "unexplained", "note": ""}
+    ranking = []
+    for n in cands:
+        f = first["fits"].get(n)
+        sc = first["screen"].get(n, {"predicted_gain": None, "theta": PARAM[n]["start"]})
+        row = {"effect": n, "construction": EFFECTS[n].construction,
+               "screened_gain": sc["predicted_gain"], "refitted": f is not None}
+        if f is not None:
+            m = _metrics(f, survey)
+            row.update(params=_params(f, n), params_sd=_params_sd(f, n),
+                       score=f.score, score_gain=base.score - f.score,
+                       max_deviation_after_m=m["max_deviation_m"],
+                       heldout_rms_after_m=_heldout_rms(f, model),
+                       run_time_error_after_s=m["run_time_error_s"], time_rms_after_s=m["time_rms_s"],
+                       tension_sigma=tension_sigma(run, f.H, f.p_star),
+                       fitted_snow={"H_N_mm3": f.H / 1e9, "p_star_kPa": f.p_star / 1e3})
+        else:
+            row.update(params=dict(zip(EFFECTS[n].params, [float(v) for v in sc["theta"]])),
+                       score=None, score_gain=None, max_deviation_after_m=None,
+                       heldout_rms_after_m=None)
+        ranking.append(row)
+    ranking.sort(key=lambda r: (r["score"] is None, r["score"] if r["score"] is not None
+                                else -(r["screened_gain"] or 0.0)))
+    unexplained = bool(steps) and steps[0].get("unexplained", False)
+    tried = [st for st in steps if st["fit"] is not None]
+    found = [] if unexplained else tried
+    terms = [st["term"] for st in found]
+    if not found:
+        verdict = first["term"]
+    elif len(found) == 1:
+        verdict = terms[0]
+    else:
+        verdict = terms
+    note = "; ".join(st["note"] for st in found if st.get("note")) if found else first.get("note", "")
+    waterfall = [{"terms": [], "added": None, "score": base.score,
+                  "max_deviation_m": before["max_deviation_m"], "rms_m": before["rms_m"],
+                  "heldout_rms_m": _heldout_rms(base, model), "run_time_error_s": before["run_time_error_s"],
+                  "time_rms_s": before["time_rms_s"], "shrink_max_deviation": 1.0,
+                  "fitted_snow": {"H_N_mm3": base.H / 1e9, "p_star_kPa": base.p_star / 1e3,
+                                  "H_rel_sd": base.snow_sd[0], "p_star_rel_sd": base.snow_sd[1]},
+                  "params": {}, "params_sd": {}}]
+    for st in tried:
+        f = st["fit"]
+        m = _metrics(f, survey)
+        waterfall.append({
+            "terms": list(f.terms), "added": st["term"], "kept": not unexplained, "score": f.score,
+            "max_deviation_m": m["max_deviation_m"], "rms_m": m["rms_m"],
+            "heldout_rms_m": _heldout_rms(f, model), "run_time_error_s": m["run_time_error_s"],
+            "time_rms_s": m["time_rms_s"],
+            "shrink_max_deviation": shrink_ratio(before["max_deviation_m"], m["max_deviation_m"]),
+            "fitted_snow": {"H_N_mm3": f.H / 1e9, "p_star_kPa": f.p_star / 1e3,
+                            "H_rel_sd": f.snow_sd[0], "p_star_rel_sd": f.snow_sd[1]},
+            "params": {n: _params(f, n) for n in f.terms},
+            "params_sd": {n: _params_sd(f, n) for n in f.terms}})
+    after = _metrics(final, survey) if final is not None else before
+    named = [n for t in terms for n in (t if isinstance(t, list) else [t])]
     doc = {
         "run": run.name, "baseline": baseline, "verdict": verdict,
-        "verdict_note": group_note,
+        "verdict_kind": ("terms" if len(found) > 1 else "group" if found and isinstance(terms[0], list)
+                         else "effect" if found else verdict),
+        "verdict_terms": terms, "verdict_note": note,
+        "construction_only": bool(named) and all(EFFECTS[n].construction for n in named),
+        "attribution_flags": attribution_flags(run, found, final),
+        "waterfall": waterfall,
         "where": [{"s_from_m": iv["s_from_m"], "s_to_m": iv["s_to_m"]} for iv in loc["intervals"]],
         "where_detail": loc,
         "ranking": ranking,
+        "further_steps": [{"screened": {n: v["predicted_gain"] for n, v in st["screen"].items()},
+                           "refitted": {n: {"score": f.score, "params": _params(f, n),
+                                            "params_sd": _params_sd(f, n)}
+                                        for n, f in st["fits"].items()},
+                           "term": st["term"], "note": st.get("note", "")}
+                          for st in steps[(2 if unexplained else 1):]],
         "baseline_fit": {"H_N_mm3": base.H / 1e9, "p_star_kPa": base.p_star / 1e3,
                          "tension_sigma": tension_sigma(run, base.H, base.p_star), "score": base.score,
                          "chi2_per_observation": chi2_per},
         "max_deviation_before_m": before["max_deviation_m"], "max_deviation_after_m": after["max_deviation_m"],
         "rms_before_m": before["rms_m"], "rms_after_m": after["rms_m"],
         "heldout_rms_before_m": _heldout_rms(base, model),
-        "heldout_rms_after_m": _heldout_rms(winner, model) if winner is not None else _heldout_rms(base, model),
+        "heldout_rms_after_m": _heldout_rms(final, model) if final is not None else _heldout_rms(base, model),
         "run_time_error_before_s": before["run_time_error_s"], "run_time_error_after_s": after["run_time_error_s"],
         "max_deviation_baseline_at_winner_snow_m": same_snow,
         "noise": {"sigma_pos_m": obs.sigma_pos, "source": obs.noise_source, "sigma_run_time_s": obs.sigma_T,
@@ -625,17 +856,17 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
                   "fit_settings_error_source": obs.disc_source},
         "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
                    "has_point_times": survey.t is not None, "run_time_s": survey.run_time},
-        "simulations": model.n_sims + (0 if final_config is None else 1 + len(fits)),
+        "simulations": model.n_sims + (0 if final_config is None or final is None else 1),
         "settings": {"dt_s": config.dt, "n_sub": config.n_sub,
                      "scored_at": None if final_config is None else {"dt_s": final_config.dt, "n_sub": final_config.n_sub}},
-        "wall_time_s": time.perf_counter() - wall0,
+        "wall_time_s": wall,
     }
     if survey.t is not None:
         doc["time_rms_before_s"] = before["time_rms_s"]
         doc["time_rms_after_s"] = after["time_rms_s"]
     doc["shrink"] = _shrink(doc)
-    doc["_sims"] = {"before": base.sim, "after": winner.sim if winner is not None else None,
-                    "winner_effects": winner.effects if winner is not None else Effects()}
+    doc["_sims"] = {"before": base.sim, "after": final.sim if final is not None else None,
+                    "winner_effects": final.effects if final is not None else Effects()}
     return doc
 
 
@@ -657,21 +888,29 @@ def _heldout_rms(fit: Fit, model: Model):
     return compare(track, sv.xy[held]).rms
 
 
-def _screen(model: Model, base: Fit, cands) -> dict:
-    """Predicted chi^2 gain of each candidate from one probe simulation (Gauss-Newton with the
-    effect's column and the snow columns, on all points)."""
-    H, p = base.H, base.p_star
-    r0 = model.residual(base.sim, Effects(), H, p)
-    # snow columns (3 % steps), the probes
-    pts = [(H * 1.04, p, Effects()), (H, p * 1.04, Effects())]
+def _screen(model: Model, cur: Fit, cands) -> dict:
+    """Predicted chi^2 gain of each candidate added to ``cur`` (the baseline, or the terms found
+    so far) from one probe simulation: Gauss-Newton with the candidate's column and the snow
+    columns, on all points, at the fit settings (``cur``'s own point simulated there too: its
+    fit may have run in a worker, and its score at the converged settings)."""
+    H, p = cur.H, cur.p_star
+    E = cur.effects
+
+    def plus(name, theta):
+        v = dict(cur.values)
+        v[name] = tuple(theta)
+        return effects_of(v)
+    pts = [(H, p, E), (H * 1.04, p, E), (H, p * 1.04, E)]
     probes = {}
     for n in cands:
         pr = PARAM[n]["probe"]
         if pr is not None:
             probes[n] = len(pts)
-            pts.append((H, p, _effects_for(n, pr)))
+            pts.append((H, p, plus(n, pr)))
     sims = model.sims(pts)
-    Js = [(model.residual(sims[k], Effects(), *pts[k][:2]) - r0) / 0.04 for k in range(2)]
+    r0 = model.residual(sims[0], E, H, p)
+    Js = [(model.residual(sims[k], E, *pts[k][:2]) - r0) / 0.04 for k in (1, 2)]
+    r_snow = r0 + np.column_stack(Js) @ np.linalg.lstsq(np.column_stack(Js), -r0, rcond=None)[0]
     out = {}
     for n in cands:
         info = PARAM[n]
@@ -680,21 +919,18 @@ def _screen(model: Model, base: Fit, cands) -> dict:
             for k in range(3):
                 th = [0.0, 0.0, 0.0]
                 th[k] = info["scale"][k]
-                e = _effects_for(n, th)
-                cols.append((model.residual(base.sim, e, H, p) - r0) / info["scale"][k])
+                cols.append((model.residual(sims[0], plus(n, th), H, p) - r0) / info["scale"][k])
             base_theta = np.zeros(3)
         else:
             k = probes[n]
             pr = np.array(info["probe"], float)
             st = np.array(info["start"], float)
-            d = pr - st
-            e = _effects_for(n, pr)
-            rp = model.residual(sims[k], e, H, p)
+            rp = model.residual(sims[k], pts[k][2], H, p)
             if n == "plastic_snow":      # a law switch: the probe itself is the candidate
                 out[n] = {"theta": tuple(pr), "predicted_gain": float(r0 @ r0 - rp @ rp),
                           "predicted_score": float(rp @ rp)}
                 continue
-            cols = [(rp - r0) / d[0]]
+            cols = [(rp - r0) / (pr - st)[0]]
             base_theta = st
         J = np.column_stack(Js + cols)
         step, *_ = np.linalg.lstsq(J, -r0, rcond=None)
@@ -703,11 +939,8 @@ def _screen(model: Model, base: Fit, cands) -> dict:
         # a linear extrapolation can run far out (a grip loss is not linear): at most 3 spans
         span = np.array(info["span"], float)
         theta = np.clip(theta, base_theta - 3 * span, base_theta + 3 * span)
-        lo_hi = EFFECTS[n].ranges
-        theta = [min(max(t, lo), hi) for t, (lo, hi) in zip(theta, lo_hi)]
-        r_snow = r0 + np.column_stack(Js) @ np.linalg.lstsq(np.column_stack(Js), -r0, rcond=None)[0]
-        gain = float(r_snow @ r_snow - r1 @ r1)
-        out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": gain,
+        theta = [min(max(t, lo), hi) for t, (lo, hi) in zip(theta, EFFECTS[n].ranges)]
+        out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": float(r_snow @ r_snow - r1 @ r1),
                   "predicted_score": float(r1 @ r1)}
     return out
 
@@ -719,7 +952,12 @@ def _noise_test(model: Model, base: Fit) -> tuple:
     return chi2_per, chi2_per < NONE_CHI2 and float(np.max(np.abs(r))) < NONE_MAX
 
 
-def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per: float = math.inf):
+def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per: float = math.inf,
+             provisional: bool = False):
+    """The first term's verdict: (verdict, note, winning fit or None). With ``provisional``, a
+    winner that gains NONE_GAIN but removes less than EXPLAINED_MIN of the excess chi^2 is
+    returned (with the note "weak") so that further terms may be sought; the caller then checks
+    the share of all terms together."""
     if at_noise:
         return "none", "the baseline's residual is at the survey's noise level", None
     if not fits:
@@ -732,7 +970,10 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per:
         return ("none", f"no candidate improves the score by {NONE_GAIN:g} or more (best: {best.effect}, "
                 f"{gain:+.1f}) and the residual is close to the noise (chi^2 per observation "
                 f"{chi2_per:.1f})", None)
-    if gain <= 0 or excess <= 0 or gain < EXPLAINED_MIN * excess:
+    weak = gain < EXPLAINED_MIN * excess
+    if provisional and weak and gain >= NONE_GAIN and excess > 0:
+        return best.effect, "weak", best
+    if gain <= 0 or excess <= 0 or weak:
         return ("unexplained", f"the best candidate ({best.effect}) removes {100 * max(gain, 0) / max(excess, 1e-9):.0f} % "
                 "of the excess chi^2 (less than half)", None)
     limit = 2 if obs.sigma_t else 3

@@ -17,6 +17,12 @@ def _f(v, fmt=".3f"):
 
 
 def verdict_text(v) -> str:
+    """A verdict in one line (the document, or its ``verdict`` alone): a group as a / b, several
+    terms in the order found as A + B."""
+    if isinstance(v, dict):
+        if v.get("verdict_kind") == "terms":
+            return " + ".join(" / ".join(t) if isinstance(t, list) else t for t in v["verdict"])
+        v = v["verdict"]
     return " / ".join(v) if isinstance(v, list) else str(v)
 
 
@@ -33,7 +39,7 @@ def write(doc: dict, survey, out) -> Path:
                              f"({doc['max_deviation_before_m']:.2f} m)")}
         if sims.get("after") is not None:
             xy = sims["winner_effects"].transform_points(sims["after"].ref)
-            tracks["after"] = (xy, "--", f"+ {verdict_text(doc['verdict'])} ({doc['max_deviation_after_m']:.2f} m)")
+            tracks["after"] = (xy, "--", f"+ {verdict_text(doc)} ({doc['max_deviation_after_m']:.2f} m)")
         figs["track"] = figures.plot_before_after(doc["run"], tracks, survey.xy, out / "track.png")
     rows = [r for r in doc["ranking"]]
     if rows:
@@ -42,9 +48,29 @@ def write(doc: dict, survey, out) -> Path:
          f"Baseline: **{doc['baseline']}** law, snow refitted to the survey "
          f"(H = {doc['baseline_fit']['H_N_mm3']:.3f} N/mm³, p* = {doc['baseline_fit']['p_star_kPa']:.0f} kPa; "
          f"tension H {doc['baseline_fit']['tension_sigma']['H']:+.1f}σ, p* {doc['baseline_fit']['tension_sigma']['p_star']:+.1f}σ).", "",
-         f"## Verdict: **{verdict_text(doc['verdict'])}**", ""]
+         f"## Verdict: **{verdict_text(doc)}**", ""]
     if doc.get("verdict_note"):
         L += [doc["verdict_note"] + ".", ""]
+    if doc.get("construction_only"):
+        L += ["Construction terms only: the survey's ski or sledge differs from our estimated files "
+              "(the fitted factors below); no unmodelled effect is needed.", ""]
+    if doc.get("attribution_flags"):
+        L += ["What the verdict cannot vouch for:", ""] + [f"* {x}" for x in doc["attribution_flags"]] + [""]
+    wf = doc.get("waterfall", [])
+    if len(wf) > 1:
+        L += ["### Waterfall: the gap after each term", "",
+              "| step | fitted (± 1 sd from the fit's Jacobian) | score | Eq. 8 [m] | held-out RMS [m] | run-time err [s] | shrink |",
+              "|---|---|---|---|---|---|---|"]
+        for k, w in enumerate(wf):
+            name = "baseline" if w["added"] is None else "+ " + verdict_text(w["added"])
+            fitted = "; ".join(
+                f"{n} " + ", ".join(f"{v:.3g} ± {w['params_sd'][n].get(q, float('nan')):.2g}" for q, v in pv.items())
+                for n, pv in w["params"].items()) or (f"H {w['fitted_snow']['H_N_mm3']:.3f} N/mm³, "
+                                                      f"p* {w['fitted_snow']['p_star_kPa']:.0f} kPa")
+            L.append(f"| {name} | {fitted} | {w['score']:.1f} | {_f(w['max_deviation_m'])} | "
+                     f"{_f(w['heldout_rms_m'])} | {_f(w['run_time_error_s'])} | "
+                     f"{_f(w['shrink_max_deviation'], '.1f')}x |")
+        L.append("")
     L += ["| | before | after |", "|---|---|---|",
           f"| Eq. 8 max deviation [m] | {_f(doc['max_deviation_before_m'])} | {_f(doc['max_deviation_after_m'])} |",
           f"| RMS distance [m] | {_f(doc['rms_before_m'])} | {_f(doc['rms_after_m'])} |",

@@ -167,9 +167,16 @@ def _cmd_diagnose(args) -> int:
     out = Path(args.out or Path("results") / f"diagnose_{run.name}")
     report = write(doc, survey, out)
     print(f"{run.name} against {survey.path} (baseline {args.baseline}): verdict "
-          f"{verdict_text(doc['verdict'])}")
+          f"{verdict_text(doc)}")
     if doc.get("verdict_note"):
         print(f"  {doc['verdict_note']}")
+    for w in doc.get("waterfall", [])[1:]:
+        print(f"  + {verdict_text(w['added'])}: Eq. 8 {w['max_deviation_m']:.3f} m "
+              f"({_f(w['shrink_max_deviation'], '.1f')}x), " + "; ".join(
+                  f"{n} " + ", ".join(f"{v:.3g} +- {w['params_sd'][n].get(q, float('nan')):.2g}"
+                                      for q, v in pv.items()) for n, pv in w["params"].items()))
+    for flag in doc.get("attribution_flags", []):
+        print(f"  note: {flag}")
     for iv in doc["where_detail"]["intervals"]:
         print(f"  beyond the noise from {iv['s_from_m']:.1f} to {iv['s_to_m']:.1f} m ({iv['direction']}, "
               f"{iv['phase']}, peak {iv['peak_offset_m']:+.2f} m)")
@@ -187,7 +194,8 @@ def _cmd_diagnose_benchmark(args) -> int:
     if args.cases < 1:
         raise UserError(f"--cases must be at least 1, got {args.cases}")
     run_benchmark(args.cases, args.seed, json_path=args.json, out=args.out, quick=args.quick,
-                  progress=not args.quiet, evidence_fit=False if args.no_evidence else None)
+                  progress=not args.quiet, evidence_fit=False if args.no_evidence else None,
+                  population=args.population)
     return 0
 
 
@@ -337,8 +345,14 @@ def build_parser() -> argparse.ArgumentParser:
     db.add_argument("--json", help="write the cases, verdicts and matrix as JSON")
     db.add_argument("--out", help="folder for the cases' surveys and diagnoses")
     db.add_argument("--quick", action="store_true", help="coarse settings (the CI-sized version)")
+    db.add_argument("--population", choices=("perturbed", "own"), default="perturbed",
+                    help="perturbed: surveys of a perturbed simulator (modelling choices and "
+                         "construction values drawn per case; benchmark v2, the default); own: "
+                         "surveys of our own model (the first benchmark)")
     db.add_argument("--no-evidence", action="store_true",
-                    help="skip the truth-evidence fit after each library case (about 10 simulations)")
+                    help="own population: skip the truth-evidence fit after each library case "
+                         "(about 10 simulations; the perturbed population always runs it: its "
+                         "floor needs it)")
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "

@@ -1,6 +1,7 @@
 """Issue 6: the gap diagnosis's input checks, the blind benchmark's case design and scoring rules,
 a tests-sized benchmark run and the paper's case (XT, elastic baseline -> plastic_snow). The
 full 24-case benchmark is the documented command (README, "Gap diagnosis")."""
+import math
 import subprocess
 import sys
 
@@ -218,3 +219,70 @@ def test_paper_case_xt_elastic_baseline_lacks_plastic_snow(tmp_path):
     # it opens after the start and grows: a steady drift, as the paper saw
     assert "drift" in doc["where_detail"]["growth"]["shape"]
     assert doc["where_detail"]["growth"]["last_third_mean_abs_m"] > 3 * doc["where_detail"]["growth"]["first_third_mean_abs_m"]
+
+
+def test_perturbed_benchmark_cases_and_rules():
+    """Benchmark v2's population and its rulings (the issue's): 24 cases from a fixed seed with
+    nuisance-only, one-effect, two-effect, outside and paper cases, every physics effect, half
+    with point times, each with its own perturbed simulator within the stated ranges; the
+    scoring rules on hand-made verdicts."""
+    from harness.benchmark import PHYSICS, correct_perturbed, make_perturbed_cases
+    cases = make_perturbed_cases(24, seed=0)
+    kinds = [c["kind"] for c in cases]
+    assert {k: kinds.count(k) for k in set(kinds)} == {"none": 4, "outside": 3, "two": 5, "paper": 2, "one": 10}
+    assert set(PHYSICS) <= {n for c in cases for n in c["effects"]}
+    assert sum(c["times"] for c in cases) == 12
+    for c in cases:
+        f = c["form"]
+        assert 0.85 <= f["bend_scale_fore"] <= 1.15 and 0.75 <= f["camber_scale"] <= 1.25
+        assert abs(f["com_height_offset"]) <= 0.02 and f["binding"] in ("block", "plate")
+        assert (c["baseline"] == "elastic") == (c["kind"] == "paper")
+    one = {"kind": "one", "truth_terms": ["air_drag"], "truth_evidence_chi2": 80.0}
+    assert correct_perturbed(one, {"verdict": "air_drag", "verdict_terms": ["air_drag"]})
+    # construction terms may join (the perturbed ski is not ours); an extra physics term may not
+    assert correct_perturbed(one, {"verdict": ["camber", "air_drag"], "verdict_terms": ["camber", "air_drag"]})
+    assert not correct_perturbed(one, {"verdict": ["air_drag", "slope_offset"],
+                                       "verdict_terms": ["air_drag", "slope_offset"]})
+    assert correct_perturbed(one, {"verdict": ["air_drag", "speed_friction"],        # a group
+                                   "verdict_terms": [["air_drag", "speed_friction"]]})
+    assert not correct_perturbed(one, {"verdict": "none", "verdict_terms": []})
+    assert correct_perturbed(dict(one, truth_evidence_chi2=10.0), {"verdict": "none", "verdict_terms": []})
+    two = {"kind": "two", "truth_terms": ["air_drag", "edge_angle_offset"], "truth_evidence_chi2": 300.0}
+    assert correct_perturbed(two, {"verdict": ["edge_angle_offset", "air_drag"],
+                                   "verdict_terms": ["edge_angle_offset", "air_drag"]})
+    assert not correct_perturbed(two, {"verdict": "edge_angle_offset", "verdict_terms": ["edge_angle_offset"]})
+    none = {"kind": "none", "truth_terms": []}
+    assert correct_perturbed(none, {"verdict": "none", "verdict_terms": []})
+    assert correct_perturbed(none, {"verdict": "camber", "verdict_terms": ["camber"]})
+    assert not correct_perturbed(none, {"verdict": "air_drag", "verdict_terms": ["air_drag"]})
+    out = {"kind": "outside", "truth_terms": []}
+    assert not correct_perturbed(out, {"verdict": "snow_gradient", "verdict_terms": ["snow_gradient"],
+                                       "attribution_flags": []})
+    assert correct_perturbed(out, {"verdict": "snow_gradient", "verdict_terms": ["snow_gradient"],
+                                   "attribution_flags": ["the fitted snow's H is +3.5 sigma ..."]})
+
+
+def test_forward_selection_names_two_effects_with_their_waterfall():
+    """Several effects at once: an XT survey of our own model with a survey-frame error (0.3 m,
+    -0.2 m, 1 deg) and air drag CdA 0.5 (point times, 3 cm noise) is diagnosed (a short
+    candidate list and small budgets to keep it cheap) as the ordered list of both, the score
+    falling at each step of the waterfall and the gap shrinking, each fitted strength with a
+    finite standard deviation and within 3 of them (or 30 %) of the truth."""
+    from harness.synth import survey_from_result
+    truth = Effects(survey_bias=(0.3, -0.2, 1.0), air_drag=0.5)
+    res = simulate("XT", effects=truth, progress=False)
+    survey, _ = survey_from_result(res, truth, noise=0.03, spacing=2.0, times=True, seed=5)
+    survey.meta.update({"run": "XT", "noise_m": "0.03"})
+    doc = diagnose("XT", survey, candidates=["survey_bias", "air_drag", "slope_offset"],
+                   progress=False, max_sims_baseline=6, max_sims_refit=7, n_refit=2, log=print)
+    print(doc["verdict"], [(w["added"], w["max_deviation_m"], w["params"], w["params_sd"]) for w in doc["waterfall"]])
+    assert doc["verdict_kind"] == "terms" and set(doc["verdict"]) == {"survey_bias", "air_drag"}
+    wf = doc["waterfall"]
+    assert [w["added"] for w in wf] == [None, *doc["verdict"]]
+    assert wf[0]["score"] > wf[1]["score"] > wf[2]["score"]
+    assert wf[-1]["max_deviation_m"] < wf[0]["max_deviation_m"]
+    fitted, sd = wf[-1]["params"], wf[-1]["params_sd"]
+    for name, param, true in (("survey_bias", "dx", 0.3), ("survey_bias", "rot_deg", 1.0),
+                              ("air_drag", "CdA", 0.5)):
+        v, s = fitted[name][param], sd[name][param]
+        assert math.isfinite(s) and s > 0 and abs(v - true) < max(3 * s, 0.3 * abs(true))
