@@ -84,6 +84,9 @@ SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
 SPEED_SHARE = 0.9        # without point times: a speed effect removing this share of the winner's gain is grouped
 MAX_TERMS = 3            # terms a forward selection may find
 NEXT_REFITS = 2          # candidates refitted with the terms found so far, per further step
+NEXT_SCREEN = 8          # candidates screened again per further step (the first screening's best)
+NEXT_SIMS = 7            # simulations of such a refit (it starts from the terms' fitted values)
+NEXT_MIN_GAIN = 0.5 * NONE_GAIN   # predicted gain a candidate needs to be refitted at a further step
 CLOSE_DELTA = 10.0       # a candidate scoring within this of the winner is reported as a close alternative
 TENSION_FLAG = 3.0       # sigma: the snow's tension beyond which the attribution is flagged
 
@@ -384,6 +387,14 @@ def score_of(model: Model, H, p, eff: Effects, sim, n_params: int):
     return chi2_held, score
 
 
+def same_dynamics(a, b) -> bool:
+    """Two EngineConfigs that simulate the same track (they differ at most in what is recorded
+    and checked: the record interval, the energy check); then a fit's simulation need not be
+    repeated at the other (measured: the same run time and track to the bit)."""
+    from dataclasses import replace
+    return replace(a, record_interval=b.record_interval, energy_check=b.energy_check) == b
+
+
 def rescore_converged(model: Model, fits: list, config=FINAL_CONFIG) -> None:
     """Simulate each fit's point at the converged settings (in parallel) and score with those
     tracks: the fits' coarse settings have a discretisation error of their own (a few cm) that an
@@ -548,10 +559,13 @@ def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
 
 def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool) -> list:
     """Which candidates to refit: the n_refit most promising (a law switch always at the first
-    step), and without point times every speed effect once one of them is among them."""
+    step; at a further step only those predicted to gain NEXT_MIN_GAIN, since a further term
+    must gain NONE_GAIN to be kept), and without point times every speed effect once one of
+    them is among them."""
     order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
     always = [n for n in order if PARAM[n].get("from_measured")] if first else []
-    names = (always + [n for n in order if screen[n]["predicted_gain"] > 0
+    floor = 0.0 if first else NEXT_MIN_GAIN
+    names = (always + [n for n in order if screen[n]["predicted_gain"] > floor
                        and n not in always])[:max(n_refit, len(always))]
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):
@@ -611,8 +625,17 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
     steps, cur, remaining = [], base, list(cands)
     for level in range(max_terms):
         first = level == 0
-        screen = screen0 if first else _screen(model, cur, remaining)
-        names = _refit_names(screen, remaining, n_refit if first else NEXT_REFITS, obs, first)
+        if first:
+            screen = screen0
+        else:
+            # the candidates the first screening found promising (at most NEXT_SCREEN of them,
+            # and the speed effects without point times, which only a group can name)
+            keep = sorted((n for n in remaining if screen0.get(n, {}).get("predicted_gain", 1.0) > 0),
+                          key=lambda n: -screen0.get(n, {}).get("predicted_gain", 0.0))[:NEXT_SCREEN]
+            if obs.sigma_t is None:
+                keep += [n for n in SPEED_EFFECTS if n in remaining and n not in keep]
+            screen = _screen(model, cur, keep)
+        names = _refit_names(screen, list(screen), n_refit if first else NEXT_REFITS, obs, first)
         log(("screening: " if first else f"term {level + 1}, screening with {', '.join(cur.terms)}: ")
             + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}"
                         for n in sorted(screen, key=lambda n: -screen[n]["predicted_gain"])))
@@ -622,7 +645,8 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 steps.append(dict(screen=screen, fits={}, term=term, note=note, fit=winner))
             break
         log(f"refits: {', '.join(names)} ...")
-        fits = refit_candidates(model, cur, names, screen, max_sims=max_sims)
+        fits = refit_candidates(model, cur, names, screen,
+                                max_sims=max_sims if first else min(max_sims, NEXT_SIMS))
         if final_config is not None:
             rescore_converged(model, list(fits.values()), config=final_config)
         if first:
@@ -697,7 +721,7 @@ def attribution_flags(run, steps: list, final: Fit | None) -> list:
 
 def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
              config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
-             n_refit: int = 3, final_config=FINAL_CONFIG, max_terms: int = MAX_TERMS) -> dict:
+             n_refit: int = 2, final_config=FINAL_CONFIG, max_terms: int = MAX_TERMS) -> dict:
     """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
     wall0 = time.perf_counter()
     run = load_run(run)
@@ -726,11 +750,14 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         chi2_per, at_noise = _noise_test(model, base)
         log(f"baseline: chi2/obs {chi2_per:.1f} (fit settings)")
         screen0 = _screen(model, base, cands)
-        if final_config is not None:
-            rescore_converged(model, [base], config=final_config)
+        # the fits' own settings may be the converged ones (since the fast engine they are, but
+        # for the record interval): then their scores stand and nothing is simulated again
+        rescore = None if final_config is None or same_dynamics(config, final_config) else final_config
+        if rescore is not None:
+            rescore_converged(model, [base], config=rescore)
         chi2_per, at_noise = _noise_test(model, base)
         steps = select_terms(model, base, cands, screen0, n_refit=n_refit, max_sims=max_sims_refit,
-                             max_terms=max_terms, final_config=final_config, at_noise=at_noise,
+                             max_terms=max_terms, final_config=rescore, at_noise=at_noise,
                              chi2_per=chi2_per, log=log)
         found = [st for st in steps if st["fit"] is not None]
         if steps and steps[0].get("unexplained"):
