@@ -247,6 +247,13 @@ def truth_evidence(case: dict, survey: Track, doc: dict, pool=None, max_sims: in
     kind = case["truth"]
     if kind not in LIBRARY or not case.get("params"):
         return None
+    return _evidence(case, survey, doc, {kind: tuple(case["params"])}, pool, max_sims)
+
+
+def _evidence(case: dict, survey: Track, doc: dict, truth: dict, pool, max_sims: int) -> float:
+    """The chi^2 that the terms ``truth`` ({name: values}) remove when they are fitted with the
+    snow from those values (a law switch from the truth's snow), on the diagnosis's fit points
+    with its noise, fit-settings error and priors, against its baseline at its fitted snow."""
     run = load_run(case["run"])
     obs = observations(run, survey)
     nz = doc["noise"]
@@ -256,10 +263,10 @@ def truth_evidence(case: dict, survey: Track, doc: dict, pool=None, max_sims: in
     H, p = doc["baseline_fit"]["H_N_mm3"] * 1e9, doc["baseline_fit"]["p_star_kPa"] * 1e3
     (sim0,) = model.sims([(H, p, Effects())])
     r0 = model.residual(sim0, Effects(), H, p, mask=~obs.held)
-    if kind == "plastic_snow":
+    if "plastic_snow" in truth:
         snow = run.paper_snow()
         H, p = snow.H, snow.p_star
-    fit = fit_model(model, kind, H0=H, p0=p, theta0=tuple(case["params"]), max_sims=max_sims, score=False)
+    fit = fit_model(model, tuple(truth), H0=H, p0=p, theta0=dict(truth), max_sims=max_sims, score=False)
     return float(r0 @ r0 - fit.chi2_fit)
 
 
@@ -419,25 +426,11 @@ def evidence_perturbed(case: dict, survey: Track, doc: dict, pool=None, max_sims
     diagnosis's fit points, noise and priors) that the true library effects remove, refitted
     from their true strengths together with the snow, against the diagnosis's baseline at its
     fitted snow. None without a library effect."""
-    lib = {n: (case["effects"][n] if n in case["effects"] else PARAM[n]["start"])
+    lib = {n: tuple(case["effects"][n] if n in case["effects"] else PARAM[n]["start"])
            for n in case.get("truth_terms", [])}
     if not lib:
         return None
-    run = load_run(case["run"])
-    obs = observations(run, survey)
-    nz = doc["noise"]
-    obs.set_noise(noise_pos=nz["survey_noise_m"], disc_pos=nz["fit_settings_error_m"],
-                  disc_T=nz["fit_settings_time_error_s"])
-    model = Model(run, case["baseline"], obs, config=FIT_CONFIG, pool=pool)
-    H, p = doc["baseline_fit"]["H_N_mm3"] * 1e9, doc["baseline_fit"]["p_star_kPa"] * 1e3
-    (sim0,) = model.sims([(H, p, Effects())])
-    r0 = model.residual(sim0, Effects(), H, p, mask=~obs.held)
-    if "plastic_snow" in lib:          # the law switch: refitted from the truth's snow
-        snow = run.paper_snow()
-        H, p = snow.H, snow.p_star
-    fit = fit_model(model, tuple(lib), H0=H, p0=p, theta0={n: tuple(v) for n, v in lib.items()},
-                    max_sims=max_sims, score=False)
-    return float(r0 @ r0 - fit.chi2_fit)
+    return _evidence(case, survey, doc, lib, pool, max_sims)
 
 
 def _verdict_terms(doc: dict) -> list:
