@@ -84,7 +84,6 @@ SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
 SPEED_SHARE = 0.9        # without point times: a speed effect removing this share of the winner's gain is grouped
 MAX_TERMS = 3            # terms a forward selection may find
 NEXT_REFITS = 2          # candidates refitted with the terms found so far, per further step
-NEXT_SCREEN = 8          # candidates screened again per further step (the first screening's best)
 NEXT_SIMS = 7            # simulations of such a refit (it starts from the terms' fitted values)
 NEXT_MIN_GAIN = 0.5 * NONE_GAIN   # predicted gain a candidate needs to be refitted at a further step
 CLOSE_DELTA = 10.0       # a candidate scoring within this of the winner is reported as a close alternative
@@ -625,16 +624,10 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
     steps, cur, remaining = [], base, list(cands)
     for level in range(max_terms):
         first = level == 0
-        if first:
-            screen = screen0
-        else:
-            # the candidates the first screening found promising (at most NEXT_SCREEN of them,
-            # and the speed effects without point times, which only a group can name)
-            keep = sorted((n for n in remaining if screen0.get(n, {}).get("predicted_gain", 1.0) > 0),
-                          key=lambda n: -screen0.get(n, {}).get("predicted_gain", 0.0))[:NEXT_SCREEN]
-            if obs.sigma_t is None:
-                keep += [n for n in SPEED_EFFECTS if n in remaining and n not in keep]
-            screen = _screen(model, cur, keep)
+        # every remaining candidate is screened again: what the first screening ranked low can
+        # be what is left once a large gap is fitted (a drag's run time behind a model-form gap
+        # of a metre, seen in the benchmark)
+        screen = screen0 if first else _screen(model, cur, remaining)
         names = _refit_names(screen, list(screen), n_refit if first else NEXT_REFITS, obs, first)
         log(("screening: " if first else f"term {level + 1}, screening with {', '.join(cur.terms)}: ")
             + ", ".join(f"{n} {screen[n]['predicted_gain']:.0f}"
