@@ -602,16 +602,21 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
     return fits
 
 
-def _group(best: Fit, ranked: list, cur_score: float, obs: Observations) -> list:
-    """The candidates the data cannot separate from ``best`` (names, best first)."""
+def _term(best: Fit, ranked: list, cur_score: float, obs: Observations) -> tuple:
+    """(term, note) of the winner ``best`` among the ``ranked`` refits: its name, or the group
+    of candidates the data cannot separate from it (names, best first) with the measurement
+    that would separate them."""
     limit = 2 if obs.sigma_t else 3
     gain = cur_score - best.score
     # without point times the speed effects differ only where the skis skid, by less than the
     # refits' own error: those that remove nearly as much as the winner (SPEED_SHARE of its
     # gain) join its group
     speed = not obs.sigma_t and best.effect in SPEED_EFFECTS
-    return [f.effect for f in ranked if f.score - best.score < GROUP_DELTA
-            or (speed and f.effect in SPEED_EFFECTS and cur_score - f.score >= SPEED_SHARE * gain)][:limit]
+    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA
+             or (speed and f.effect in SPEED_EFFECTS and cur_score - f.score >= SPEED_SHARE * gain)][:limit]
+    if len(group) > 1:
+        return group, "the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)
+    return best.effect, ""
 
 
 def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int, max_sims: int,
@@ -643,14 +648,9 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
         if final_config is not None:
             rescore_converged(model, list(fits.values()), config=final_config)
         if first:
+            # provisional: a first term that removes less than half of the excess on its own is
+            # kept while further terms are sought, and judged with them at the end
             term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per, provisional=max_terms > 1)
-            if note == "weak":
-                # on its own it removes less than half of the excess: kept while further terms
-                # are sought; judged with them at the end (explained_share)
-                ranked = sorted(fits.values(), key=lambda f: f.score)
-                group = _group(winner, ranked, base.score, obs)
-                term = group if len(group) > 1 else winner.effect
-                note = ""
             if winner is None:
                 steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
                 break
@@ -663,10 +663,7 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                                   note=f"no further term gains {NONE_GAIN:g} in score (best: "
                                        f"{best.effect}, {gain:+.1f})"))
                 break
-            group = _group(best, ranked, cur.score, obs)
-            term, note, winner = (group if len(group) > 1 else best.effect), "", best
-            if len(group) > 1:
-                note = "the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)
+            (term, note), winner = _term(best, ranked, cur.score, obs), best
         steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=winner))
         cur = winner
         named = term if isinstance(term, list) else [term]
@@ -976,8 +973,8 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per:
              provisional: bool = False):
     """The first term's verdict: (verdict, note, winning fit or None). With ``provisional``, a
     winner that gains NONE_GAIN but removes less than EXPLAINED_MIN of the excess chi^2 is
-    returned (with the note "weak") so that further terms may be sought; the caller then checks
-    the share of all terms together."""
+    returned so that further terms may be sought; the caller then checks the share of all terms
+    together."""
     if at_noise:
         return "none", "the baseline's residual is at the survey's noise level", None
     if not fits:
@@ -991,21 +988,12 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per:
                 f"{gain:+.1f}) and the residual is close to the noise (chi^2 per observation "
                 f"{chi2_per:.1f})", None)
     weak = gain < EXPLAINED_MIN * excess
-    if provisional and weak and gain >= NONE_GAIN and excess > 0:
-        return best.effect, "weak", best
-    if gain <= 0 or excess <= 0 or weak:
+    kept = provisional and weak and gain >= NONE_GAIN and excess > 0
+    if not kept and (gain <= 0 or excess <= 0 or weak):
         return ("unexplained", f"the best candidate ({best.effect}) removes {100 * max(gain, 0) / max(excess, 1e-9):.0f} % "
                 "of the excess chi^2 (less than half)", None)
-    limit = 2 if obs.sigma_t else 3
-    # without point times the speed effects differ only where the skis skid, by less than the
-    # refits' own error (coarse step, budget): those that remove nearly as much as the winner
-    # (SPEED_SHARE of its gain) join its group
-    speed = not obs.sigma_t and best.effect in SPEED_EFFECTS
-    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA
-             or (speed and f.effect in SPEED_EFFECTS and base.score - f.score >= SPEED_SHARE * gain)][:limit]
-    if len(group) > 1:
-        return group, ("the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)), best
-    return best.effect, "", best
+    term, note = _term(best, ranked, base.score, obs)
+    return term, note, best
 
 
 def shrink_ratio(a, b):
