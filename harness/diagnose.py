@@ -88,6 +88,9 @@ NEXT_SIMS = 7            # simulations of such a refit (it starts from the terms
 NEXT_MIN_GAIN = 0.5 * NONE_GAIN   # predicted gain a candidate needs to be refitted at a further step
 CLOSE_DELTA = 10.0       # a candidate scoring within this of the winner is reported as a close alternative
 TENSION_FLAG = 3.0       # sigma: the snow's tension beyond which the attribution is flagged
+EFFECT_BURDEN = CLOSE_DELTA   # score an effect must beat every construction term by to be named
+AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this close to a bound is
+                         # at the range's limit (a stand-in for a gap the term does not describe)
 
 # per effect: start value, scale (finite-difference step), span (the size of a first step: the
 # optimiser's unit, so that its initial trust region reaches typical values), probe (screening)
@@ -273,13 +276,17 @@ class Fit:
         return self.values[self.effect] if self.terms else ()
 
 
-def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: bool = True) -> Fit:
+def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: bool = True,
+              fallback: dict | None = None) -> Fit:
     """Least squares over ln H, ln p* and the parameters of ``terms`` (None, a library name or a
     tuple of names) on the fit points, with the Jacobian's columns simulated side by side
     (:func:`harness.fit.least_squares_fit`, the loop of every fit). ``theta0``: the start values,
     a tuple for a single term or {name: tuple}. Returns the best point seen within ``max_sims``
     (scored on the held-out points unless ``score`` is false: then chi2_held and score are nan),
-    with its parameters' standard deviations."""
+    with its parameters' standard deviations. ``fallback``: other start values {name: tuple}
+    (the nested model's point, where the added term does nothing), simulated beside the start;
+    the fit starts from the better of the two, so that a far extrapolated start cannot make the
+    larger model fit worse than the smaller one."""
     terms = _terms(terms)
     if isinstance(theta0, dict):
         start = dict(theta0)
@@ -331,6 +338,12 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
         return [(model.residual(sim, e, H, p, mask=fitmask), (H, p, v, sim, e))
                 for (H, p, v), e, sim in zip(pts, effs, sims)]
 
+    if fallback is not None:
+        xf = np.clip(np.array([0.0, 0.0] + [fallback.get(name, PARAM[name]["start"])[k] for name, k in free])
+                     / scale, lo + 1e-9, hi - 1e-9)
+        (r_start, _), (r_fb, _) = evaluate_many([x0, xf])
+        if float(r_fb @ r_fb) < float(r_start @ r_start):
+            x0 = xf
     res = least_squares_fit(evaluate_many, x0, lo, hi, np.array(fds) / scale, max_nfev=50)
     H, p, values, sim, eff = res.payload
     cov = res.covariance()
@@ -364,10 +377,10 @@ def best_start(model: Model, eff: Effects, points) -> tuple:
     return points[int(np.argmin(costs))]
 
 
-def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims):
+def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims, fallback=None):
     """One candidate's refit in a worker process (its own Model and cache)."""
     m = Model(run, law, obs, config=config, pool=None)
-    f = fit_model(m, terms, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims)
+    f = fit_model(m, terms, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims, fallback=fallback)
     return f, m.n_sims
 
 
@@ -566,6 +579,16 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
     floor = 0.0 if first else NEXT_MIN_GAIN
     names = (always + [n for n in order if screen[n]["predicted_gain"] > floor
                        and n not in always])[:max(n_refit, len(always))]
+    # the nuisance alternative: an effect is named only if it beats the construction terms by
+    # EFFECT_BURDEN (_ranked), so the best-screened construction term is refitted beside the
+    # effects (added at the first step; at a further step in place of the last effect, which
+    # keeps its cost)
+    nuisance = [n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor]
+    if nuisance and names and not any(EFFECTS[n].construction for n in names):
+        if first or len(names) < 2:
+            names.append(nuisance[0])
+        else:
+            names[-1] = nuisance[0]
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):
         # refit them all, so that the verdict can name the group they form
@@ -583,10 +606,16 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
         H0, p0 = cur.H, cur.p_star
         theta0 = dict(cur.values)
         theta0[n] = tuple(screen[n]["theta"])
+        fallback = None
         if PARAM[n].get("from_measured"):
             # a law switch: the best of the start grid and the current snow
             H0, p0 = best_start(model, effects_of(theta0), start_grid(run) + [(cur.H, cur.p_star)])
-        args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims)
+        elif _far(n, theta0[n]):
+            # a linear extrapolation beyond a span: checked against the nested point (one
+            # simulation more; none for a frame error, whose track is the nested one's)
+            fallback = dict(cur.values)
+            fallback[n] = tuple(PARAM[n]["start"])
+        args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims, fallback)
     if model.pool is not None and len(names) > 1:
         futs = {n: model.pool.submit(_refit_job, *a) for n, a in args.items()}
         done = {n: f.result() for n, f in futs.items()}
@@ -600,6 +629,41 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
             if model.report:
                 model.report()
     return fits
+
+
+def at_limit(fit: Fit) -> list:
+    """The parameters of the term ``fit`` added that ended within AT_LIMIT of their allowed
+    range's ends: [(name, value, bound), ...]."""
+    if not fit.terms or PARAM[fit.effect].get("fixed"):
+        return []
+    info = EFFECTS[fit.effect]
+    out = []
+    for pname, v, (lo, hi) in zip(info.params, fit.theta, info.ranges):
+        tol = AT_LIMIT * (hi - lo)
+        if v <= lo + tol or v >= hi - tol:
+            out.append((pname, float(v), lo if v <= lo + tol else hi))
+    return out
+
+
+def _limit_text(fit: Fit) -> str:
+    return ", ".join(f"{p} {v:.3g} at {b:g}" for p, v, b in at_limit(fit)) or "inside its range"
+
+
+def _ranked(fits: dict) -> list:
+    """The refits that may win, best first. A term that ended at the limit of its allowed
+    range may not: what it fits is not the effect it describes (seen in the benchmark: a snow
+    gradient of 0.50 per 10 m, its range's end, on a survey holding none). An effect is ranked
+    behind a construction term unless it scores EFFECT_BURDEN better: the ski and sledge files
+    are estimates, so a construction term's value is expected to be off, while naming an effect
+    is a claim (scores are chi^2 + k ln N, so 10 is a likelihood ratio of e^5, about 150)."""
+    ok = [f for f in fits.values() if not at_limit(f)]
+    return sorted(ok, key=lambda f: f.score + (0.0 if EFFECTS[f.effect].construction else EFFECT_BURDEN))
+
+
+def _far(name: str, theta) -> bool:
+    """Whether a screened start lies more than one span from the term's neutral value."""
+    info = PARAM[name]
+    return any(abs(t - s) > sp for t, s, sp in zip(theta, info["start"], info["span"]))
 
 
 def _term(best: Fit, ranked: list, cur_score: float, obs: Observations) -> tuple:
@@ -655,7 +719,11 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
                 break
         else:
-            ranked = sorted(fits.values(), key=lambda f: f.score)
+            ranked = _ranked(fits)
+            if not ranked:
+                steps.append(dict(screen=screen, fits=fits, term=None, fit=None,
+                                  note="every further term refitted ends at the limit of its range"))
+                break
             best = ranked[0]
             gain = cur.score - best.score
             if gain < NONE_GAIN:
@@ -796,6 +864,7 @@ def _document(run, survey, baseline, model, base, steps, final, same_snow, confi
             m = _metrics(f, survey)
             row.update(params=_params(f, n), params_sd=_params_sd(f, n),
                        score=f.score, score_gain=base.score - f.score,
+                       at_range_limit=[p for p, _, _ in at_limit(f)],
                        max_deviation_after_m=m["max_deviation_m"],
                        heldout_rms_after_m=_heldout_rms(f, model),
                        run_time_error_after_s=m["run_time_error_s"], time_rms_after_s=m["time_rms_s"],
@@ -932,12 +1001,27 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
     for n in cands:
         info = PARAM[n]
         if n == "survey_bias":
+            # a frame error needs no simulation, so it is fitted exactly on cur's track first:
+            # linear in the frame it is not (the points' normal distances to a curved track: a
+            # 0.4 m bias's linear estimate predicted chi^2 98 where its point scored 3252), then
+            # linearised there together with the snow
+            base_theta = _frame_fit(lambda th: model.residual(sims[0], plus(n, th), H, p), info)
+            r_b = model.residual(sims[0], plus(n, base_theta), H, p)
             cols = []
             for k in range(3):
-                th = [0.0, 0.0, 0.0]
-                th[k] = info["scale"][k]
-                cols.append((model.residual(sims[0], plus(n, th), H, p) - r0) / info["scale"][k])
-            base_theta = np.zeros(3)
+                th = base_theta.copy()
+                th[k] += info["scale"][k]
+                cols.append((model.residual(sims[0], plus(n, th), H, p) - r_b) / info["scale"][k])
+            span = np.array(info["span"], float) / 3     # the linear part: at most one span away
+            rng = np.array(EFFECTS[n].ranges, float)
+            J = np.column_stack(Js + cols)
+            step = _bounded_step(J, r_b, np.maximum(-span, rng[:, 0] - base_theta),
+                                 np.minimum(span, rng[:, 1] - base_theta))
+            r1 = r_b + J @ step
+            theta = np.clip(base_theta + step[2:], rng[:, 0], rng[:, 1])
+            out[n] = {"theta": tuple(float(t) for t in theta),
+                      "predicted_gain": float(r_snow @ r_snow - r1 @ r1), "predicted_score": float(r1 @ r1)}
+            continue
         else:
             k = probes[n]
             pr = np.array(info["probe"], float)
@@ -949,17 +1033,45 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
                 continue
             cols = [(rp - r0) / (pr - st)[0]]
             base_theta = st
-        J = np.column_stack(Js + cols)
-        step, *_ = np.linalg.lstsq(J, -r0, rcond=None)
-        r1 = r0 + J @ step
-        theta = base_theta + step[2:]
-        # a linear extrapolation can run far out (a grip loss is not linear): at most 3 spans
+        # a linear extrapolation can run far out (a grip loss is not linear): the step is
+        # bounded to 3 spans and the term's range, and solved *with* those bounds (clipping an
+        # unbounded step afterwards is no solution when the columns are correlated: a frame
+        # rotation about the origin against its shift sent a 0.4 m survey bias to the corner
+        # (-0.9, -0.9 m, -3 deg), worse than no bias, while the gain was that of the free step)
         span = np.array(info["span"], float)
-        theta = np.clip(theta, base_theta - 3 * span, base_theta + 3 * span)
-        theta = [min(max(t, lo), hi) for t, (lo, hi) in zip(theta, EFFECTS[n].ranges)]
+        rng = np.array(EFFECTS[n].ranges, float)
+        lo = np.maximum(base_theta - 3 * span, rng[:, 0]) - base_theta
+        hi = np.minimum(base_theta + 3 * span, rng[:, 1]) - base_theta
+        J = np.column_stack(Js + cols)
+        step = _bounded_step(J, r0, lo, hi)
+        r1 = r0 + J @ step
+        theta = np.clip(base_theta + step[2:], rng[:, 0], rng[:, 1])
         out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": float(r_snow @ r_snow - r1 @ r1),
                   "predicted_score": float(r1 @ r1)}
     return out
+
+
+def _frame_fit(residual, info) -> np.ndarray:
+    """The survey-frame parameters (dx, dy, rot_deg) minimising |residual(theta)| on one track
+    (no simulation: the points only move)."""
+    from scipy.optimize import least_squares
+    rng = np.array(EFFECTS["survey_bias"].ranges, float)
+    sol = least_squares(residual, np.zeros(3), bounds=(rng[:, 0], rng[:, 1]),
+                        x_scale=np.array(info["scale"], float), diff_step=1e-4, max_nfev=200)
+    return sol.x if float(sol.fun @ sol.fun) < float(residual(np.zeros(3)) @ residual(np.zeros(3))) \
+        else np.zeros(3)
+
+
+def _bounded_step(J, r0, lo, hi) -> np.ndarray:
+    """The Gauss-Newton step minimising |r0 + J step| with the snow's two columns free and the
+    term's within [lo, hi] (scipy's bounded linear least squares)."""
+    from scipy.optimize import lsq_linear
+    inf = np.full(2, np.inf)
+    lo_all = np.concatenate([-inf, np.minimum(lo, 0.0)])
+    hi_all = np.concatenate([inf, np.maximum(hi, 0.0)])
+    if np.all(hi_all - lo_all > 0):
+        return lsq_linear(J, -r0, bounds=(lo_all, hi_all), method="bvls").x
+    return np.linalg.lstsq(J, -r0, rcond=None)[0]   # pragma: no cover (a degenerate range)
 
 
 def _noise_test(model: Model, base: Fit) -> tuple:
@@ -979,7 +1091,10 @@ def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per:
         return "none", "the baseline's residual is at the survey's noise level", None
     if not fits:
         return "unexplained", "no candidate effect promises to reduce the residual", None
-    ranked = sorted(fits.values(), key=lambda f: f.score)
+    ranked = _ranked(fits)
+    if not ranked:
+        return ("unexplained", "every candidate refitted ends at the limit of its range ("
+                + ", ".join(f"{n} {_limit_text(f)}" for n, f in fits.items()) + ")", None)
     best = ranked[0]
     excess = base.score - obs.n_obs
     gain = base.score - best.score

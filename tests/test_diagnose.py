@@ -286,3 +286,69 @@ def test_forward_selection_names_two_effects_with_their_waterfall():
                               ("air_drag", "CdA", 0.5)):
         v, s = fitted[name][param], sd[name][param]
         assert math.isfinite(s) and s > 0 and abs(v - true) < max(3 * s, 0.3 * abs(true))
+
+
+def _fit(term, value, score):
+    from harness.diagnose import Fit
+    return Fit(terms=(term,), values={term: (value,)}, H=1e9, p_star=2e5, chi2_fit=score,
+               chi2_held=score, score=score, n_params=3, sims=0)
+
+
+def test_the_screenings_step_is_the_bounded_least_squares_optimum():
+    """Two nearly collinear columns (a frame rotation against its shift) whose free solution
+    lies far outside the box: the bounded step stays in the box and is the box's optimum (no
+    point of a fine grid of the box does better), while clipping the free step afterwards
+    lands on a point several times worse; inside the box it is the free solution."""
+    from harness.diagnose import _bounded_step
+    g = np.random.default_rng(3)
+    snow = g.normal(size=(40, 2))
+    a = g.normal(size=40)
+    J = np.column_stack([snow, a, a + 0.05 * g.normal(size=40)])
+    r0 = -(J @ np.array([0.3, -0.2, 4.0, -3.0]) + 0.01 * g.normal(size=40))
+    lo, hi = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    step = _bounded_step(J, r0, lo, hi)
+    assert np.all(step[2:] >= lo - 1e-12) and np.all(step[2:] <= hi + 1e-12)
+    cost = float(np.sum((r0 + J @ step) ** 2))
+    free = np.linalg.lstsq(J, -r0, rcond=None)[0]
+    clipped = np.concatenate([free[:2], np.clip(free[2:], lo, hi)])
+    assert float(np.sum((r0 + J @ clipped) ** 2)) > 3 * cost
+    S = J[:, :2]
+    for u in np.linspace(-1, 1, 41):
+        for v in np.linspace(-1, 1, 41):
+            rr = r0 + J[:, 2] * u + J[:, 3] * v
+            rs = rr - S @ np.linalg.lstsq(S, rr, rcond=None)[0]
+            assert float(rs @ rs) >= cost - 1e-9
+    r_in = -(J @ np.array([0.3, -0.2, 0.4, -0.3]))
+    assert np.allclose(_bounded_step(J, r_in, lo, hi), [0.3, -0.2, 0.4, -0.3], atol=1e-9)
+
+
+def test_a_survey_frame_error_is_recovered_exactly_on_a_curved_track():
+    """Survey points on a turn of growing curvature (y = x^2/60 + x^3/3000 over 30 m; not a
+    circle, on which a rotation is a shift), moved by a frame error of (0.4 m, 0.2 m, 1.5 deg)
+    about the origin: the exact frame fit of the screening recovers it to 1 mm and 0.01 deg."""
+    from harness.diagnose import PARAM, _frame_fit
+    from harness.metrics import compare
+    x = np.linspace(0, 30, 600)
+    track = np.column_stack([x, x ** 2 / 60 + x ** 3 / 3000])
+    truth = (0.4, 0.2, 1.5)
+    survey = Effects(survey_bias=truth).transform_points(track[40:560:20])
+
+    def residual(th):
+        return compare(Effects(survey_bias=tuple(th)).transform_points(track), survey).offset / 0.03
+    th = _frame_fit(residual, PARAM["survey_bias"])
+    assert abs(th[0] - 0.4) < 1e-3 and abs(th[1] - 0.2) < 1e-3 and abs(th[2] - 1.5) < 0.01
+
+
+def test_a_term_at_its_range_limit_cannot_win_and_an_effect_must_beat_construction_by_the_burden():
+    """The selection's two rules of preference: a snow gradient fitted at 0.50 per 10 m (its
+    range's end) is not ranked at all; an effect scoring 5 better than a construction term is
+    ranked behind it, one scoring EFFECT_BURDEN + 1 better ahead of it."""
+    from harness.diagnose import EFFECT_BURDEN, _ranked, at_limit
+    assert at_limit(_fit("snow_gradient", 0.5, 100.0)) == [("g", 0.5, 0.5)]
+    assert at_limit(_fit("snow_gradient", 0.2, 100.0)) == []
+    assert _ranked({"snow_gradient": _fit("snow_gradient", 0.5, 10.0)}) == []
+    tors = _fit("torsion", 1.1, 100.0)
+    near = _fit("edge_angle_offset", 2.0, 95.0)
+    far = _fit("edge_angle_offset", 2.0, 100.0 - EFFECT_BURDEN - 1)
+    assert [f.effect for f in _ranked({"t": tors, "e": near})] == ["torsion", "edge_angle_offset"]
+    assert [f.effect for f in _ranked({"t": tors, "e": far})] == ["edge_angle_offset", "torsion"]
