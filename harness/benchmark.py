@@ -53,6 +53,7 @@ import json
 import math
 import sys
 import time
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -64,7 +65,7 @@ from ski_fmu.runs import load_run
 from .diagnosis_report import verdict_text
 from .diagnose import PARAM, Model, diagnose, fit_model, observations, shrink_ratio
 from .fit import FIT_CONFIG
-from .jobs import default_workers, worker_pool
+from .jobs import make_pool
 from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
 from .tracks import Track
@@ -457,13 +458,67 @@ def correct_perturbed(case: dict, doc: dict) -> bool:
     return found
 
 
+def _case_job(case: dict, spec: dict, pool, scheduler) -> tuple:
+    """One benchmark case: its survey, its diagnosis, its evidence and its row. Run in a worker
+    (``pool`` None, ``scheduler`` "": the diagnosis in that process) or here with the pool.
+    Returns (row, diagnosis document, log line)."""
+    perturbed, kw = spec["perturbed"], spec["kw"]
+    workers = 1 if pool is None else None
+    t_build = time.perf_counter()
+    if perturbed:
+        case, survey, truth = build_perturbed_case(case, spec["refs"])
+    else:
+        case, survey, truth = build_case(case, spec["refs"], pool=pool)
+    t0 = time.perf_counter()
+    case["build_time_s"] = t0 - t_build
+    cands = [n for n in OWN_LIBRARY if n != "plastic_snow" or case["baseline"] == "elastic"] \
+        if spec["own_quick"] else None
+    doc = diagnose(case["run"], survey, baseline=case["baseline"], progress=False, candidates=cands,
+                   workers=workers, scheduler=scheduler, **kw)
+    sims = doc.pop("_sims", None) or {}
+    gap_before = gap_to_truth(sims.get("before"), Effects(), truth, case["times"])
+    gap_after = gap_before if sims.get("after") is None else \
+        gap_to_truth(sims["after"], sims["winner_effects"], truth, case["times"])
+    doc["shrink_to_truth"] = _shrinks(gap_before, gap_after)
+    t_ev = time.perf_counter()
+    evidence = None
+    if spec["evidence_fit"]:
+        evidence = (evidence_perturbed if perturbed else truth_evidence)(case, survey, doc, pool=pool)
+    case["truth_evidence_chi2"] = evidence
+    t_ev = time.perf_counter() - t_ev
+    ok = correct(case, doc)
+    row = dict(case, verdict=doc["verdict"], verdict_terms=doc.get("verdict_terms"),
+               attribution_flags=doc.get("attribution_flags"), correct=ok,
+               above_floor=None if not perturbed else (evidence is not None and evidence >= FLOOR_CHI2),
+               shrink=case_shrink(case, doc), shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
+               gap_to_truth_before=gap_before, gap_to_truth_after=gap_after,
+               max_deviation_before_m=doc["max_deviation_before_m"],
+               max_deviation_after_m=doc["max_deviation_after_m"],
+               run_time_error_before_s=doc["run_time_error_before_s"],
+               run_time_error_after_s=doc["run_time_error_after_s"],
+               waterfall=[{k: w[k] for k in ("added", "max_deviation_m", "shrink_max_deviation")}
+                          for w in doc.get("waterfall", [])],
+               simulations=doc["simulations"], wall_time_s=time.perf_counter() - t0 - t_ev,
+               evidence_time_s=t_ev, noise=doc["noise"], in_worker=pool is None)
+    seen = (f"evidence chi^2 {evidence:.0f}" if evidence is not None else "no library effect") if perturbed \
+        else (f"{case['observed_change_noise']:.0f}x noise, {case['observed_change_net_noise']:.0f}x beyond the snow")
+    line = (f"case {case['case']:2d} {case['run']} truth {case['truth']:<28} "
+            f"({'times' if case['times'] else 'no times'}, {seen}) -> "
+            f"{verdict_text(doc):<34} {'ok' if ok else 'WRONG'} "
+            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s, evidence {t_ev:.0f} s]")
+    return row, doc, line
+
+
 def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = False, progress=True,
                   log=print, cases: list | None = None, evidence_fit: bool | None = None,
-                  population: str = "perturbed") -> dict:
+                  population: str = "perturbed", scheduler: str | None = None,
+                  parallel_cases: bool = True) -> dict:
     """``n`` blind cases from ``seed`` (or the given ``cases``, dicts like make_cases' or
     make_perturbed_cases'), each diagnosed; then the survey's own evidence for its truth (the
     perturbed population always: its floor needs it; the own one unless ``evidence_fit`` is
-    false, default: not in quick mode)."""
+    false, default: not in quick mode). The cases run side by side, one per worker of the pool
+    (local processes, or the Dask cluster of ``scheduler`` / $SKI_FMU_SCHEDULER), unless
+    ``parallel_cases`` is false: then one after the other, each diagnosis using the pool."""
     if population not in ("perturbed", "own"):
         raise ValueError(f"population must be 'perturbed' or 'own', got {population!r}")
     wall0 = time.perf_counter()
@@ -481,59 +536,36 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     # the CI-sized own population: the first benchmark's library (its surveys hold nothing of
     # the construction terms), which keeps it at its old size
     own_quick = quick and not perturbed
+    spec = dict(refs=refs, perturbed=perturbed, own_quick=own_quick, kw=kw, evidence_fit=evidence_fit)
     results = []
-    pool = worker_pool(default_workers()) if default_workers() > 1 else None
-    for case in cases:
-        t_build = time.perf_counter()
-        if perturbed:
-            case, survey, truth = build_perturbed_case(case, refs)
-        else:
-            case, survey, truth = build_case(case, refs, pool=pool)
-        t0 = time.perf_counter()
-        case["build_time_s"] = t0 - t_build
-        cands = [n for n in OWN_LIBRARY if n != "plastic_snow" or case["baseline"] == "elastic"] \
-            if own_quick else None
-        doc = diagnose(case["run"], survey, baseline=case["baseline"], progress=False, candidates=cands, **kw)
-        sims = doc.pop("_sims", None) or {}
-        gap_before = gap_to_truth(sims.get("before"), Effects(), truth, case["times"])
-        gap_after = gap_before if sims.get("after") is None else \
-            gap_to_truth(sims["after"], sims["winner_effects"], truth, case["times"])
-        doc["shrink_to_truth"] = _shrinks(gap_before, gap_after)
-        t_ev = time.perf_counter()
-        evidence = None
-        if evidence_fit:
-            evidence = (evidence_perturbed if perturbed else truth_evidence)(case, survey, doc, pool=pool)
-        case["truth_evidence_chi2"] = evidence
-        t_ev = time.perf_counter() - t_ev
-        ok = correct(case, doc)
-        row = dict(case, verdict=doc["verdict"], verdict_terms=doc.get("verdict_terms"),
-                   attribution_flags=doc.get("attribution_flags"), correct=ok,
-                   above_floor=None if not perturbed else (evidence is not None and evidence >= FLOOR_CHI2),
-                   shrink=case_shrink(case, doc), shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
-                   gap_to_truth_before=gap_before, gap_to_truth_after=gap_after,
-                   max_deviation_before_m=doc["max_deviation_before_m"],
-                   max_deviation_after_m=doc["max_deviation_after_m"],
-                   run_time_error_before_s=doc["run_time_error_before_s"],
-                   run_time_error_after_s=doc["run_time_error_after_s"],
-                   waterfall=[{k: w[k] for k in ("added", "max_deviation_m", "shrink_max_deviation")}
-                              for w in doc.get("waterfall", [])],
-                   simulations=doc["simulations"], wall_time_s=time.perf_counter() - t0 - t_ev,
-                   evidence_time_s=t_ev, noise=doc["noise"])
+
+    def record(row, doc, line):
         results.append(row)
-        seen = (f"evidence chi^2 {evidence:.0f}" if evidence is not None else "no library effect") if perturbed \
-            else (f"{case['observed_change_noise']:.0f}x noise, {case['observed_change_net_noise']:.0f}x beyond the snow")
-        log(f"case {case['case']:2d} {case['run']} truth {case['truth']:<28} "
-            f"({'times' if case['times'] else 'no times'}, {seen}) -> "
-            f"{verdict_text(doc):<34} {'ok' if ok else 'WRONG'} "
-            f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s, evidence {t_ev:.0f} s]")
+        log(line)
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
-            (Path(out) / f"case{case['case']:02d}.json").write_text(json.dumps(doc, default=str, indent=1))
+            (Path(out) / f"case{row['case']:02d}.json").write_text(json.dumps(doc, default=str, indent=1))
         if json_path:                  # after every case: a long benchmark keeps what it has
-            Path(json_path).write_text(json.dumps({"cases": results, "summary": summarise(results)},
+            rows = sorted(results, key=lambda r: r["case"])
+            Path(json_path).write_text(json.dumps({"cases": rows, "summary": summarise(rows)},
                                                   default=str, indent=1))
-    if pool is not None:
-        pool.shutdown()
+
+    pool = make_pool(None, scheduler)
+    try:
+        if pool is not None and parallel_cases and len(cases) > 1:
+            # one case per worker, each diagnosed in its worker's process: a diagnosis alone keeps
+            # both cores busy only part of the time (a fit's single trial steps, its sequential
+            # refits), cases side by side keep every worker busy
+            futs = [pool.submit(_case_job, case, spec, None, "") for case in cases]
+            for fut in as_completed(futs):
+                record(*fut.result())
+        else:
+            for case in cases:
+                record(*_case_job(case, spec, pool, scheduler))
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    results.sort(key=lambda r: r["case"])
     summary = summarise(results)
     summary["wall_time_s"] = time.perf_counter() - wall0
     log(format_summary(summary))

@@ -64,7 +64,7 @@ from ski_fmu.engine import RIGHT, SimulationError
 from ski_fmu.runs import load_run
 
 from .fit import FINAL_CONFIG, FIT_CONFIG, Budget, Case, least_squares_fit, simulate_case, tension_sigma
-from .jobs import default_workers, worker_pool
+from .jobs import make_pool
 from .metrics import compare, track_length
 from .tracks import Track
 
@@ -779,15 +779,17 @@ def attribution_flags(run, steps: list, final: Fit | None) -> list:
 
 def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
              config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
-             n_refit: int = 2, final_config=FINAL_CONFIG, max_terms: int = MAX_TERMS) -> dict:
-    """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9."""
+             n_refit: int = 2, final_config=FINAL_CONFIG, max_terms: int = MAX_TERMS,
+             scheduler: str | None = None) -> dict:
+    """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9.
+    ``workers``: local processes (default one per core; 1: this process only); ``scheduler``:
+    a Dask scheduler's address (default $SKI_FMU_SCHEDULER) to run the simulations there."""
     wall0 = time.perf_counter()
     run = load_run(run)
     cands = check_candidates(baseline, candidates)
     obs = observations(run, survey)
     log = log or (lambda m: None)
-    workers = default_workers() if workers is None else workers
-    pool = worker_pool(workers) if workers > 1 else None
+    pool = make_pool(workers, scheduler)
     bar = None
     if progress is None:
         progress = sys.stderr.isatty()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -327,6 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use this survey for RUN instead of the shipped one (repeatable)")
     r.add_argument("--workers", type=int, help="processes (default: one per core)")
     r.add_argument("--max-sims", type=int, default=16, help="simulations per fit (default 16)")
+    r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT) to run the simulations on (default: $SKI_FMU_SCHEDULER, else the local processes)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.set_defaults(func=_cmd_reproduce)
     dg = sub.add_parser("diagnose", help="where a run departs from a survey, which effect, how far it shrinks")
@@ -337,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--json", help="also write the diagnosis JSON (DESIGN 9) to this file")
     dg.add_argument("--out", help="folder for diagnosis.md and figures (default: results/diagnose_RUN)")
     dg.add_argument("--workers", type=int, help="processes (default: one per core)")
+    dg.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT) to run the simulations on (default: $SKI_FMU_SCHEDULER, else the local processes)")
     dg.add_argument("--quiet", action="store_true", help="no progress display")
     dg.set_defaults(func=_cmd_diagnose)
     db = sub.add_parser("diagnose-benchmark", help="blind virtual surveys diagnosed: confusion matrix")
@@ -353,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="own population: skip the truth-evidence fit after each library case "
                          "(about 10 simulations; the perturbed population always runs it: its "
                          "floor needs it)")
+    db.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT) to run the simulations on (default: $SKI_FMU_SCHEDULER, else the local processes)")
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "
@@ -413,6 +417,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "scheduler", None):
+        # one switch for every pool of the command (harness.jobs.make_pool reads it)
+        from harness.jobs import SCHEDULER_VARIABLE
+        os.environ[SCHEDULER_VARIABLE] = args.scheduler
     try:
         return args.func(args)
     except (UserError, ValueError, OSError, RuntimeError) as exc:
