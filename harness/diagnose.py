@@ -114,6 +114,8 @@ PARAM = {
     "com_height": dict(start=(0.0,), scale=(0.005,), span=(0.03,), probe=(0.02,)),
     "com_lateral": dict(start=(0.0,), scale=(0.003,), span=(0.02,), probe=(0.015,)),
     "extra_mass": dict(start=(0.0,), scale=(3.0,), span=(15.0,), probe=(10.0,)),
+    # a model-form switch (the ski bending under the boot): not fitted, counted as one parameter
+    "plate_binding": dict(start=(1.0,), scale=(1.0,), span=(1.0,), probe=(1.0,), fixed=True),
 }
 
 
@@ -660,6 +662,29 @@ def _ranked(fits: dict) -> list:
     return sorted(ok, key=lambda f: f.score + (0.0 if EFFECTS[f.effect].construction else EFFECT_BURDEN))
 
 
+def _law_first(base: Fit, fits: dict, at_noise: bool):
+    """The law before the terms within it: a law switch (plastic_snow for an elastic baseline)
+    that gains NONE_GAIN is the first term, whatever else scores better alone; construction
+    terms and effects are then sought within that law. Without this a form switch that also
+    keeps the elastic runs' grip (the plate binding: 40 % more edge capacity) was chosen first on
+    the paper's case from the perturbed simulator, and the law's screening at the next step, at
+    a snow that compensates the elastic law, never asked for its refit. ((term, note), fit) or
+    None."""
+    if at_noise:
+        return None
+    laws = [f for n, f in fits.items() if PARAM[n].get("from_measured") and not at_limit(f)]
+    if not laws:
+        return None
+    f = min(laws, key=lambda x: x.score)
+    gain = base.score - f.score
+    if gain < NONE_GAIN:
+        return None
+    better = [g.effect for g in fits.values() if g.score < f.score]
+    note = (f"the law first: {f.effect} gains {gain:.0f} in score"
+            + (f" ({', '.join(better)} scored better alone; sought within the law next)" if better else ""))
+    return (f.effect, note), f
+
+
 def _far(name: str, theta) -> bool:
     """Whether a screened start lies more than one span from the term's neutral value."""
     info = PARAM[name]
@@ -712,9 +737,13 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
         if final_config is not None:
             rescore_converged(model, list(fits.values()), config=final_config)
         if first:
-            # provisional: a first term that removes less than half of the excess on its own is
-            # kept while further terms are sought, and judged with them at the end
-            term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per, provisional=max_terms > 1)
+            law = _law_first(base, fits, at_noise)
+            if law is not None:
+                (term, note), winner = law
+            else:
+                # provisional: a first term that removes less than half of the excess on its own
+                # is kept while further terms are sought, and judged with them at the end
+                term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per, provisional=max_terms > 1)
             if winner is None:
                 steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
                 break
@@ -1029,7 +1058,7 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
             pr = np.array(info["probe"], float)
             st = np.array(info["start"], float)
             rp = model.residual(sims[k], pts[k][2], H, p)
-            if n == "plastic_snow":      # a law switch: the probe itself is the candidate
+            if info.get("fixed"):        # a switch (law or form): the probe is the candidate
                 out[n] = {"theta": tuple(pr), "predicted_gain": float(r0 @ r0 - rp @ rp),
                           "predicted_score": float(rp @ rp)}
                 continue

@@ -81,6 +81,15 @@ field named in brackets); a survey's model-form gap is fitted with them.
     +20 kg: -0.02 s), but the grip at the end changes (WC holds it: 0.48 m at the end). A heavier
     sledge and a larger edging angle leave nearly the same track (both deepen the edge): a
     verdict naming one of them flags the other.
+``plate_binding=on`` (0 or 1: a switch, not a strength)
+    The ski bends under the boot instead of the files' rigid binding block (segments 9-12): the
+    binding segments are jointed with the ski file's stiffness and the boot sole holds their
+    roll (``ModelForm(binding="plate")``), with every joint damper x5 (PLATE_DAMPING: on the
+    bending plate the frontal rule of Eq. 4 pumps a flutter that the files' 2 % damping lets
+    grow; the model-form study's finding 4). The largest modelling choice of that study: the
+    block is a chord of the carved arc, so the middle of the ski never touches the snow, and a
+    plate presses evenly, with 40 % more edge capacity. Signature: WC 1.29 m (1.22 m while
+    gripping), XT 1.12 m and -0.22 s, the grip kept to the end.
 
 Measurement effect (in the library, but not physics)
 ----------------------------------------------------
@@ -105,6 +114,7 @@ import math
 from dataclasses import dataclass, fields
 
 AIR_DENSITY = 1.0        # kg/m^3: estimate for a ski resort at about 2000 m (1.225 at sea level)
+PLATE_DAMPING = 5.0      # plate_binding: factor on the joint dampers (the plate's flutter quiet)
 
 
 @dataclass(frozen=True)
@@ -189,6 +199,11 @@ EFFECTS: dict[str, EffectInfo] = {e.name: e for e in (
                "added to the rigid sledge body's mass (inertia unchanged)",
                "deeper penetration; run time hardly changes (WC +20 kg: -0.02 s), the end's grip "
                "changes (0.48 m at the end); mimics a larger edging angle", construction=True),
+    EffectInfo("plate_binding", ("on",), ("1",), ((0.0, 1.0),), "0 or 1",
+               "the ski bends under the boot (binding segments jointed, their roll held) instead "
+               f"of the files' rigid binding block, joint damping x{PLATE_DAMPING:g}",
+               "the whole turn: WC 1.29 m (1.22 m while gripping), XT 1.12 m and -0.22 s; the grip "
+               "kept to the end (40 % more edge capacity)", construction=True),
 )}
 
 #: construction term -> (ModelForm field, how it combines: "scale" multiplies, "offset" adds)
@@ -220,6 +235,7 @@ class Effects:
     com_height: float = 0.0
     com_lateral: float = 0.0
     extra_mass: float = 0.0                  # kg
+    plate_binding: float = 0.0               # 1: the ski bends under the boot (a switch)
 
     def __post_init__(self):
         for f in fields(self):
@@ -228,6 +244,8 @@ class Effects:
                 continue
             vals = _as_values(f.name, v)
             _check(f.name, vals)
+            if f.name == "plate_binding" and vals[0] not in (0.0, 1.0):
+                raise ValueError(f"plate_binding is a switch: 0 or 1, got {vals[0]:g}")
             if f.name in ("survey_bias", "hardness_step"):
                 object.__setattr__(self, f.name, tuple(vals))
             else:
@@ -260,6 +278,8 @@ class Effects:
             if v != _DEFAULTS[name]:
                 base = getattr(form, fld)
                 change[fld] = base * v if how == "scale" else base + v
+        if self.plate_binding == 1.0:
+            change.update(binding="plate", damping_scale=form.damping_scale * PLATE_DAMPING)
         return replace(form, **change) if change else form
 
     def to_specs(self) -> list[str]:

@@ -310,8 +310,25 @@ def test_construction_terms_are_the_model_form_fields():
     assert (f.bend_scale_tail, f.camber_scale, f.com_lateral_offset) == (0.6, 0.8, pytest.approx(-0.01))
     assert Effects().apply_form(None) == ModelForm()
     assert set(CONSTRUCTION) == {"bend_fore", "bend_tail", "torsion", "camber", "com_height",
-                                 "com_lateral", "extra_mass"} and set(CONSTRUCTION) <= set(LIBRARY)
+                                 "com_lateral", "extra_mass", "plate_binding"} and set(CONSTRUCTION) <= set(LIBRARY)
     with pytest.raises(ValueError, match="bend_fore"):
         Effects(bend_fore=0.1)
     with pytest.raises(ValueError, match="camber"):
         parse_effects(["camber=-1"])
+
+
+def test_the_plate_binding_switch_is_the_model_forms_plate():
+    """plate_binding=1 (the model-form study's largest choice as a construction term) is the run
+    with ModelForm(binding="plate", damping_scale=5), bit for bit; folded into a form it
+    multiplies that form's damping; it is a switch: 0.5 is refused, 0 is the files' block."""
+    from ski_fmu.effects import PLATE_DAMPING
+    from ski_fmu.modelform import ModelForm
+    a = simulate("XT", effects=Effects(plate_binding=1), stop_time=1.0, progress=False)
+    b = simulate("XT", form=ModelForm(binding="plate", damping_scale=PLATE_DAMPING), stop_time=1.0,
+                 progress=False)
+    assert np.array_equal(a.ref, b.ref) and a.extra["model_form"] == b.extra["model_form"]
+    f = Effects(plate_binding=1).apply_form(ModelForm(damping_scale=0.5))
+    assert (f.binding, f.damping_scale) == ("plate", 0.5 * PLATE_DAMPING)
+    assert Effects(plate_binding=0).apply_form(None) == ModelForm()
+    with pytest.raises(ValueError, match="plate_binding is a switch"):
+        Effects(plate_binding=0.5)
