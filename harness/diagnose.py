@@ -86,6 +86,12 @@ MAX_TERMS = 3            # terms a forward selection may find
 NEXT_REFITS = 2          # candidates refitted with the terms found so far, per further step
 NEXT_SIMS = 7            # simulations of such a refit (it starts from the terms' fitted values)
 NEXT_MIN_GAIN = 0.5 * NONE_GAIN   # predicted gain a candidate needs to be refitted at a further step
+# A further term must gain NONE_GAIN times the chi^2 per degree of freedom its fit leaves (when
+# above 1): an F-test's scaling. The scores count the residual as independent noise; a misfit
+# of model form is not (it is smooth along the track), and any flexible term then gains tens
+# in score while the residual stays several times the noise (benchmark v2 at 50cf4a6, case 8: a
+# survey-frame error found, then com_lateral +17 and snow_gradient +25 at 2.5 and 1.6 chi^2
+# per degree of freedom). A real further effect brings the residual to the noise (about 1).
 CLOSE_DELTA = 10.0       # a candidate scoring within this of the winner is reported as a close alternative
 TENSION_FLAG = 3.0       # sigma: the snow's tension beyond which the attribution is flagged
 EFFECT_BURDEN = CLOSE_DELTA   # score an effect must beat every construction term by to be named
@@ -263,6 +269,14 @@ class Fit:
     coarse_score: float | None = None
     sd: dict = field(default_factory=dict)     # name -> standard deviations (tuple; nan: unknown)
     snow_sd: tuple = (math.nan, math.nan)      # of ln H, ln p* (relative sd of H, p*)
+    n_fit: int = 0                             # whitened values of the fit (points, times, priors)
+
+    @property
+    def dispersion(self) -> float:
+        """chi^2 per degree of freedom of the fit (1 when the model fits to the noise; larger
+        when a structured misfit is left; 1 if unknown)."""
+        dof = self.n_fit - self.n_params
+        return self.chi2_fit / dof if dof > 0 else 1.0
 
     @property
     def effects(self) -> Effects:
@@ -357,7 +371,8 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
     chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
     return Fit(terms=terms, values=values, H=H, p_star=p, chi2_fit=res.cost, chi2_held=chi2_held,
                score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
-               sd={n: tuple(v) for n, v in sd.items()}, snow_sd=(float(sd_x[0]), float(sd_x[1])))
+               sd={n: tuple(v) for n, v in sd.items()}, snow_sd=(float(sd_x[0]), float(sd_x[1])),
+               n_fit=len(res.r))
 
 
 START_GRID = ((0.6, 1.0, 1.6), (0.75, 1.0, 1.33))   # x measured H, x measured p*
@@ -662,6 +677,12 @@ def _ranked(fits: dict) -> list:
     return sorted(ok, key=lambda f: f.score + (0.0 if EFFECTS[f.effect].construction else EFFECT_BURDEN))
 
 
+def further_gain_needed(fit: Fit) -> float:
+    """The score a further term's fit must gain to be kept: NONE_GAIN, times the chi^2 per degree
+    of freedom the fit leaves when that is above 1 (see the constants)."""
+    return NONE_GAIN * max(1.0, fit.dispersion)
+
+
 def _law_first(base: Fit, fits: dict, at_noise: bool):
     """The law before the terms within it: a law switch (plastic_snow for an elastic baseline)
     that gains NONE_GAIN is the first term, whatever else scores better alone; construction
@@ -755,10 +776,12 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 break
             best = ranked[0]
             gain = cur.score - best.score
-            if gain < NONE_GAIN:
+            need = further_gain_needed(best)
+            if gain < need:
                 steps.append(dict(screen=screen, fits=fits, term=None, fit=None,
-                                  note=f"no further term gains {NONE_GAIN:g} in score (best: "
-                                       f"{best.effect}, {gain:+.1f})"))
+                                  note=f"no further term gains {need:.0f} in score (best: "
+                                       f"{best.effect}, {gain:+.1f}; {NONE_GAIN:g} times the chi^2 "
+                                       f"per degree of freedom left, {best.dispersion:.2f})"))
                 break
             (term, note), winner = _term(best, ranked, cur.score, obs), best
         steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=winner))

@@ -352,3 +352,16 @@ def test_a_term_at_its_range_limit_cannot_win_and_an_effect_must_beat_constructi
     far = _fit("edge_angle_offset", 2.0, 100.0 - EFFECT_BURDEN - 1)
     assert [f.effect for f in _ranked({"t": tors, "e": near})] == ["torsion", "edge_angle_offset"]
     assert [f.effect for f in _ranked({"t": tors, "e": far})] == ["edge_angle_offset", "torsion"]
+
+
+def test_a_further_term_must_pay_for_the_misfit_it_leaves():
+    """The further-term rule is an F-test's scaling: a fit that leaves chi^2 at the noise (per
+    degree of freedom 0.8) needs NONE_GAIN; one that leaves a structured misfit of 2.5 times the
+    noise needs 2.5 NONE_GAIN (benchmark v2, case 8: com_lateral +17 with 2.5 left is refused)."""
+    from dataclasses import replace
+    from harness.diagnose import NONE_GAIN, further_gain_needed
+    quiet = replace(_fit("com_lateral", 0.01, 0.0), chi2_fit=0.8 * 25, n_fit=28)
+    loud = replace(quiet, chi2_fit=2.5 * 25)
+    assert quiet.dispersion == pytest.approx(0.8) and loud.dispersion == pytest.approx(2.5)
+    assert further_gain_needed(quiet) == NONE_GAIN
+    assert further_gain_needed(loud) == pytest.approx(2.5 * NONE_GAIN) and further_gain_needed(loud) > 17
