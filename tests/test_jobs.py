@@ -1,54 +1,15 @@
 """The harness's one executor (harness.jobs.make_pool): the local process pool by default, a Dask
-distributed cluster when a scheduler is given. Tested with a LocalCluster of 2 worker processes:
-the same numbers as the process pool (the simulations are deterministic, so bit for bit), a worker
-killed while the jobs run costs no result, the progress queue works through the cluster, and a
-scheduler that cannot be reached is one clear error."""
-import logging
-import os
-import time
+distributed cluster when a scheduler is given. The cluster tests (tests/dask_checks.py: a
+LocalCluster of 2 worker processes gives the process pool's numbers bit for bit, a worker killed
+while the jobs run costs no result, the progress queue works through the cluster, an unreachable
+scheduler is one clear error) run in a child pytest: a Dask client leaves threads in its process,
+and this suite's later tests fork process pools, which a thread holding a lock at the fork can
+deadlock."""
+import subprocess
+import sys
+from pathlib import Path
 
-import numpy as np
-import pytest
-
-from harness.fit import FIT_CONFIG, Case, simulate_case
-from harness.jobs import SCHEDULER_VARIABLE, DaskPool, JobRunner, make_pool, scheduler_address
-
-# XT at the fit settings, four snows (about 2 s each)
-CASES = [Case("XT", "hypoplastic", H, p, config=FIT_CONFIG, on_divergence="stop")
-         for H, p in ((0.6e9, 170e3), (0.8e9, 170e3), (0.6e9, 220e3), (1.0e9, 200e3))]
-
-
-def _summary(res):
-    return res.ref.copy(), float(res.run_time)
-
-
-def _track(case):
-    return _summary(simulate_case(case))
-
-
-def _slow_track(case, report=None):
-    out = _track(case)
-    if report is not None:
-        report()
-    return out
-
-
-@pytest.fixture(scope="module")
-def cluster():
-    from distributed import LocalCluster
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.ERROR) as c:
-        yield c
-
-
-@pytest.fixture(scope="module")
-def local_results():
-    with make_pool(2, scheduler="") as pool:
-        return list(pool.map(_track, CASES))
-
-
-def _same(a, b):
-    return all(np.array_equal(x[0], y[0]) and x[1] == y[1] for x, y in zip(a, b))
+from harness.jobs import SCHEDULER_VARIABLE, scheduler_address
 
 
 def test_the_scheduler_comes_from_the_argument_or_the_environment(monkeypatch):
@@ -60,50 +21,11 @@ def test_the_scheduler_comes_from_the_argument_or_the_environment(monkeypatch):
     assert scheduler_address("tcp://h:1") == "tcp://h:1"
 
 
-def test_a_dask_cluster_gives_the_process_pools_numbers(cluster, local_results):
-    with make_pool(scheduler=cluster.scheduler_address) as pool:
-        assert isinstance(pool, DaskPool) and pool.workers == 2
-        remote = list(pool.map(_track, CASES))
-    assert _same(remote, local_results)
-    # and the four snows really differ (the comparison is not of one track four times)
-    assert len({round(r[1], 6) for r in remote}) == 4
-
-
-def test_a_worker_killed_while_the_jobs_run_costs_no_result(cluster, local_results):
-    """One worker process is killed (os._exit, as a crash) after the first result: Dask runs its
-    jobs again on the other worker or on the nanny's restarted one; every result arrives and is
-    the process pool's, bit for bit."""
-    with make_pool(scheduler=cluster.scheduler_address) as pool:
-        futs = [pool.submit(_track, c) for c in CASES * 2]
-        futs[0].result(timeout=120)
-        victim = sorted(pool.client.scheduler_info()["workers"])[0]
-        try:
-            pool.client.run(os._exit, 1, workers=[victim])
-        except Exception:       # noqa: BLE001 - the killed worker cannot answer the run call
-            pass
-        results = [f.result(timeout=300) for f in futs]
-    assert _same(results[:4], local_results) and _same(results[4:], local_results)
-    deadline = time.time() + 60          # the nanny restarts the worker: the cluster is whole again
-    while len(cluster.scheduler_info["workers"]) < 2 and time.time() < deadline:
-        time.sleep(0.5)
-    assert len(cluster.scheduler_info["workers"]) == 2
-    assert victim not in cluster.scheduler_info["workers"]     # it was killed, not spared
-
-
-def test_the_job_runner_counts_simulations_through_the_cluster(cluster, local_results, monkeypatch):
-    """reproduce's JobRunner with $SKI_FMU_SCHEDULER set: the jobs run on the cluster and each
-    one's report reaches the runner's count through a Dask queue."""
-    monkeypatch.setenv(SCHEDULER_VARIABLE, cluster.scheduler_address)
-    with JobRunner(total=4, progress=False) as jobs:
-        futs = [jobs.submit(_slow_track, c, label=f"case {i}") for i, c in enumerate(CASES)]
-        results = [f.result(timeout=300) for f in futs]
-        deadline = time.time() + 30
-        while jobs.done < 4 and time.time() < deadline:
-            time.sleep(0.1)
-    assert jobs.done == 4
-    assert _same(results, local_results)
-
-
-def test_an_unreachable_scheduler_is_one_clear_error():
-    with pytest.raises(RuntimeError, match="cannot reach the Dask scheduler"):
-        DaskPool("tcp://127.0.0.1:9", timeout=2)
+def test_the_dask_cluster_checks_pass_in_their_own_process():
+    here = Path(__file__).parent
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           str(here / "dask_checks.py")], capture_output=True, text=True,
+                          cwd=here.parent, timeout=900)
+    tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-40:])
+    assert proc.returncode == 0, tail
+    assert "4 passed" in proc.stdout, tail
