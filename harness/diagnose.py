@@ -1054,28 +1054,22 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
     out = {}
     for n in cands:
         info = PARAM[n]
+        rng = np.array(EFFECTS[n].ranges, float)
         if n == "survey_bias":
             # a frame error needs no simulation, so it is fitted exactly on cur's track first:
             # linear in the frame it is not (the points' normal distances to a curved track: a
             # 0.4 m bias's linear estimate predicted chi^2 98 where its point scored 3252), then
-            # linearised there together with the snow
+            # linearised there together with the snow, at most a third of a span from it
             base_theta = _frame_fit(lambda th: model.residual(sims[0], plus(n, th), H, p), info)
-            r_b = model.residual(sims[0], plus(n, base_theta), H, p)
+            r_ref = model.residual(sims[0], plus(n, base_theta), H, p)
             cols = []
             for k in range(3):
                 th = base_theta.copy()
                 th[k] += info["scale"][k]
-                cols.append((model.residual(sims[0], plus(n, th), H, p) - r_b) / info["scale"][k])
-            span = np.array(info["span"], float) / 3     # the linear part: at most one span away
-            rng = np.array(EFFECTS[n].ranges, float)
-            J = np.column_stack(Js + cols)
-            step = _bounded_step(J, r_b, np.maximum(-span, rng[:, 0] - base_theta),
-                                 np.minimum(span, rng[:, 1] - base_theta))
-            r1 = r_b + J @ step
-            theta = np.clip(base_theta + step[2:], rng[:, 0], rng[:, 1])
-            out[n] = {"theta": tuple(float(t) for t in theta),
-                      "predicted_gain": float(r_snow @ r_snow - r1 @ r1), "predicted_score": float(r1 @ r1)}
-            continue
+                cols.append((model.residual(sims[0], plus(n, th), H, p) - r_ref) / info["scale"][k])
+            reach = np.array(info["span"], float) / 3
+            lo = np.maximum(-reach, rng[:, 0] - base_theta)
+            hi = np.minimum(reach, rng[:, 1] - base_theta)
         else:
             k = probes[n]
             pr = np.array(info["probe"], float)
@@ -1086,19 +1080,19 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
                           "predicted_score": float(rp @ rp)}
                 continue
             cols = [(rp - r0) / (pr - st)[0]]
-            base_theta = st
-        # a linear extrapolation can run far out (a grip loss is not linear): the step is
-        # bounded to 3 spans and the term's range, and solved *with* those bounds (clipping an
-        # unbounded step afterwards is no solution when the columns are correlated: a frame
-        # rotation about the origin against its shift sent a 0.4 m survey bias to the corner
-        # (-0.9, -0.9 m, -3 deg), worse than no bias, while the gain was that of the free step)
-        span = np.array(info["span"], float)
-        rng = np.array(EFFECTS[n].ranges, float)
-        lo = np.maximum(base_theta - 3 * span, rng[:, 0]) - base_theta
-        hi = np.minimum(base_theta + 3 * span, rng[:, 1]) - base_theta
+            base_theta, r_ref = st, r0
+            # a linear extrapolation can run far out (a grip loss is not linear): the step is
+            # bounded to 3 spans and the term's range, and solved *with* those bounds (clipping
+            # an unbounded step afterwards is no solution when the columns are correlated: a
+            # frame rotation about the origin against its shift sent a 0.4 m survey bias to the
+            # corner (-0.9, -0.9 m, -3 deg), worse than no bias, while the gain was that of the
+            # free step)
+            span = np.array(info["span"], float)
+            lo = np.maximum(base_theta - 3 * span, rng[:, 0]) - base_theta
+            hi = np.minimum(base_theta + 3 * span, rng[:, 1]) - base_theta
         J = np.column_stack(Js + cols)
-        step = _bounded_step(J, r0, lo, hi)
-        r1 = r0 + J @ step
+        step = _bounded_step(J, r_ref, lo, hi)
+        r1 = r_ref + J @ step
         theta = np.clip(base_theta + step[2:], rng[:, 0], rng[:, 1])
         out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": float(r_snow @ r_snow - r1 @ r1),
                   "predicted_score": float(r1 @ r1)}
@@ -1110,10 +1104,10 @@ def _frame_fit(residual, info) -> np.ndarray:
     (no simulation: the points only move)."""
     from scipy.optimize import least_squares
     rng = np.array(EFFECTS["survey_bias"].ranges, float)
+    r_none = residual(np.zeros(3))
     sol = least_squares(residual, np.zeros(3), bounds=(rng[:, 0], rng[:, 1]),
                         x_scale=np.array(info["scale"], float), diff_step=1e-4, max_nfev=200)
-    return sol.x if float(sol.fun @ sol.fun) < float(residual(np.zeros(3)) @ residual(np.zeros(3))) \
-        else np.zeros(3)
+    return sol.x if float(sol.fun @ sol.fun) < float(r_none @ r_none) else np.zeros(3)
 
 
 def _bounded_step(J, r0, lo, hi) -> np.ndarray:

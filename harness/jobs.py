@@ -173,17 +173,14 @@ class JobRunner:
             from tqdm import tqdm
             self._bar = tqdm(total=self.total, desc=self.desc, unit="sim", file=sys.stderr,
                              leave=False, dynamic_ncols=True)
-        if self.scheduler is not None:
-            self._pool = DaskPool(self.scheduler)
-            self._queue = self._pool.queue()
-            self._limits = single_threaded()
-            self._thread = threading.Thread(target=self._drain, daemon=True)
-            self._thread.start()
-        elif self.workers > 1:
-            import multiprocessing
-            self._manager = multiprocessing.Manager()
-            self._queue = self._manager.Queue()
-            self._pool = worker_pool(self.workers)
+        self._pool = make_pool(self.workers, self.scheduler or "")
+        if self._pool is not None:
+            if isinstance(self._pool, DaskPool):
+                self._queue = self._pool.queue()
+            else:
+                import multiprocessing
+                self._manager = multiprocessing.Manager()
+                self._queue = self._manager.Queue()
             self._limits = single_threaded()
             self._thread = threading.Thread(target=self._drain, daemon=True)
             self._thread.start()
@@ -228,7 +225,7 @@ class JobRunner:
 
     def __exit__(self, *exc):
         if self._pool is not None:
-            if self.scheduler is not None:
+            if self._manager is None:          # a Dask pool: its queue closes with the client
                 self._pool.shutdown(wait=True, cancel_futures=exc[0] is not None,
                                     before_close=self._stop_drain)
             else:

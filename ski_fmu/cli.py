@@ -288,6 +288,12 @@ def _cmd_synth(args) -> int:
     return 0
 
 
+def _scheduler_option(parser) -> None:
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="Dask scheduler (tcp://HOST:PORT) to run the simulations on "
+                             "(default: $SKI_FMU_SCHEDULER, else the local processes)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ski-fmu", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -328,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use this survey for RUN instead of the shipped one (repeatable)")
     r.add_argument("--workers", type=int, help="processes (default: one per core)")
     r.add_argument("--max-sims", type=int, default=16, help="simulations per fit (default 16)")
-    r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT) to run the simulations on (default: $SKI_FMU_SCHEDULER, else the local processes)")
+    _scheduler_option(r)
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.set_defaults(func=_cmd_reproduce)
     dg = sub.add_parser("diagnose", help="where a run departs from a survey, which effect, how far it shrinks")
@@ -339,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--json", help="also write the diagnosis JSON (DESIGN 9) to this file")
     dg.add_argument("--out", help="folder for diagnosis.md and figures (default: results/diagnose_RUN)")
     dg.add_argument("--workers", type=int, help="processes (default: one per core)")
-    dg.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT) to run the simulations on (default: $SKI_FMU_SCHEDULER, else the local processes)")
+    _scheduler_option(dg)
     dg.add_argument("--quiet", action="store_true", help="no progress display")
     dg.set_defaults(func=_cmd_diagnose)
     db = sub.add_parser("diagnose-benchmark", help="blind virtual surveys diagnosed: confusion matrix")
@@ -356,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="own population: skip the truth-evidence fit after each library case "
                          "(about 10 simulations; the perturbed population always runs it: its "
                          "floor needs it)")
-    db.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (tcp://HOST:PORT) to run the simulations on (default: $SKI_FMU_SCHEDULER, else the local processes)")
+    _scheduler_option(db)
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "
