@@ -21,7 +21,8 @@ Method
    (before/after the fall line) and the model's state there (speed, skid angle, whether the
    shear is saturated, i.e. |skid| > atan(v*/v): demand at capacity, tail depth ratio).
 3. *Screening*: each candidate effect simulated once at a probe strength (one simulation per
-   candidate, in parallel; survey_bias needs none): a Gauss-Newton step with the baseline's
+   candidate, in parallel; survey_bias needs none, and is a candidate only where the track's
+   start shows a frame error: FRAME_START_CHI2): a Gauss-Newton step with the baseline's
    Jacobian predicts the chi^2 each could remove. Only the promising ones are refitted
    (plastic_snow, a law switch that no probe at the compensating baseline snow predicts, always).
 4. *Refit*: effect parameters and the baseline's H, p* together on 2 of every 3 survey points
@@ -97,6 +98,19 @@ TENSION_FLAG = 3.0       # sigma: the snow's tension beyond which the attributio
 EFFECT_BURDEN = CLOSE_DELTA   # score an effect must beat every construction term by to be named
 AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this close to a bound is
                          # at the range's limit (a stand-in for a gap the term does not describe)
+# A survey-frame error is a candidate only where the track's start shows it. Every simulation
+# starts at the survey's start point with its initial velocity, so a physics or model-form gap
+# grows from nothing (its cross-track offset ~ s^2 near the start: a curvature difference),
+# while a frame shift is a constant offset there and a rotation about the origin a linear one.
+# The start's evidence is the chi^2 that a + b s removes from the offsets of the first
+# FRAME_START_SHARE of the track beyond c s^2; it must reach FRAME_START_CHI2 (2 degrees of
+# freedom at p = 0.003, a 3-sigma test). Without it a frame error was the flexible extra term of
+# benchmark v2 (at b89c5f2: 4 of 13 failures, the paper's case among them). Calibrated on seed 0's
+# 24 cases against the nominal model: 0.4-7.2 on the 21 without a frame error, 30-176 on the 3
+# with one.
+FRAME_START_SHARE = 0.3
+FRAME_START_CHI2 = 12.0
+FRAME_START_MIN_POINTS = 4     # three coefficients and one degree of freedom
 
 # per effect: start value, scale (finite-difference step), span (the size of a first step: the
 # optimiser's unit, so that its initial trust region reaches typical values), probe (screening)
@@ -270,11 +284,18 @@ class Fit:
     sd: dict = field(default_factory=dict)     # name -> standard deviations (tuple; nan: unknown)
     snow_sd: tuple = (math.nan, math.nan)      # of ln H, ln p* (relative sd of H, p*)
     n_fit: int = 0                             # whitened values of the fit (points, times, priors)
+    chi2_pos: float = math.nan                 # of the fit points' cross-track offsets alone
+    n_pos: int = 0                             # fit points
 
     @property
     def dispersion(self) -> float:
-        """chi^2 per degree of freedom of the fit (1 when the model fits to the noise; larger
-        when a structured misfit is left; 1 if unknown)."""
+        """chi^2 per degree of freedom of the fit's positions (1 when the model fits to the noise;
+        larger when a structured misfit is left; 1 if unknown). Positions only: the point times
+        are fitted to the noise by the snow wherever the track is not (a misfit of 2.5 per degree
+        of freedom in the positions read 1.7 with the times, benchmark v2 case 8)."""
+        dof = self.n_pos - self.n_params
+        if dof > 0 and math.isfinite(self.chi2_pos):
+            return self.chi2_pos / dof
         dof = self.n_fit - self.n_params
         return self.chi2_fit / dof if dof > 0 else 1.0
 
@@ -368,11 +389,12 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
     for (name, k), v in zip(free, sd_x[2:]):
         sd[name][k] = float(v)
     n_params = 2 + sum(len(EFFECTS[n].params) for n in terms)
+    n_pos = int(fitmask.sum())          # the residual's first entries (Model.residual)
     chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
     return Fit(terms=terms, values=values, H=H, p_star=p, chi2_fit=res.cost, chi2_held=chi2_held,
                score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
                sd={n: tuple(v) for n, v in sd.items()}, snow_sd=(float(sd_x[0]), float(sd_x[1])),
-               n_fit=len(res.r))
+               n_fit=len(res.r), chi2_pos=float(res.r[:n_pos] @ res.r[:n_pos]), n_pos=n_pos)
 
 
 START_GRID = ((0.6, 1.0, 1.6), (0.75, 1.0, 1.33))   # x measured H, x measured p*
@@ -1056,6 +1078,11 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
         info = PARAM[n]
         rng = np.array(EFFECTS[n].ranges, float)
         if n == "survey_bias":
+            start_chi2 = frame_at_start(model, sims[0])
+            if start_chi2 < FRAME_START_CHI2:
+                out[n] = {"theta": tuple(info["start"]), "predicted_gain": 0.0,
+                          "predicted_score": float(r0 @ r0), "frame_start_chi2": start_chi2}
+                continue
             # a frame error needs no simulation, so it is fitted exactly on cur's track first:
             # linear in the frame it is not (the points' normal distances to a curved track: a
             # 0.4 m bias's linear estimate predicted chi^2 98 where its point scored 3252), then
@@ -1097,6 +1124,27 @@ def _screen(model: Model, cur: Fit, cands) -> dict:
         out[n] = {"theta": tuple(float(t) for t in theta), "predicted_gain": float(r_snow @ r_snow - r1 @ r1),
                   "predicted_score": float(r1 @ r1)}
     return out
+
+
+def frame_at_start(model: Model, sim) -> float:
+    """The evidence of the track's start for a survey-frame error (FRAME_START_SHARE): the
+    chi^2 that a + b s removes from the whitened cross-track offsets of the survey points in the
+    first FRAME_START_SHARE of the simulated track beyond c s^2 (s the arc length from the start).
+    inf when the start has too few points to tell (the frame error stays a candidate)."""
+    if sim is None:
+        return math.inf
+    sv = model.obs.survey
+    c = compare(sim.ref, sv.xy)
+    s = c.s_sim
+    w = s <= FRAME_START_SHARE * float(np.max(s))
+    if int(w.sum()) < FRAME_START_MIN_POINTS:
+        return math.inf
+    s, y = s[w], c.offset[w] / model.obs.sigma_pos
+
+    def rss(X):
+        r = y - X @ np.linalg.lstsq(X, y, rcond=None)[0]
+        return float(r @ r)
+    return rss(np.column_stack([s * s])) - rss(np.column_stack([np.ones_like(s), s, s * s]))
 
 
 def _frame_fit(residual, info) -> np.ndarray:

@@ -363,5 +363,40 @@ def test_a_further_term_must_pay_for_the_misfit_it_leaves():
     quiet = replace(_fit("com_lateral", 0.01, 0.0), chi2_fit=0.8 * 25, n_fit=28)
     loud = replace(quiet, chi2_fit=2.5 * 25)
     assert quiet.dispersion == pytest.approx(0.8) and loud.dispersion == pytest.approx(2.5)
+    # with point times the dispersion is the positions' alone: times fitted to the noise by the
+    # snow do not dilute a misfit of the track (case 8: 2.5 in the positions, 1.7 with the times)
+    timed = replace(loud, chi2_fit=2.5 * 13 + 1.0 * 28, n_fit=56, chi2_pos=2.5 * 13, n_pos=16)
+    assert timed.dispersion == pytest.approx(2.5)
     assert further_gain_needed(quiet) == NONE_GAIN
     assert further_gain_needed(loud) == pytest.approx(2.5 * NONE_GAIN) and further_gain_needed(loud) > 17
+
+
+def test_a_frame_error_is_a_candidate_only_where_the_tracks_start_shows_it():
+    """Every simulation starts at the survey's start point with its initial velocity, so a gap
+    of physics grows from nothing (~ s^2 near the start) while a frame shift is a constant offset
+    there and a rotation about the origin a linear one. On a turn of growing curvature, points
+    every 1.5 m with 4 cm noise: a physics-like gap (a curvature difference, 2 m at the end) gives
+    the start test a chi^2 below FRAME_START_CHI2 on every one of 20 noise draws, the same survey
+    rotated by 1 deg about the origin above it, shifted by 0.15 m across the start far above it."""
+    from types import SimpleNamespace
+    from harness.diagnose import FRAME_START_CHI2, Model, Observations, frame_at_start
+    x = np.linspace(0, 45, 900)
+    track = np.column_stack([x, x ** 2 / 80 + x ** 3 / 4000])
+    sim = SimpleNamespace(ref=track)
+    d = np.gradient(track, axis=0)
+    normal = np.column_stack([-d[:, 1], d[:, 0]]) / np.hypot(d[:, 0], d[:, 1])[:, None]
+    s = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(track, axis=0).T))])
+    physics = track + normal * (2.0 * (s / s[-1]) ** 2)[:, None]     # a curvature difference
+    idx = np.arange(10, 900, 30)
+    g = np.random.default_rng(1)
+
+    def start_chi2(points):
+        xy = points[idx] + g.normal(scale=0.04, size=(len(idx), 2))
+        obs = Observations(survey=Track(xy=xy), sigma_pos=0.04, sigma_T=None, sigma_t=None,
+                           held=np.zeros(len(idx), bool))
+        return frame_at_start(Model("WC", "hypoplastic", obs), sim)
+    quiet = [start_chi2(physics) for _ in range(20)]
+    assert max(quiet) < FRAME_START_CHI2
+    # (1 deg: 26 here; a rotation of half that would not be seen, and is not told from physics)
+    assert start_chi2(Effects(survey_bias=(0.0, 0.0, 1.0)).transform_points(physics)) > FRAME_START_CHI2
+    assert start_chi2(physics + np.array([0.0, 0.15])) > 3 * FRAME_START_CHI2
