@@ -125,6 +125,18 @@ def _run_section(name, rd, figs, out: Path) -> list:
         pred += (": outside 10 %. The running time is set by the speed along the track: friction μ, "
                  "v0 and the energy lost to skidding; a difference here with a good track points at μ or v0.")
     L.append(pred)
+    u = rd.get("uncertainty")
+    if u:
+        lo, hi = u["run_time_s"]
+        L.append(f"- Uncertainty of the prediction ({u['n']} Monte Carlo runs over Table 1's snow sd, "
+                 f"log-normal, around the paper's snow): run time {lo:.2f}-{hi:.2f} s (5-95 %), "
+                 f"T = {rd['table1_run_time_s']:.1f} s {'inside' if u['run_time_within'] else 'outside'} the band; "
+                 f"track band half-width {u['half_width_at_max_deviation_m']:.2f} m where the prediction "
+                 f"departs most from the survey ({u['max_deviation_m']:.2f} m, "
+                 f"{'inside' if u['max_deviation_point_within'] else 'outside'} the band), up to "
+                 f"{u['max_half_width_m']:.2f} m; {100 * u['survey_share_within']:.0f} % of the survey points lie "
+                 f"inside: the survey is {'within' if u['survey_within_band'] else 'NOT within'} the band "
+                 "(90 % of its points inside).")
     t = rd["tail_to_max_depth"]
     L.append(f"- Outside ski tail (segments 14–18) over its maximum depth while carving: hypoplastic {t['hypoplastic']:.2f}, "
              f"elastic {t['elastic']:.2f}: the hypoplastic tail runs in the groove the forebody cut and "
@@ -132,7 +144,8 @@ def _run_section(name, rd, figs, out: Path) -> list:
     L.append("")
     captions = {"track": "Tracks (hypoplastic solid, elastic dashed, elastic refit dotted, survey +, largest deviation circled; fall line = y axis, downhill is down)",
                 "depth": "Penetration depth along the outside ski at the fall line",
-                "speed": "Speed over time", "attack": "Attack angle along the track"}
+                "speed": "Speed over time", "attack": "Attack angle along the track",
+                "band": "The prediction at the paper's snow, its 5-95 % band over the snow's measurement sd, and the survey"}
     for k, cap in captions.items():
         if k in figs:
             L += [f"![{name}: {cap}]({Path(figs[k]).relative_to(out)})", f"*{cap}.*", ""]

@@ -86,9 +86,12 @@ def _summary(sim, survey: Track) -> dict:
 def reproduce(runs=RUNS, out=DEFAULT_OUT, json_path=None, surveys: dict | None = None,
               workers: int | None = None, fit_config=FIT_CONFIG, final_config=FINAL_CONFIG,
               max_sims: int = MAX_SIMS, via: str = "engine", fmu=None, progress=None,
-              log=print) -> dict:
+              log=print, uncertainty: int | None = None, seed: int = 0) -> dict:
     """Run the reproduction; returns the JSON document (also written to ``json_path`` and
-    ``out/reproduce.json``). ``surveys``: run name -> Track (default: the shipped surveys)."""
+    ``out/reproduce.json``). ``surveys``: run name -> Track (default: the shipped surveys).
+    ``uncertainty``: N Monte Carlo runs per run around the prediction's snow (the paper's fit)
+    with Table 1's relative sd (:mod:`harness.uncertainty`): the band in ``{run}_band.png``, the
+    report and ``runs.{run}.uncertainty``."""
     wall0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -140,11 +143,29 @@ def reproduce(runs=RUNS, out=DEFAULT_OUT, json_path=None, surveys: dict | None =
         doc["runs"][r.name] = _run_doc(r, surveys[r.name], fitted, sims)
     if via == "fmu":
         doc["via_fmu"] = _via_fmu(runs, fitted, sims, fmu, log)
+    bands = {}
+    if uncertainty:
+        from .uncertainty import band, relative_sd, summary
+        for r in runs:
+            pred = sims[(r.name, "predicted")]
+            rh, rp = relative_sd(r)
+            log(f"  {r.name} uncertainty: {uncertainty} runs, H +- {100 * rh:.0f} %, p* +- {100 * rp:.0f} % "
+                "around the paper's snow ...")
+            bands[r.name] = band(r, "hypoplastic", pred.snow.H, pred.snow.p_star, uncertainty,
+                                 H_sd=rh * pred.snow.H, p_star_sd=rp * pred.snow.p_star, seed=seed,
+                                 config=final_config, nominal=pred, workers=workers)
+            doc["runs"][r.name]["uncertainty"] = summary(bands[r.name], surveys[r.name],
+                                                         measured_run_time=r.run_time)
     doc["wall_time_s"] = time.perf_counter() - wall0
 
     figs = {}
     for r in runs:
         figs[r.name] = _figures(r, surveys[r.name], sims, doc["runs"][r.name], out)
+        if r.name in bands:
+            from .uncertainty import plot_band_figure
+            figs[r.name]["band"] = plot_band_figure(
+                r.name, bands[r.name], out / f"{r.name}_band.png", survey=surveys[r.name],
+                nominal_label="hypoplastic, the paper's snow (predicted)")
     from .report import write_report
     report = write_report(doc, figs, out / "report.md")
     doc["report"] = str(report)

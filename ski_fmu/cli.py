@@ -75,6 +75,14 @@ def _cmd_simulate(args) -> int:
     if args.stop_time is not None and not args.stop_time > 0:
         raise UserError(f"--stop-time must be a positive time in s, got {args.stop_time}")
     cfg = EngineConfig(dt=args.dt, integrator=args.integrator)
+    if args.uncertainty is not None:
+        from harness.uncertainty import MIN_SAMPLES
+        if args.uncertainty < MIN_SAMPLES:
+            raise UserError(f"--uncertainty needs at least {MIN_SAMPLES} runs, got {args.uncertainty}")
+        if args.via == "fmu":
+            raise UserError("--uncertainty runs on the engine (--via engine)")
+    if args.v0_sd is not None and not (args.v0_sd >= 0 and args.uncertainty is not None):
+        raise UserError("--v0-sd must be >= 0 m/s and goes with --uncertainty N")
     if args.via == "fmu":
         from fmu_src.run import simulate_via_fmu
         if args.dt is not None:
@@ -107,12 +115,36 @@ def _cmd_simulate(args) -> int:
               if "max_attack_angle_deg" in out else "")
     print(f"  final speed {res.final_speed:.2f} m/s; {attack}end point ({res.ref[-1, 0]:.2f}, "
           f"{res.ref[-1, 1]:.2f}) m; wall time {res.wall_time:.1f} s (via {args.via})")
+    band = None
+    if args.uncertainty is not None:
+        from harness.uncertainty import band as mc_band
+        from harness.uncertainty import relative_sd
+        from harness.uncertainty import summary as band_summary
+        rh, rp = relative_sd(run)
+        print(f"  uncertainty: {args.uncertainty} runs, H +- {100 * rh:.0f} %, p* +- {100 * rp:.0f} % "
+              f"(Table 1's relative sd)" + (f", v0 +- {args.v0_sd:g} m/s" if args.v0_sd else "")
+              + " ...", file=sys.stderr)
+        band = mc_band(run, args.law, snow.H, snow.p_star, args.uncertainty, H_sd=rh * snow.H,
+                       p_star_sd=rp * snow.p_star, v0=res.v0, v0_sd=args.v0_sd, seed=args.seed,
+                       config=cfg, nominal=res)
+        u = out["uncertainty"] = band_summary(band, measured_run_time=run.run_time)
+        lo, hi = u["run_time_s"]
+        print(f"  {u['percentiles'][0]:.0f}-{u['percentiles'][1]:.0f} %: run time {lo:.2f}-{hi:.2f} s "
+              f"(T = {run.run_time:g} s {'inside' if u['run_time_within'] else 'OUTSIDE'}), final speed "
+              f"{u['final_speed_m_s'][0]:.2f}-{u['final_speed_m_s'][1]:.2f} m/s, track band half-width "
+              f"up to {u['max_half_width_m']:.2f} m (at {u['max_half_width_at_s_m']:.0f} m); "
+              f"{u['reached_track_length']} of {u['n']} runs reached s")
     if args.json:
         Path(args.json).write_text(json.dumps(out))
     if args.out:
         png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
                          title=f"{run.name}, {args.law} (slope frame)")
         print(f"  track plot: {png}")
+        if band is not None:
+            from harness.uncertainty import plot_band_figure
+            png = plot_band_figure(run.name, band, Path(args.out) / f"band_{run.name}_{args.law}.png",
+                                   nominal_label=f"{args.law}, H {snow.H / 1e9:.3g}, p* {snow.p_star / 1e3:.3g}")
+            print(f"  band plot: {png}")
     return 0
 
 
@@ -130,6 +162,10 @@ def _cmd_reproduce(args) -> int:
     for name in surveys:
         if name not in runs:
             raise UserError(f"--survey {name}=...: {name} is not among the runs ({', '.join(runs)})")
+    if args.uncertainty is not None:
+        from harness.uncertainty import MIN_SAMPLES
+        if args.uncertainty < MIN_SAMPLES:
+            raise UserError(f"--uncertainty needs at least {MIN_SAMPLES} runs, got {args.uncertainty}")
     if args.max_sims < 3:
         raise UserError(f"--max-sims must be at least 3 (a fit needs a point and its two "
                         f"differences), got {args.max_sims}")
@@ -141,11 +177,19 @@ def _cmd_reproduce(args) -> int:
     out = Path(args.out or DEFAULT_OUT)
     doc = reproduce(runs=runs, out=out, json_path=args.json, surveys=surveys, workers=args.workers,
                     max_sims=args.max_sims, via=args.via, fmu=args.fmu,
-                    progress=False if args.quiet else None)
+                    progress=False if args.quiet else None, uncertainty=args.uncertainty,
+                    seed=args.seed)
     from harness.report import table
     print()
     print(table(doc))
     print()
+    for name, rd in doc["runs"].items():
+        u = rd.get("uncertainty")
+        if u:
+            print(f"{name} uncertainty ({u['n']} runs): run time {u['run_time_s'][0]:.2f}-{u['run_time_s'][1]:.2f} s "
+                  f"(T = {rd['table1_run_time_s']:g} s {'inside' if u['run_time_within'] else 'outside'}); "
+                  f"band half-width {u['half_width_at_max_deviation_m']:.2f} m at the largest deviation; "
+                  f"{100 * u['survey_share_within']:.0f} % of the survey inside")
     print(f"report: {doc['report']}  (figures and reproduce.json in {out}/; "
           f"{doc['wall_time_s']:.0f} s wall)")
     return 0
@@ -197,6 +241,21 @@ def _cmd_diagnose_benchmark(args) -> int:
     run_benchmark(args.cases, args.seed, json_path=args.json, out=args.out, quick=args.quick,
                   progress=not args.quiet, evidence_fit=False if args.no_evidence else None,
                   population=args.population)
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    from harness.sweep import SweepError, run_sweep
+    try:
+        doc = run_sweep(args.run, args.param or [], samples=args.samples, seed=args.seed, law=args.law,
+                        out=args.out, workers=args.workers, scheduler=args.scheduler,
+                        progress=False if args.quiet else None)
+    except SweepError as exc:
+        raise UserError(str(exc)) from None
+    print(f"sweep of {doc['run']} ({doc['law']}): {doc['points']} points ({doc['design']}), "
+          f"{doc['computed']} computed, {doc['cached']} from the cache, {doc['not_reached']} did not "
+          f"reach the track length; {doc['wall_time_s']:.0f} s")
+    print(f"  wrote {Path(args.out) / 'sweep.csv'}, sweep.json, " + ", ".join(Path(f).name for f in doc.get("figures", [])))
     return 0
 
 
@@ -321,6 +380,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
     s.add_argument("--quiet", action="store_true", help="no progress display")
     s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu)")
+    s.add_argument("--uncertainty", type=int, metavar="N",
+                   help="also N Monte Carlo runs over Table 1's H +- sd and p* +- sd (log-normal, "
+                        "around the simulated snow): the 5-95 %% band of the track and run time")
+    s.add_argument("--v0-sd", type=float, help="with --uncertainty: sd of v0, m/s (default: v0 exact)")
+    s.add_argument("--seed", type=int, default=0, help="with --uncertainty: random seed (default 0)")
     s.set_defaults(func=_cmd_simulate)
     r = sub.add_parser("reproduce", help="the paper's results for WC and XT: fits, report, figures")
     r.add_argument("--json", help="also write the result JSON (DESIGN 9) to this file")
@@ -334,6 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use this survey for RUN instead of the shipped one (repeatable)")
     r.add_argument("--workers", type=int, help="processes (default: one per core)")
     r.add_argument("--max-sims", type=int, default=16, help="simulations per fit (default 16)")
+    r.add_argument("--uncertainty", type=int, metavar="N",
+                   help="N Monte Carlo runs per run over Table 1's H and p* sd around the predicted "
+                        "run: the 5-95 %% band in the track figure, report and JSON")
+    r.add_argument("--seed", type=int, default=0, help="with --uncertainty: random seed (default 0)")
     _scheduler_option(r)
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.set_defaults(func=_cmd_reproduce)
@@ -365,6 +433,29 @@ def build_parser() -> argparse.ArgumentParser:
     _scheduler_option(db)
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
+    from harness.sweep import OUTPUT_HELP, PARAMS
+    sw = sub.add_parser("sweep", help="parameter study of a run: a grid or Latin hypercube over snow, "
+                                      "construction and set-up parameters",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog="parameters (--param NAME=LO:HI:N):\n" + "\n".join(
+                            f"  {p.name:<17} {p.unit:<7} {p.help}" for p in PARAMS.values())
+                        + "\n\nsweep.csv columns after the parameters:\n" + "\n".join(
+                            f"  {k:<17} {v}" for k, v in OUTPUT_HELP.items())
+                        + "\n\nPoints are cached in OUT/points: run the same command again to continue "
+                          "a stopped sweep.")
+    sw.add_argument("run", help="shipped run name (WC, XT) or run JSON path")
+    sw.add_argument("--param", action="append", metavar="NAME=LO:HI:N",
+                    help="a parameter and its range (repeatable; NAME=V for a single value)")
+    sw.add_argument("--samples", type=int, help="a Latin hypercube of this many points over the "
+                                                "ranges instead of the grid (N ignored)")
+    sw.add_argument("--seed", type=int, default=0, help="the Latin hypercube's seed (default 0)")
+    sw.add_argument("--law", choices=["elastic", "hypoplastic"], default="hypoplastic")
+    sw.add_argument("--out", default="results/sweep", help="folder for sweep.csv, sweep.json, figures "
+                                                          "and the point cache (default results/sweep)")
+    sw.add_argument("--workers", type=int, help="processes (default: one per core)")
+    _scheduler_option(sw)
+    sw.add_argument("--quiet", action="store_true", help="no progress display")
+    sw.set_defaults(func=_cmd_sweep)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "
                                       "SledgeOnSnow.fmu and .ssp")
     bu.add_argument("--out", default="build", help="output folder (default: build)")

@@ -77,6 +77,52 @@ class Ski:
         """(19,) position of each segment's front end along the ski, from the shovel tip, m."""
         return np.concatenate([[0.0], np.cumsum(self.length)[:-1]])
 
+    # -- construction studies (parameter sweeps): the same ski with another shape ----------
+    def sidecut_waist(self) -> float:
+        """Position of the waist along the ski from the shovel tip, m: the vertex of the
+        parabola w(x) = w_waist + (x - x_w)^2 / R fitted to the body segments' end widths (the
+        shipped skis' widths follow it to 0.1 mm: a circular sidecut of radius R near the waist)."""
+        x = np.concatenate([self.segment_front_x[1:], [self.total_length]])
+        w = np.concatenate([self.width_front[1:], [self.width_rear[-1]]])
+        c = np.polyfit(x, w, 2)
+        if c[0] <= 0.0:
+            raise ValueError(f"ski {self.name!r} has no sidecut (its widths do not narrow to a waist)")
+        return float(-c[1] / (2.0 * c[0]))
+
+    def with_sidecut_radius(self, radius: float) -> "Ski":
+        """The ski with sidecut radius ``radius`` (m): each width changed by
+        (x - x_w)^2 (1/radius - 1/R), so that the waist width and position stay and the parabola's
+        curvature becomes that of the new radius (the edge of a sidecut circle of radius R lies
+        (x - x_w)^2 / (2R) outside the waist line, on both sides). Mass, thickness and stiffness
+        stay: what changes is the shape the edges carve (Howe's radius R cos b)."""
+        if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0.0):
+            raise ValueError(f"sidecut radius must be a positive length in m, got {radius!r}")
+        if math.isinf(self.sidecut_radius):
+            raise ValueError(f"ski {self.name!r} has no sidecut radius to change")
+        xw = self.sidecut_waist()
+        dk = 1.0 / radius - 1.0 / self.sidecut_radius
+        xf = self.segment_front_x
+        wf = self.width_front + (xf - xw) ** 2 * dk
+        wr = self.width_rear + (xf + self.length - xw) ** 2 * dk
+        if np.any(wf <= 0.0) or np.any(wr <= 0.0):
+            raise ValueError(f"a sidecut radius of {radius:g} m leaves ski {self.name!r} without width "
+                             "at its ends")
+        return self._reshaped(wf, wr, radius)
+
+    def with_width_scale(self, factor: float) -> "Ski":
+        """The ski with every width times ``factor`` (the sidecut radius over it: the parabola's
+        curvature scales with the widths). Mass, thickness and stiffness stay."""
+        if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0.0):
+            raise ValueError(f"width scale must be a positive factor, got {factor!r}")
+        return self._reshaped(self.width_front * factor, self.width_rear * factor,
+                              self.sidecut_radius / factor)
+
+    def _reshaped(self, wf, wr, radius) -> "Ski":
+        from dataclasses import replace
+        ro = lambda a: a.setflags(write=False) or a  # noqa: E731
+        return replace(self, width_front=ro(np.array(wf, float)), width_rear=ro(np.array(wr, float)),
+                       sidecut_radius=float(radius))
+
     def to_dict(self) -> dict:
         d = dict(self.extra)
         d.update(

@@ -105,3 +105,32 @@ def test_the_job_runner_counts_simulations_through_the_cluster(local_results, cl
 def test_an_unreachable_scheduler_is_one_clear_error():
     with pytest.raises(RuntimeError, match="cannot reach the Dask scheduler"):
         DaskPool("tcp://127.0.0.1:9", timeout=2)
+
+
+SWEEP = ["sledge_mass_kg=70:90:2", "mu=0.05:0.09:2"]      # XT, 4 points
+
+
+def test_a_sweep_with_a_worker_killed_in_the_middle_finishes_with_every_point(cluster, tmp_path):
+    """``ski-fmu sweep --scheduler``: one of the 2 workers killed (os._exit) once the first point is
+    stored; the sweep finishes with all 4 points, and its sweep.csv is byte for byte that of the
+    same sweep run in this process (the simulations are deterministic; no fork here: this process
+    runs the cluster's threads)."""
+    from distributed import Client
+    from harness.sweep import run_sweep
+    ref = run_sweep("XT", SWEEP, out=tmp_path / "local", workers=1, progress=False, figures=False)
+    killed = []
+
+    def kill_one(done, total):
+        if done == 1 and not killed:
+            with Client(cluster.scheduler_address, timeout=30) as c:
+                victim = sorted(c.scheduler_info()["workers"])[0]
+                try:
+                    c.run(os._exit, 1, workers=[victim])
+                except Exception:   # noqa: BLE001 - the killed worker cannot answer the run call
+                    pass
+            killed.append(victim)
+    doc = run_sweep("XT", SWEEP, out=tmp_path / "dask", scheduler=cluster.scheduler_address,
+                    progress=False, figures=False, on_point=kill_one)
+    assert killed and doc["computed"] == 4 and ref["computed"] == 4
+    assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (tmp_path / "local" / "sweep.csv").read_bytes()
+    assert len({r["run_time_s"] for r in doc["rows"]}) == 4
