@@ -220,14 +220,15 @@ def summarise(sim) -> dict:
             "grip_lost_x_m": gx, "grip_lost_y_m": gy}
 
 
-def run_point(run, law: str, point: dict, config: EngineConfig | None = None) -> dict:
+def run_point(run, law: str, point: dict, config: EngineConfig | None = None, schedule=None) -> dict:
     """Simulate one point (a job of the pool) and summarise it: {"outputs": {...}, "reached": bool,
-    "diverged": message or None, "wall_time_s": s}."""
+    "diverged": message or None, "wall_time_s": s}. ``schedule``: the skier's actions of every
+    point (ski_fmu.schedule)."""
     t0 = time.perf_counter()
     r, snow, form = point_models(run, point)
     try:
         sim = simulate(r, law=law, snow=snow, config=config or EngineConfig(), form=form,
-                       progress=False, on_divergence="stop")
+                       progress=False, on_divergence="stop", schedule=schedule)
     except SimulationError as exc:            # diverged before it recorded anything
         return {"outputs": {k: math.nan for k in OUTPUTS}, "reached": False, "diverged": str(exc),
                 "wall_time_s": time.perf_counter() - t0}
@@ -241,10 +242,12 @@ def _config_key(config: EngineConfig) -> dict:
     return {k: v for k, v in sorted(asdict(config).items())}
 
 
-def point_key(run_name: str, law: str, point: dict, config: EngineConfig) -> str:
+def point_key(run_name: str, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
     """The cache key of a point: a hash of everything its numbers depend on."""
     text = json.dumps({"run": run_name, "law": law, "point": {k: repr(float(v)) for k, v in sorted(point.items())},
-                       "config": _config_key(config), "version": CACHE_VERSION}, sort_keys=True, default=str)
+                       "config": _config_key(config), "version": CACHE_VERSION,
+                       "schedule": None if schedule is None else schedule.to_json()["rows"]},
+                      sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -272,7 +275,7 @@ DEFAULT_STUDY = ("edge_angle_deg=20:50:7", "H=0.1:5:5", "p_star=800")
 def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0, law: str = "hypoplastic",
               out="results/sweep", workers: int | None = None, scheduler: str | None = None,
               config: EngineConfig | None = None, progress: bool | None = None, figures: bool = True,
-              on_point=None) -> dict:
+              on_point=None, schedule=None) -> dict:
     """Run a study (module docstring): ``params`` a list of ``NAME=LO:HI:N`` texts (or parsed
     tuples). Returns the study's JSON document (also written to ``out/sweep.json``).
     ``on_point(done, total)`` is called after each point is stored (tests use it to interrupt a
@@ -283,11 +286,18 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
     names = [r[0] for r in ranges]
     if len(set(names)) != len(names):
         raise SweepError(f"a parameter is given twice: {', '.join(names)}")
+    if schedule is not None:
+        from ski_fmu.schedule import Schedule, load_schedule
+        schedule = schedule if isinstance(schedule, Schedule) else load_schedule(schedule)
+        clash = [n for n in names if n in ("edge_angle_deg", "lean_m")]
+        if clash:
+            raise SweepError(f"--schedule sets the edge angle and the lean over time: do not sweep "
+                             f"{', '.join(clash)} with it")
     points = lhs_points(ranges, samples, seed) if samples else grid_points(ranges)
     out = Path(out)
     cache = out / "points"
     cache.mkdir(parents=True, exist_ok=True)
-    keys = [point_key(run.name, law, p, config) for p in points]
+    keys = [point_key(run.name, law, p, config, schedule) for p in points]
     results: dict = {}
     for k in set(keys):
         got = _read_cached(cache / f"{k}.json")
@@ -321,10 +331,10 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
         pool = make_pool(workers, scheduler) if len(todo) > 1 else None
         if pool is None:
             for k in todo:
-                store(k, run_point(run, law, by_key[k], config))
+                store(k, run_point(run, law, by_key[k], config, schedule))
         else:
             with pool:
-                futs = {pool.submit(run_point, run, law, by_key[k], config): k for k in todo}
+                futs = {pool.submit(run_point, run, law, by_key[k], config, schedule): k for k in todo}
                 for f in as_completed(futs):
                     store(futs[f], f.result())
     finally:
@@ -335,6 +345,7 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
                {"name": n, "unit": PARAMS[n].unit, "kind": PARAMS[n].kind, "lo": lo, "hi": hi, "n": n_}
                for n, lo, hi, n_ in ranges],
            "design": f"latin hypercube, {samples} samples, seed {seed}" if samples else "grid",
+           "schedule": None if schedule is None else schedule.to_json(),
            "points": len(points), "computed": len(todo), "cached": cached,
            "not_reached": sum(not results[k]["reached"] for k in keys),
            "wall_time_s": time.perf_counter() - t0,

@@ -85,14 +85,21 @@ def _cmd_simulate(args) -> int:
         raise UserError("--v0-sd must be >= 0 m/s and goes with --uncertainty N")
     if args.via == "fmu":
         from fmu_src.run import simulate_via_fmu
+        if args.schedule:
+            raise UserError("--schedule runs on the engine (--via engine); the Sledge FMU's "
+                            "inputs edge_angle_deg and lean_m are not built yet")
         if args.dt is not None:
             raise UserError("--dt is fixed in the container FMU (its communication step); "
                             "rebuild to change it")
         res = simulate_via_fmu(run, law=args.law, snow=snow, v0=args.v0, fmu=args.fmu,
                                stop_time=args.stop_time)
     else:
+        schedule = None
+        if args.schedule:
+            from .schedule import load_schedule
+            schedule = load_schedule(args.schedule)
         res = simulate(run, law=args.law, snow=snow, v0=args.v0, config=cfg, stop_time=args.stop_time,
-                       progress=not args.quiet and None)
+                       progress=not args.quiet and None, schedule=schedule)
     out = res.to_json()
     scheme = f"{res.config.integrator}, dt = {res.config.dt:g} s" if args.via == "engine" \
         else "container FMU"
@@ -140,6 +147,12 @@ def _cmd_simulate(args) -> int:
         png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
                          title=f"{run.name}, {args.law} (slope frame)")
         print(f"  track plot: {png}")
+        if args.schedule and args.via == "engine":
+            from .plots import plot_actions
+            png = plot_actions(res, schedule, Path(args.out) / f"actions_{run.name}_{args.law}.png",
+                               title=f"{run.name}, {args.law}, schedule {Path(args.schedule).name}")
+            print(f"  track, speed and edge angle: {png} (edge changes at "
+                  + ", ".join(f"{t:.2f}" for t in schedule.edge_changes) + " s)")
         if band is not None:
             from harness.uncertainty import plot_band_figure
             png = plot_band_figure(run.name, band, Path(args.out) / f"band_{run.name}_{args.law}.png",
@@ -249,7 +262,7 @@ def _cmd_sweep(args) -> int:
     try:
         doc = run_sweep(args.run, args.param or [], samples=args.samples, seed=args.seed, law=args.law,
                         out=args.out, workers=args.workers, scheduler=args.scheduler,
-                        progress=False if args.quiet else None)
+                        progress=False if args.quiet else None, schedule=args.schedule)
     except SweepError as exc:
         raise UserError(str(exc)) from None
     print(f"sweep of {doc['run']} ({doc['law']}): {doc['points']} points ({doc['design']}), "
@@ -380,6 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
     s.add_argument("--quiet", action="store_true", help="no progress display")
     s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu)")
+    s.add_argument("--schedule", metavar="F.csv",
+                   help="the skier's actions over time: CSV t_s,edge_angle_deg,lean_m (DESIGN 7), "
+                        "linear between rows, held after the last (e.g. examples/s-turn.csv)")
     s.add_argument("--uncertainty", type=int, metavar="N",
                    help="also N Monte Carlo runs over Table 1's H +- sd and p* +- sd (log-normal, "
                         "around the simulated snow): the 5-95 %% band of the track and run time")
@@ -450,6 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "ranges instead of the grid (N ignored)")
     sw.add_argument("--seed", type=int, default=0, help="the Latin hypercube's seed (default 0)")
     sw.add_argument("--law", choices=["elastic", "hypoplastic"], default="hypoplastic")
+    sw.add_argument("--schedule", metavar="F.csv", help="the skier's actions of every point (as for "
+                                                         "simulate; then edge_angle_deg and lean_m are not swept)")
     sw.add_argument("--out", default="results/sweep", help="folder for sweep.csv, sweep.json, figures "
                                                           "and the point cache (default results/sweep)")
     sw.add_argument("--workers", type=int, help="processes (default: one per core)")
@@ -520,7 +538,7 @@ def main(argv=None) -> int:
         os.environ[SCHEDULER_VARIABLE] = args.scheduler
     try:
         return args.func(args)
-    except (UserError, ValueError, OSError, RuntimeError) as exc:
+    except (UserError, ValueError, OSError, RuntimeError) as exc:   # ScheduleError is a ValueError
         print(f"ski-fmu {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

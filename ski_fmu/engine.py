@@ -42,7 +42,8 @@ from . import _cengine as _ce
 from .contact import ContactModel, Snow
 from .effects import AIR_DENSITY, Effects
 from .runs import Run, load_run
-from .sledge import DEFAULT_DT, REFERENCE_SEGMENT, RunSetup, SledgeModel, load_sledge
+from .schedule import Schedule, load_schedule
+from .sledge import DEFAULT_DT, LEAN_SHARE, REFERENCE_SEGMENT, RunSetup, SledgeModel, load_sledge
 from .ski import N_SEGMENTS
 
 RIGHT = 1                    # array index of the right (outside) ski, ski[2]
@@ -50,6 +51,9 @@ RIGHT = 1                    # array index of the right (outside) ski, ski[2]
 # normal force at t = 0 within 1.1 % of the weight) but not another mass (WC + 20 kg: -5.0 %;
 # the bounce's phase, not its decay); at 0.8 s WC with -20 .. +50 kg was within 0.1 %
 EXTRA_MASS_SETTLE_TIME = 0.8
+# the servos' targets of a schedule are updated this often (a staircase of 2 ms steps: 0.14 deg
+# at an edge change of 70 deg/s, against the roll servo's 2 ms period)
+ACTION_INTERVAL = 2e-3
 
 
 class SimulationError(RuntimeError):
@@ -170,6 +174,8 @@ class SimResult:
     target_length: float
     wall_time: float
     extra: dict = field(default_factory=dict)
+    edge_angle: np.ndarray | None = None     # (n, 2) deg, the skis' edge angles at seg[10] (+ left edges)
+    lean: np.ndarray | None = None           # (n,) m, the centre of mass's lean (actuated runs)
 
     @property
     def final_speed(self) -> float:
@@ -283,13 +289,15 @@ def launch(mbs: SledgeModel, heading_deg: float, v0: float) -> None:
 
 
 def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, config: EngineConfig,
-                 sledge=None, effects: Effects | None = None, form=None):
+                 sledge=None, effects: Effects | None = None, form=None, schedule=None):
     """The models of a run with the set-up part of the effects: ``(law, snow, mbs, contact,
     hook)``. slope_offset / edge_angle_offset go into the RunSetup, extra_mass into the sledge
     body, the other construction terms into the model form, plastic_snow switches the law to hypoplastic with its e-ratios, snow_gradient and
     hardness_step into the contact model; ``hook`` (an :class:`EffectHook`, or None when no
     per-step effect is on) holds speed friction and air drag for the native step. ``form``
-    (:class:`ski_fmu.modelform.ModelForm`) goes into the sledge model and the contact's forms."""
+    (:class:`ski_fmu.modelform.ModelForm`) goes into the sledge model and the contact's forms.
+    ``schedule`` (:class:`ski_fmu.schedule.Schedule`): an actuated sledge built at the
+    schedule's first edge angle (plus edge_angle_offset) instead of the run's."""
     from .contact import LAWS
     effects = Effects() if effects is None else effects
     if not isinstance(effects, Effects):
@@ -299,8 +307,9 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
     if effects.plastic_snow is not None:
         law = "hypoplastic"
         snow = replace(snow, e1_ratio=effects.plastic_snow - 0.01, e2_ratio=effects.plastic_snow)
+    edge0 = run.edge_angle_deg if schedule is None else float(schedule.edge_angle_deg[0])
     setup = RunSetup(slope_deg=run.slope_deg + effects.slope_offset,
-                     edge_angle_deg=run.edge_angle_deg + effects.edge_angle_offset,
+                     edge_angle_deg=edge0 + effects.edge_angle_offset,
                      heading_deg=heading_deg, v0=v0)
     sledge = sledge or run.sledge
     if effects.extra_mass != 0.0:
@@ -310,7 +319,8 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
                              f"({sl.mass:g} kg) without mass")
         sledge = replace(sl, mass=sl.mass + effects.extra_mass)
     mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.mujoco_integrator,
-                      dt=config.dt, form=effects.apply_form(form))   # energy() computes it on demand: no per-step cost
+                      dt=config.dt, form=effects.apply_form(form),   # energy() computes it on demand: no per-step cost
+                      actuated=schedule is not None)
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub,
                            snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step,
                            forms=mbs.form.contact_forms)
@@ -321,7 +331,8 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
 def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: float | None = None,
              heading_deg: float | None = None, *, config: EngineConfig | None = None,
              stop_time: float | None = None, sledge: str | None = None, progress: bool | None = None,
-             effects: Effects | None = None, on_divergence: str = "raise", form=None) -> SimResult:
+             effects: Effects | None = None, on_divergence: str = "raise", form=None,
+             schedule=None) -> SimResult:
     """Simulate a run of the sledge in-process.
 
     ``run``: a shipped run name or path, or a :class:`Run`. ``snow`` defaults to the paper's fitted
@@ -335,7 +346,11 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     a spinning ski digs in) it returns the run up to there instead, not reaching the track length,
     with the message in ``extra["diverged"]``. ``form`` (:class:`ski_fmu.modelform.ModelForm`)
     changes modelling choices and construction estimates (the model-form study); its changes
-    are recorded in ``extra["model_form"]``.
+    are recorded in ``extra["model_form"]``. ``schedule`` (:class:`ski_fmu.schedule.Schedule`
+    or a CSV path): the skier's actions (edge angle, lean) as functions of time, played by the
+    actuated sledge's servos (targets updated every ACTION_INTERVAL; the last row's values held
+    after it); the run ends as any other. Without one the run is the constant edge angle's, bit
+    for bit.
     """
     wall0 = _time.perf_counter()
     run = load_run(run)
@@ -346,8 +361,16 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         raise ValueError(f"v0 must be a finite speed >= 0 m/s, got {v0!r}")
     heading = run.phi_deg if heading_deg is None else float(heading_deg)
     effects = Effects() if effects is None else effects
+    if schedule is not None and not isinstance(schedule, Schedule):
+        schedule = load_schedule(schedule)
     law, snow, mbs, contact, hook = build_models(run, law, snow, heading, v0, config, sledge, effects,
-                                                 form)
+                                                 form, schedule)
+
+    def act(t):
+        b, lean = schedule.at(t)
+        mbs.set_actions(b + effects.edge_angle_offset, lean)
+    if schedule is not None:
+        act(0.0)
     thickness = np.stack([s.thickness for s in mbs.skis])
     sub_len = np.stack([s.length for s in mbs.skis]) / config.n_sub       # (2, 19) m
     d = mbs.data
@@ -367,7 +390,8 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     buf = {k: np.zeros((n_rec, *shape)) for k, shape in dict(
         t=(), ref=(2,), sledge_pos=(3,), speed=(), heading=(), attack=(), depth=(2, N_SEGMENTS),
         force=(2, N_SEGMENTS, 3), Fn=(2,), Fs=(2,), Ff=(2,), capacity=(2,), roll=(),
-        energy=()).items()}
+        energy=(), edge_angle=(2,), lean=()).items()}
+    act_every = max(1, int(round(ACTION_INTERVAL / config.dt)))
     vary = contact.snow_gradient != 0.0 or contact.hardness_step is not None
     n_done = 0
     length = 0.0
@@ -403,6 +427,9 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         # roll: change of the sledge's lateral axis elevation since the start (deg)
         lat_z = d.xmat[mbs.sledge_body].reshape(3, 3)[2, 1]
         buf["roll"][r] = math.degrees(math.asin(max(-1.0, min(1.0, lat_z))) - roll0)
+        buf["edge_angle"][r] = mbs.edge_angles()
+        if mbs.actuated:
+            buf["lean"][r] = d.qpos[mbs.lean_qpos] * LEAN_SHARE
         if config.energy_check:
             pe, ke = mbs.energy()
             buf["energy"][r] = pe + ke
@@ -430,6 +457,9 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         try:
             while k < n_steps:
                 n = min(rec_every - k % rec_every, n_steps - k)
+                if schedule is not None:
+                    n = min(n, act_every - k % act_every)
+                    act(d.time + 0.5 * n * config.dt)      # the target at the chunk's middle
                 status, rep = stepper.step(n, check_at_end=k + n == n_steps)
                 k += rep.steps
                 length = rep.length
@@ -460,8 +490,9 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
             bar.close()
     if not reached:
         run_time = float(d.time)
+    lean = buf.pop("lean")[:n_done].copy()
     res = SimResult(run=run.name, law=law, snow=snow, v0=v0, heading_deg=heading, config=config,
-                    **{k: v[:n_done].copy() for k, v in buf.items()},
+                    **{k: v[:n_done].copy() for k, v in buf.items()}, lean=lean if mbs.actuated else None,
                     track_length=float(length), run_time=float(run_time), reached_length=reached,
                     target_length=run.track_length, wall_time=_time.perf_counter() - wall0,
                     extra={"effects": effects.to_json(), "total_mass_kg": mbs.total_mass})
@@ -483,4 +514,6 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         res.extra["model_form"] = mbs.form.changes()
     if diverged:
         res.extra["diverged"] = diverged
+    if schedule is not None:
+        res.extra["schedule"] = schedule.to_json()
     return res

@@ -67,3 +67,40 @@ def slope_plane_axes(ax, title: str = ""):
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title)
+
+
+def plot_actions(res, schedule, path, title: str = ""):
+    """A run with a schedule (ski_fmu.schedule): the track (edge changes marked), the speed and
+    the edge angle (the schedule's target and the skis' own) and lean over time."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = plt.figure(figsize=(12, 6.5))
+    ax = fig.add_subplot(1, 2, 1)
+    ax.plot(res.ref[:, 0], res.ref[:, 1], "-", label=f"{res.law} ({res.run_time:.2f} s)")
+    for tc in schedule.edge_changes:
+        k = min(int(np.searchsorted(res.t, tc)), len(res.t) - 1)
+        ax.plot(res.ref[k, 0], res.ref[k, 1], "o", mfc="none", mec="C3", ms=9)
+    ax.plot([], [], "o", mfc="none", mec="C3", label="edge change (flat skis)")
+    slope_plane_axes(ax, title or f"{res.run}: track")
+    a2 = fig.add_subplot(2, 2, 2)
+    a2.plot(res.t, res.speed)
+    a2.set_ylabel("speed [m/s]")
+    a2.grid(alpha=0.3)
+    a3 = fig.add_subplot(2, 2, 4, sharex=a2)
+    tt = np.linspace(0.0, res.t[-1], 400)
+    a3.plot(tt, [schedule.at(t)[0] for t in tt], "k--", lw=1, label="schedule")
+    if res.edge_angle is not None:
+        a3.plot(res.t, res.edge_angle[:, 0], label="left ski")
+        a3.plot(res.t, res.edge_angle[:, 1], ":", label="right ski")
+    a3.set_ylabel("edge angle [deg] (+ left edges)")
+    a3.set_xlabel("t [s]")
+    a3.grid(alpha=0.3)
+    if res.lean is not None and np.any(schedule.lean_m != 0.0):
+        b = a3.twinx()
+        b.plot(res.t, res.lean, color="C4", lw=1, label="lean")
+        b.set_ylabel("lean [m]")
+    a3.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

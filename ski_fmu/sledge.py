@@ -116,6 +116,21 @@ INTEGRATORS = ("Euler", "implicitfast", "implicit", "discrete", "RK4")     # MJC
 DEFAULT_DT = 5e-5
 DEFAULT_INTEGRATOR = "Euler"
 REFERENCE_SEGMENT = 10          # seg[10] of the right ski: the track reference point (Eq. 8)
+# The skier's actions (``actuated=True``, ski_fmu.schedule): servos as joint springs, which the
+# native step integrates implicitly. Roll: the snow's roll moment on a ski about the hinge
+# reaches ~175 N m in WC's turn (measured: a 2e4 N m/rad servo lagged 0.5 deg); at
+# ROLL_STIFFNESS the edge angle lags its target by 0.1 deg. The ski's roll inertia about the axis
+# is ~2e-3 kg m^2 (binding block included): 1.1 kHz, damped near critically by ROLL_DAMPING
+# (2 sqrt(k I) = 28 N m s/rad); the explicit step (5e-5 s) stays far inside its limit.
+ROLL_STIFFNESS = 1.0e5          # N m/rad
+ROLL_DAMPING = 30.0             # N m s/rad
+# Lean: LEAN_SHARE of the sledge's mass rides on a slide joint along the skis (a point mass at the
+# centre of mass at lean 0, so that the inertia about the centre of mass is unchanged there);
+# the slope's pull on it (~80 N) moves it by 0.4 mm at LEAN_STIFFNESS; about 11 Hz, critically
+# damped.
+LEAN_SHARE = 0.5
+LEAN_STIFFNESS = 2.0e5          # N/m
+LEAN_DAMPING_RATIO = 1.0
 
 
 # ----------------------------------------------------------------------------- sledge file
@@ -584,10 +599,12 @@ class SledgeModel(_SegmentedModel):
 
     def __init__(self, ski_left="WC", ski_right="WC", sledge="default", setup: RunSetup | None = None,
                  *, integrator: str = DEFAULT_INTEGRATOR, dt: float = DEFAULT_DT, visual: bool = False,
-                 energy: bool = False, damping: bool = True, form=None):
+                 energy: bool = False, damping: bool = True, form=None, actuated: bool = False):
         """``form`` (:class:`ski_fmu.modelform.ModelForm`, default: the shipped model) changes
         the skis' joints, masses, camber and shovel rise, the plate cells, the sledge's inertia
-        and centre of mass (see that module)."""
+        and centre of mass (see that module). ``actuated``: the skier's actions as servos (a
+        roll hinge per ski, a rider on a slide joint; :meth:`set_actions`); the skis are built at
+        the set-up's edge angle, which is then the servos' zero."""
         from .modelform import ModelForm
         form = ModelForm() if form is None else form
         if integrator not in INTEGRATORS:
@@ -608,20 +625,68 @@ class SledgeModel(_SegmentedModel):
         free = '<freejoint name="sledge"/>'
         vis = (f'<geom type="sphere" size="0.04" pos="{_f(com)}" contype="0" conaffinity="0" group="1" '
                f'rgba="0.5 0.5 0.5 1"/>') if visual else ""
-        body = (f'<body name="sledge" pos="0 0 0">{free}<inertial pos="{_f(com)}" mass="{_f(sl.mass)}" '
-                f'diaginertia="{_f(sl.inertia)}"/>{vis}'
+        self.actuated = bool(actuated)
+        self.edge_angle0 = self.setup.edge_angle_deg
+        body_mass, rider, roll = sl.mass, "", ["", ""]
+        if self.actuated:
+            m_r = LEAN_SHARE * sl.mass
+            body_mass = sl.mass - m_r
+            c_lean = 2.0 * LEAN_DAMPING_RATIO * math.sqrt(LEAN_STIFFNESS * m_r)
+            rider = (f'<body name="rider" pos="{_f(com)}"><joint name="lean" type="slide" axis="1 0 0" '
+                     f'stiffness="{_f(LEAN_STIFFNESS)}" damping="{_f(c_lean)}"/>'
+                     f'<joint name="incline" type="slide" axis="0 1 0" '
+                     f'stiffness="{_f(LEAN_STIFFNESS)}" damping="{_f(c_lean)}"/>'
+                     f'<inertial pos="0 0 0" mass="{_f(m_r)}" diaginertia="1e-6 1e-6 1e-6"/></body>')
+            roll = [f'<joint name="ski{k}_roll" type="hinge" pos="0 0 0" axis="1 0 0" '
+                    f'stiffness="{_f(ROLL_STIFFNESS)}" damping="{_f(ROLL_DAMPING)}"/>' for k in (1, 2)]
+        body = (f'<body name="sledge" pos="0 0 0">{free}<inertial pos="{_f(com)}" mass="{_f(body_mass)}" '
+                f'diaginertia="{_f(sl.inertia)}"/>{vis}{rider}'
                 + ski_body_xml(skis[0], 1, [0, sl.stance, 0], q_roll, visual=visual, damping=damping,
                                plate_cells=form.plate_cells, rigid_binding=form.rigid_binding,
-                               torsion_held=form.torsion_held(skis[0]))
+                               torsion_held=form.torsion_held(skis[0]), root_joint=roll[0])
                 + ski_body_xml(skis[1], 2, [0, 0, 0], q_roll, visual=visual, damping=damping,
                                plate_cells=form.plate_cells, rigid_binding=form.rigid_binding,
-                               torsion_held=form.torsion_held(skis[1]))
+                               torsion_held=form.torsion_held(skis[1]), root_joint=roll[1])
                 + '</body>')
         xml = _model_xml(body, self.setup.gravity, dt, integrator, "sledge")
         self._setup(xml, skis, integrator, energy)
         self.sledge_body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "sledge")
         self.ref_body = int(self.seg_body[1, REFERENCE_SEGMENT])
+        if self.actuated:
+            jid = lambda n: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n)  # noqa: E731
+            self.roll_qpos = [int(self.model.jnt_qposadr[jid(f"ski{k}_roll")]) for k in (1, 2)]
+            self.lean_qpos = int(self.model.jnt_qposadr[jid("lean")])
+            self.incline_qpos = int(self.model.jnt_qposadr[jid("incline")])
         self.reset()
+
+    def set_actions(self, edge_angle_deg: float, lean_m: float) -> None:
+        """The servos' targets (an actuated model): both skis' edge angle (deg; + on their left
+        edges, - on their right ones) and the centre of mass's lean along the skis (m, +
+        forward; the rider moves lean / LEAN_SHARE).
+
+        The centre of mass also follows the edges across (the skier's inclination): the sledge
+        file places it ``com_lateral`` towards the centre of a left turn (the runs' turns), where
+        the edges at the set-up's angle b0 keep both skis loaded; at edge angle b it sits
+        com_lateral sin(b) / sin(b0) from the skis' midpoint, over the midpoint with flat skis
+        and mirrored on the right edges. Without it the right turn of an S-turn tipped the
+        sledge over its outside ski (roll 16 deg 1 s after the edge change, over 0.3 s later)."""
+        if not self.actuated:
+            raise ValueError("set_actions needs a SledgeModel(actuated=True)")
+        # the hinge about the ski's forward axis: +q lifts the left edge (edged_frame rolls by -b)
+        q = -math.radians(edge_angle_deg - self.edge_angle0)
+        for a in self.roll_qpos:
+            self.model.qpos_spring[a] = q
+        self.model.qpos_spring[self.lean_qpos] = lean_m / LEAN_SHARE
+        lat = self.sledge.com_lateral
+        s0 = math.sin(math.radians(self.edge_angle0))
+        target = lat * math.sin(math.radians(edge_angle_deg)) / s0 if s0 > 0.0 else lat
+        self.model.qpos_spring[self.incline_qpos] = (target - lat) / LEAN_SHARE
+
+    def edge_angles(self) -> np.ndarray:
+        """(2,) the skis' edge angles at their seg[10], deg, from their lateral axes (kinematics
+        current): + on the left edge."""
+        R = self.data.xmat[self.seg_body[:, REFERENCE_SEGMENT]].reshape(-1, 3, 3)
+        return np.degrees(np.arcsin(np.clip(-R[:, 2, 1], -1.0, 1.0)))
 
     def reset(self, heading_deg: float | None = None, v0: float | None = None, *, depth: float = 0.0,
               bend=None, yaw_rate: float = 0.0):

@@ -1,0 +1,85 @@
+"""Issue 17, the skier's actions: the schedule file (DESIGN 7), the actuated sledge (servos as
+joint springs) against the rigid one, a lean's load shift, and the shipped S-turn (two edge
+changes through flat skis, curvature changing sign twice, no tip, no spin-out)."""
+import math
+
+import numpy as np
+import pytest
+
+from ski_fmu.engine import simulate
+from ski_fmu.schedule import ScheduleError, constant, load_schedule
+from harness.reproduce import tail_ratio
+
+S_TURN = "examples/s-turn.csv"
+
+
+def _write(tmp_path, text, name="s.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_a_schedule_is_linear_between_rows_and_bad_files_name_their_line(tmp_path):
+    s = load_schedule(_write(tmp_path, "# comment\nt_s,edge_angle_deg,lean_m\n0,30,0\n1,-30,0.1\n2,-30,0.1\n"))
+    assert s.at(0.25) == pytest.approx((15.0, 0.025)) and s.at(5.0) == (-30.0, 0.1)
+    assert s.edge_changes == pytest.approx([0.5])
+    for text, words in (("t_s,edge_angle_deg\n0,30\n", "missing lean_m"),
+                        ("t_s,edge_angle_deg,lean_m\n0,30,0\n1,x,0\n", "line 3"),
+                        ("t_s,edge_angle_deg,lean_m\n0.5,30,0\n", "t_s = 0"),
+                        ("t_s,edge_angle_deg,lean_m\n0,30,0\n1,30,0\n1,20,0\n", "increase strictly"),
+                        ("t_s,edge_angle_deg,lean_m\n0,85,0\n", "<= 80"),
+                        ("t_s,edge_angle_deg,lean_m\n0,30,0.9\n", "lean_m"),
+                        ("t_s,edge_angle_deg,lean_m\n0,-30,0\n", "left edges"),
+                        ("t_s,edge_angle_deg,lean_m\n", "no rows")):
+        with pytest.raises(ScheduleError, match=words):
+            load_schedule(_write(tmp_path, text))
+    with pytest.raises(ScheduleError, match="cannot read"):
+        load_schedule(tmp_path / "absent.csv")
+
+
+def test_the_actuated_sledge_at_a_constant_schedule_is_the_rigid_one_within_its_servos_compliance():
+    """WC with the schedule 35 deg, no lean, against the run without a schedule (skis fixed to
+    the sledge): the servos (roll 1e5 N m/rad, the rider on 2e5 N/m springs) give way by a
+    tenth of a degree and a fraction of a millimetre, so the track agrees within 2 cm (Eq. 8's
+    scale is decimetres) and the run time within 0.01 s."""
+    rigid = simulate("WC", progress=False)
+    act = simulate("WC", progress=False, schedule=constant(35.0))
+    assert act.reached_length and rigid.reached_length
+    assert abs(act.run_time - rigid.run_time) < 0.01
+    n = min(len(act.ref), len(rigid.ref))
+    assert np.max(np.hypot(*(act.ref[:n] - rigid.ref[:n]).T)) < 0.02
+    # the edge angle against the snow is the rigid sledge's (which itself rolls by 0.7 deg as
+    # the load grows) within 0.1 deg: the servo's own give is 0.02 deg
+    assert np.max(np.abs(act.edge_angle[:n] - rigid.edge_angle[:n])) < 0.1
+    assert rigid.lean is None and np.max(np.abs(act.lean)) < 1e-3
+
+
+def test_leaning_forward_loads_the_forebody():
+    """WC with the centre of mass 0.15 m forward (lean_m = 0.15 from the start) against no lean:
+    the outside ski's tail carries less of its maximum depth while carving."""
+    base = simulate("WC", progress=False, schedule=constant(35.0))
+    fwd = simulate("WC", progress=False, schedule=constant(35.0, 0.15))
+    assert np.median(fwd.lean[len(fwd.lean) // 10:]) == pytest.approx(0.15, abs=2e-3)
+    assert tail_ratio(fwd) < tail_ratio(base) - 0.02
+
+
+def test_the_shipped_s_turn_changes_edges_through_flat_skis_without_tipping_or_spinning():
+    """examples/s-turn.csv on WC: left - right - left. The track's curvature changes sign twice
+    (each turn's heading swing beyond 10 deg), the skis are flat (|edge angle| < 1 deg) at both
+    edge changes, the sledge rolls less than 2 deg (it does not tip), the attack angle stays
+    below 5 deg (no spin-out), and it runs to the track length without diverging."""
+    sch = load_schedule(S_TURN)
+    res = simulate("WC", progress=False, schedule=sch)
+    assert "diverged" not in res.extra and res.reached_length
+    assert len(sch.edge_changes) == 2
+    for tc in sch.edge_changes:
+        k = int(np.argmin(np.abs(res.t - tc)))
+        assert np.max(np.abs(res.edge_angle[k])) < 1.0
+    assert np.max(np.abs(res.roll)) < 2.0 and np.max(np.abs(res.attack)) < 5.0
+    # heading of travel along the track: down, up, down again (curvature - + -)
+    d = np.diff(res.ref, axis=0)
+    head = np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+    t = res.t[1:]
+    cuts = [0.0, *sch.edge_changes, t[-1]]
+    swings = [head[(t >= a) & (t < b)][-1] - head[(t >= a) & (t < b)][0] for a, b in zip(cuts, cuts[1:])]
+    assert swings[0] < -10 and swings[1] > 10 and swings[2] < -10
