@@ -108,6 +108,12 @@ AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this 
 # benchmark v2 (at b89c5f2: 4 of 13 failures, the paper's case among them). Calibrated on seed 0's
 # 24 cases against the nominal model: 0.4-7.2 on the 21 without a frame error, 30-176 on the 3
 # with one.
+# A further term's own strength must differ from its neutral value by FURTHER_Z of its standard
+# deviations (a Wald test, from the fit's Jacobian). Its score gain alone can come from the snow
+# refitted with it (the fits stop at their budgets, so the nested fit's snow is not the optimum):
+# benchmark v2 case 12 (no effect) took a snow gradient of 0.078 +- 0.037 (2.1 sd) for a gain of
+# 32 in score, the snow moving from 0.77 / 202 to 0.72 / 167.
+FURTHER_Z = 3.0
 FRAME_START_SHARE = 0.3
 FRAME_START_CHI2 = 12.0
 FRAME_START_MIN_POINTS = 4     # three coefficients and one degree of freedom
@@ -699,6 +705,22 @@ def _ranked(fits: dict) -> list:
     return sorted(ok, key=lambda f: f.score + (0.0 if EFFECTS[f.effect].construction else EFFECT_BURDEN))
 
 
+def strength_z(fit: Fit) -> float:
+    """The largest |value - neutral| / sd among the parameters of the term ``fit`` added, the sd
+    scaled by the square root of the fit's dispersion when that is above 1 (a structured misfit
+    makes the Jacobian's sd too small, as in further_gain_needed); inf for a switch, which has no
+    sd, and where the sd is unknown: the test cannot refuse it."""
+    if not fit.terms or PARAM[fit.effect].get("fixed"):
+        return math.inf
+    scale = math.sqrt(max(1.0, fit.dispersion))
+    zs = []
+    for v, s0, sd in zip(fit.theta, PARAM[fit.effect]["start"], fit.sd.get(fit.effect, ())):
+        if not (isinstance(sd, float) and math.isfinite(sd) and sd > 0.0):
+            return math.inf
+        zs.append(abs(v - s0) / (sd * scale))
+    return max(zs) if zs else math.inf
+
+
 def further_gain_needed(fit: Fit) -> float:
     """The score a further term's fit must gain to be kept: NONE_GAIN, times the chi^2 per degree
     of freedom the fit leaves when that is above 1 (see the constants)."""
@@ -792,9 +814,13 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 break
         else:
             ranked = _ranked(fits)
+            weak = [f for f in ranked if strength_z(f) < FURTHER_Z]
+            ranked = [f for f in ranked if strength_z(f) >= FURTHER_Z]
             if not ranked:
-                steps.append(dict(screen=screen, fits=fits, term=None, fit=None,
-                                  note="every further term refitted ends at the limit of its range"))
+                why = ("every further term refitted ends at the limit of its range" if not weak else
+                       "no further term's strength is " + f"{FURTHER_Z:g} sd from its neutral value ("
+                       + ", ".join(f"{f.effect} {strength_z(f):.1f} sd" for f in weak) + ")")
+                steps.append(dict(screen=screen, fits=fits, term=None, fit=None, note=why))
                 break
             best = ranked[0]
             gain = cur.score - best.score

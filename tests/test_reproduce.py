@@ -17,7 +17,7 @@ def reproduced(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("reproduce")
     env = dict(os.environ)
     proc = subprocess.run([sys.executable, "-m", "ski_fmu.cli", "reproduce", "--quiet", "--json",
-                           str(cwd / "r.json")], cwd=cwd, capture_output=True, text=True, env=env,
+                           str(cwd / "r.json"), "--uncertainty", "6"], cwd=cwd, capture_output=True, text=True, env=env,
                           timeout=1200)
     print(proc.stdout[-4000:], proc.stderr[-2000:])
     assert proc.returncode == 0, proc.stderr
@@ -40,6 +40,25 @@ def test_default_folder_json_keys_and_files(reproduced):
             assert (out / f"{name}_{fig}.png").stat().st_size > 10_000
     report = (out / "report.md").read_text()
     assert "virtual surveys" in report and "WC_track.png" in report
+
+
+def test_the_prediction_carries_its_uncertainty_band(reproduced):
+    """reproduce --uncertainty 6 (issue 17): per run the 5-95 % run-time band beside Table 1's T,
+    the track band (zero width at the common start, open further on), the share of the survey
+    inside it, the band figure and the report's line."""
+    cwd, doc, stdout = reproduced
+    out = cwd / "results" / "reproduce"
+    report = (out / "report.md").read_text()
+    for name in ("WC", "XT"):
+        u = doc["runs"][name]["uncertainty"]
+        assert u["n"] == 6 and u["run_time_s"][0] <= u["run_time_s"][1]
+        assert isinstance(u["run_time_within"], bool) and 0.0 <= u["survey_share_within"] <= 1.0
+        prof = u["half_width_profile_m"]
+        assert prof[0][1] < 0.02 and u["max_half_width_m"] > prof[0][1]
+        assert (out / f"{name}_band.png").stat().st_size > 10_000
+        assert f"{name}_band.png" in report
+    assert report.count("Uncertainty of the prediction") == 2
+    assert "uncertainty (6 runs)" in stdout
 
 
 def test_hypoplastic_within_035_m_and_elastic_at_least_10x(reproduced):

@@ -96,6 +96,9 @@ def test_a_stopped_sweep_continues_where_it_stopped_and_computes_nothing_twice(t
     assert (tmp_path / "whole" / "sweep.png").stat().st_size > 10_000      # the heat maps
     third = run_sweep("XT", params, out=out, workers=1, progress=False, figures=False)
     assert third["computed"] == 0
+    import json
+    doc = json.loads((out / "sweep.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in sweep.json"))
+    assert doc["points"] == 4 and len(doc["rows"]) == 4
     rows = read_csv(out / "sweep.csv")
     assert list(rows[0])[:2] == ["sledge_mass_kg", "mu"] and "turn_radius_m" in rows[0]
     # the points differ (more friction: a slower run; the outputs are not one run four times)
