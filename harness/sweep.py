@@ -37,7 +37,7 @@ from ski_fmu.modelform import ModelForm
 from ski_fmu.runs import load_run
 from ski_fmu.sledge import load_sledge
 
-from .jobs import make_pool
+from .jobs import make_pool, scheduler_address
 from .reproduce import grip_loss_time, tail_ratio
 
 CACHE_VERSION = 1          # raise when a point's physics or summary changes: old cache files are ignored
@@ -79,13 +79,14 @@ PARAMS = {p.name: p for p in (
 OUTPUTS = ("turn_radius_m", "run_time_s", "final_speed_m_s", "max_attack_deg", "grip_lost_t_s",
            "tail_depth_ratio", "grip_lost_x_m", "grip_lost_y_m")
 OUTPUT_HELP = {
-    "turn_radius_m": "radius of the track where its direction crosses the fall line (circle fitted "
-                     f"to +-{RADIUS_WINDOW:g} m of track)",
+    "turn_radius_m": "radius of the track where its direction comes closest to the fall line "
+                     f"(circle fitted to +-{RADIUS_WINDOW:g} m of track)",
     "run_time_s": "time to the run's track length (nan: not reached)",
     "final_speed_m_s": "speed of the reference point at the end",
     "max_attack_deg": "largest skid (attack) angle of the reference segment",
     "grip_lost_t_s": "first time the attack angle exceeds 10 deg after 0.5 s (nan: kept grip)",
-    "tail_depth_ratio": "outside ski's tail depth over its maximum depth while carving",
+    "tail_depth_ratio": "the right ski's (the outside ski of a left turn) tail depth over its "
+                        "maximum depth while carving",
     "grip_lost_x_m": "where the grip was lost (slope frame x)",
     "grip_lost_y_m": "where the grip was lost (slope frame y)",
 }
@@ -225,7 +226,11 @@ def run_point(run, law: str, point: dict, config: EngineConfig | None = None, sc
     "diverged": message or None, "wall_time_s": s}. ``schedule``: the skier's actions of every
     point (ski_fmu.schedule)."""
     t0 = time.perf_counter()
-    r, snow, form = point_models(run, point)
+    try:
+        r, snow, form = point_models(run, point)
+    except ValueError as exc:                  # e.g. a sidecut radius that leaves no width
+        return {"outputs": {k: math.nan for k in OUTPUTS}, "reached": False, "diverged": None,
+                "error": str(exc), "wall_time_s": time.perf_counter() - t0}
     try:
         sim = simulate(r, law=law, snow=snow, config=config or EngineConfig(), form=form,
                        progress=False, on_divergence="stop", schedule=schedule)
@@ -242,9 +247,30 @@ def _config_key(config: EngineConfig) -> dict:
     return {k: v for k, v in sorted(asdict(config).items())}
 
 
-def point_key(run_name: str, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
-    """The cache key of a point: a hash of everything its numbers depend on."""
-    text = json.dumps({"run": run_name, "law": law, "point": {k: repr(float(v)) for k, v in sorted(point.items())},
+def run_fingerprint(run) -> dict:
+    """Everything of a run its simulations depend on: the run's fields and the contents of its
+    ski and sledge files (a user's run named "WC" with another v0, or an edited ski file, is
+    another study), and the package's version."""
+    from dataclasses import asdict, fields
+    from ski_fmu import __version__
+    from ski_fmu.ski import load_ski
+    run = load_run(run)
+    d = {f.name: getattr(run, f.name) for f in fields(run) if f.name not in ("raw", "path", "ski", "sledge")}
+    d["ski"] = load_ski(run.ski).to_dict()
+    d["sledge"] = {k: v for k, v in asdict(load_sledge(run.sledge)).items() if k not in ("path", "source")}
+    d["package"] = __version__
+    return d
+
+
+def point_key(run, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
+    """The cache key of a point: a hash of everything its numbers depend on (the run's
+    fingerprint, the law, the point, the engine settings, the schedule, CACHE_VERSION)."""
+    return point_key_of(run_fingerprint(run), law, point, config, schedule)
+
+
+def point_key_of(fingerprint: dict, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
+    text = json.dumps({"run": fingerprint, "law": law,
+                       "point": {k: repr(float(v)) for k, v in sorted(point.items())},
                        "config": _config_key(config), "version": CACHE_VERSION,
                        "schedule": None if schedule is None else schedule.to_json()["rows"]},
                       sort_keys=True, default=str)
@@ -270,6 +296,7 @@ def _write_atomic(path: Path, text: str) -> None:
 # they lose grip there (the capacity p* e_bar L falls with the edges' depth) and the radius at the
 # fall line is then that of a skid.
 DEFAULT_STUDY = ("edge_angle_deg=20:50:7", "H=0.1:5:5", "p_star=800")
+DEFAULT_STUDY_SCHEDULED = ("H=0.1:5:5", "p_star=80:400:5")   # with --schedule: the snow
 
 
 def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0, law: str = "hypoplastic",
@@ -282,7 +309,8 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
     sweep or kill a worker in the middle)."""
     run = load_run(run)
     config = config or EngineConfig()
-    ranges = [parse_param(p) if isinstance(p, str) else tuple(p) for p in (params or DEFAULT_STUDY)]
+    default = DEFAULT_STUDY if schedule is None else DEFAULT_STUDY_SCHEDULED
+    ranges = [parse_param(p) if isinstance(p, str) else tuple(p) for p in (params or default)]
     names = [r[0] for r in ranges]
     if len(set(names)) != len(names):
         raise SweepError(f"a parameter is given twice: {', '.join(names)}")
@@ -293,11 +321,12 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
         if clash:
             raise SweepError(f"--schedule sets the edge angle and the lean over time: do not sweep "
                              f"{', '.join(clash)} with it")
-    points = lhs_points(ranges, samples, seed) if samples else grid_points(ranges)
+    points = lhs_points(ranges, samples, seed) if samples is not None else grid_points(ranges)
     out = Path(out)
     cache = out / "points"
     cache.mkdir(parents=True, exist_ok=True)
-    keys = [point_key(run.name, law, p, config, schedule) for p in points]
+    fp = run_fingerprint(run)
+    keys = [point_key_of(fp, law, p, config, schedule) for p in points]
     results: dict = {}
     for k in set(keys):
         got = _read_cached(cache / f"{k}.json")
@@ -328,15 +357,20 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
             on_point(done, len(set(keys)))
 
     try:
-        pool = make_pool(workers, scheduler) if len(todo) > 1 else None
+        remote = scheduler_address(scheduler) is not None
+        pool = make_pool(workers, scheduler) if (len(todo) > 1 or (todo and remote)) else None
         if pool is None:
             for k in todo:
                 store(k, run_point(run, law, by_key[k], config, schedule))
         else:
-            with pool:
+            try:
                 futs = {pool.submit(run_point, run, law, by_key[k], config, schedule): k for k in todo}
                 for f in as_completed(futs):
                     store(futs[f], f.result())
+            finally:
+                # on an error or an interruption the points not started are dropped (the finished
+                # ones are stored already; a new run of the command computes the rest)
+                pool.shutdown(wait=True, cancel_futures=True)
     finally:
         if bar is not None:
             bar.close()
@@ -348,12 +382,13 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
            "schedule": None if schedule is None else schedule.to_json(),
            "points": len(points), "computed": len(todo), "cached": cached,
            "not_reached": sum(not results[k]["reached"] for k in keys),
+           "errors": {json.dumps(by_key[k]): results[k]["error"] for k in keys if results[k].get("error")},
            "wall_time_s": time.perf_counter() - t0,
            "simulation_time_s": sum(results[k]["wall_time_s"] for k in todo),
            "outputs": {k: OUTPUT_HELP[k] for k in OUTPUTS}, "rows": rows}
     _write_csv(out / "sweep.csv", names, rows)
     (out / "sweep.json").write_text(json.dumps(_strict(doc), indent=1, default=float))
-    if figures:
+    if figures and any(n_ > 1 or hi > lo for _, lo, hi, n_ in ranges):
         doc["figures"] = [str(p) for p in plot_sweep(doc, out)]
     return doc
 

@@ -14,7 +14,8 @@ sample's cross-track offset from it (positive to the left of travel), and the 5 
 percentiles of those offsets over the samples that reach the station. Its half-width
 (p95 - p5) / 2 is reported where the nominal prediction departs most from the survey (Eq. 8's
 point) and at its largest. The run-time band is the 5-95 % of the samples' running times (runs
-that do not reach the track length count as longer than every one that does).
+that do not reach the track length count as longer than every one that does: an end of the
+band beyond every run that did is None).
 """
 from __future__ import annotations
 
@@ -52,12 +53,13 @@ def draw_snow(H: float, p_star: float, H_sd: float, p_star_sd: float, n: int, *,
     return [(float(h), float(p), None if v0 is None else float(v)) for h, p, v in zip(Hs, ps, v0s)]
 
 
-def _sample_job(run, law, H, p_star, v0, config):
+def _sample_job(run, law, H, p_star, v0, config, schedule=None, stop_time=None):
     from dataclasses import replace
     from ski_fmu.runs import load_run
     run = load_run(run)
     snow = replace(run.paper_snow(), H=H, p_star=p_star)
-    sim = simulate(run, law=law, snow=snow, v0=v0, config=config, progress=False, on_divergence="stop")
+    sim = simulate(run, law=law, snow=snow, v0=v0, config=config, progress=False, on_divergence="stop",
+                   schedule=schedule, stop_time=stop_time)
     return {"ref": sim.ref, "t": sim.t, "run_time": float(sim.run_time), "reached": bool(sim.reached_length),
             "final_speed": float(sim.final_speed)}
 
@@ -92,30 +94,35 @@ def relative_sd(run) -> tuple:
     and p*: applied around another snow (the paper's fit, a user's), the spread keeps the
     measurement's relative precision (XT: H 0.12 +- 0.05 is 42 %; as an absolute 0.05 around the
     fit's 0.06 it would be 83 %)."""
+    if not (run.H_measured > 0.0 and run.p_star_measured > 0.0):
+        raise ValueError(f"run {run.name}: an uncertainty band needs a measured H and p* above 0 "
+                         "(their sds are taken relative to them)")
     return run.H_sd / run.H_measured, run.p_star_sd / run.p_star_measured
 
 
 def band(run, law: str, H: float, p_star: float, n: int, *, H_sd: float, p_star_sd: float,
          v0: float | None = None, v0_sd: float | None = None, seed: int = 0,
          config: EngineConfig | None = None, nominal=None, workers=None, scheduler=None,
-         pool=None) -> dict:
-    """The Monte Carlo band (module docstring) of ``n`` runs around the snow (H, p_star) [SI].
-    ``nominal``: the nominal SimResult if simulated already (else simulated here). Returns a dict
-    with the stations, the percentiles of the offsets, the samples' run times and speeds."""
+         pool=None, schedule=None, stop_time=None) -> dict:
+    """The Monte Carlo band (module docstring) of ``n`` runs around the snow (H, p_star) [SI],
+    each with the nominal run's ``schedule`` and ``stop_time``. ``nominal``: the nominal
+    SimResult if simulated already (else simulated here). Returns a dict with the stations, the
+    percentiles of the offsets, the samples' run times and speeds."""
     if n < MIN_SAMPLES:
         raise ValueError(f"an uncertainty band needs at least {MIN_SAMPLES} runs, got {n}")
     config = config or EngineConfig()
     draws = draw_snow(H, p_star, H_sd, p_star_sd, n, seed=seed, v0=v0, v0_sd=v0_sd)
     if nominal is None:
-        nominal = _sample_job(run, law, H, p_star, v0, config)
+        nominal = _sample_job(run, law, H, p_star, v0, config, schedule, stop_time)
     nom_ref = nominal["ref"] if isinstance(nominal, dict) else nominal.ref
     own = pool is None
     pool = make_pool(workers, scheduler) if own else pool
     try:
         if pool is None:
-            samples = [_sample_job(run, law, h, p, v, config) for h, p, v in draws]
+            samples = [_sample_job(run, law, h, p, v, config, schedule, stop_time) for h, p, v in draws]
         else:
-            samples = list(pool.map(_sample_job, *zip(*[(run, law, h, p, v, config) for h, p, v in draws])))
+            samples = list(pool.map(_sample_job, *zip(*[(run, law, h, p, v, config, schedule, stop_time)
+                                                         for h, p, v in draws])))
     finally:
         if own and pool is not None:
             pool.shutdown()
@@ -136,8 +143,11 @@ def band(run, law: str, H: float, p_star: float, n: int, *, H_sd: float, p_star_
 
 
 def _pct(a) -> list:
+    """The percentiles as sample values (inverted CDF: no interpolation, so that a run that did
+    not reach s, counted as inf, gives an unbounded end (None) instead of a nan); None if none."""
     a = np.asarray(a, float)
-    return [float(v) for v in np.percentile(a, PERCENTILES)] if np.isfinite(a).any() else [math.nan, math.nan]
+    out = [float(v) for v in np.percentile(a, PERCENTILES, method="inverted_cdf")]
+    return [v if math.isfinite(v) else None for v in out]
 
 
 def summary(b: dict, survey=None, measured_run_time: float | None = None) -> dict:
@@ -157,7 +167,8 @@ def summary(b: dict, survey=None, measured_run_time: float | None = None) -> dic
     if measured_run_time is not None:
         lo_t, hi_t = out["run_time_s"]
         out["measured_run_time_s"] = measured_run_time
-        out["run_time_within"] = bool(lo_t <= measured_run_time <= hi_t)
+        out["run_time_within"] = bool(lo_t is not None and lo_t <= measured_run_time
+                                      and (hi_t is None or measured_run_time <= hi_t))
     if survey is not None:
         c = compare(b["nominal_ref"], survey.xy)
         s_pts = np.clip(c.s_sim, b["s"][0], b["s"][-1])

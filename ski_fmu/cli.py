@@ -83,6 +83,7 @@ def _cmd_simulate(args) -> int:
             raise UserError("--uncertainty runs on the engine (--via engine)")
     if args.v0_sd is not None and not (args.v0_sd >= 0 and args.uncertainty is not None):
         raise UserError("--v0-sd must be >= 0 m/s and goes with --uncertainty N")
+    schedule = None
     if args.via == "fmu":
         from fmu_src.run import simulate_via_fmu
         if args.schedule:
@@ -94,7 +95,6 @@ def _cmd_simulate(args) -> int:
         res = simulate_via_fmu(run, law=args.law, snow=snow, v0=args.v0, fmu=args.fmu,
                                stop_time=args.stop_time)
     else:
-        schedule = None
         if args.schedule:
             from .schedule import load_schedule
             schedule = load_schedule(args.schedule)
@@ -133,16 +133,17 @@ def _cmd_simulate(args) -> int:
               + " ...", file=sys.stderr)
         band = mc_band(run, args.law, snow.H, snow.p_star, args.uncertainty, H_sd=rh * snow.H,
                        p_star_sd=rp * snow.p_star, v0=res.v0, v0_sd=args.v0_sd, seed=args.seed,
-                       config=cfg, nominal=res)
+                       config=cfg, nominal=res, schedule=schedule, stop_time=args.stop_time)
         u = out["uncertainty"] = band_summary(band, measured_run_time=run.run_time)
-        lo, hi = u["run_time_s"]
-        print(f"  {u['percentiles'][0]:.0f}-{u['percentiles'][1]:.0f} %: run time {lo:.2f}-{hi:.2f} s "
+        lo, hi = (f"{v:.2f}" if v is not None else "not reached" for v in u["run_time_s"])
+        print(f"  {u['percentiles'][0]:.0f}-{u['percentiles'][1]:.0f} %: run time {lo}-{hi} s "
               f"(T = {run.run_time:g} s {'inside' if u['run_time_within'] else 'OUTSIDE'}), final speed "
               f"{u['final_speed_m_s'][0]:.2f}-{u['final_speed_m_s'][1]:.2f} m/s, track band half-width "
               f"up to {u['max_half_width_m']:.2f} m (at {u['max_half_width_at_s_m']:.0f} m); "
               f"{u['reached_track_length']} of {u['n']} runs reached s")
     if args.json:
-        Path(args.json).write_text(json.dumps(out))
+        from harness.sweep import _strict
+        Path(args.json).write_text(json.dumps(_strict(out)))
     if args.out:
         png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
                          title=f"{run.name}, {args.law} (slope frame)")
@@ -199,7 +200,8 @@ def _cmd_reproduce(args) -> int:
     for name, rd in doc["runs"].items():
         u = rd.get("uncertainty")
         if u:
-            print(f"{name} uncertainty ({u['n']} runs): run time {u['run_time_s'][0]:.2f}-{u['run_time_s'][1]:.2f} s "
+            lo, hi = (f"{v:.2f}" if v is not None else "not reached" for v in u["run_time_s"])
+            print(f"{name} uncertainty ({u['n']} runs): run time {lo}-{hi} s "
                   f"(T = {rd['table1_run_time_s']:g} s {'inside' if u['run_time_within'] else 'outside'}); "
                   f"band half-width {u['half_width_at_max_deviation_m']:.2f} m at the largest deviation; "
                   f"{100 * u['survey_share_within']:.0f} % of the survey inside")
@@ -268,7 +270,10 @@ def _cmd_sweep(args) -> int:
     print(f"sweep of {doc['run']} ({doc['law']}): {doc['points']} points ({doc['design']}), "
           f"{doc['computed']} computed, {doc['cached']} from the cache, {doc['not_reached']} did not "
           f"reach the track length; {doc['wall_time_s']:.0f} s")
-    print(f"  wrote {Path(args.out) / 'sweep.csv'}, sweep.json, " + ", ".join(Path(f).name for f in doc.get("figures", [])))
+    print(f"  wrote {Path(args.out) / 'sweep.csv'}, " + ", ".join(
+        ["sweep.json"] + [Path(f).name for f in doc.get("figures", [])]))
+    for point, err in doc.get("errors", {}).items():
+        print(f"  {point}: {err}")
     return 0
 
 

@@ -321,6 +321,8 @@ def build_models(run, law: str, snow: Snow, heading_deg: float, v0: float, confi
     mbs = SledgeModel(run.ski, run.ski, sledge, setup, integrator=config.mujoco_integrator,
                       dt=config.dt, form=effects.apply_form(form),   # energy() computes it on demand: no per-step cost
                       actuated=schedule is not None)
+    if schedule is not None:
+        mbs.incline_ref_deg = run.edge_angle_deg + effects.edge_angle_offset
     contact = ContactModel(mbs.skis, snow, law=law, n_sub=config.n_sub,
                            snow_gradient=effects.snow_gradient, hardness_step=effects.hardness_step,
                            forms=mbs.form.contact_forms)
@@ -368,7 +370,8 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
 
     def act(t):
         b, lean = schedule.at(t)
-        mbs.set_actions(b + effects.edge_angle_offset, lean)
+        # an edge-angle offset edges the skis more on either edge
+        mbs.set_actions(b + math.copysign(effects.edge_angle_offset, b), lean)
     if schedule is not None:
         act(0.0)
     thickness = np.stack([s.thickness for s in mbs.skis])
@@ -430,7 +433,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         buf["edge_angle"][r] = mbs.edge_angles()
         if mbs.actuated:
             buf["lean"][r] = d.qpos[mbs.lean_qpos] * LEAN_SHARE
-        if config.energy_check:
+        if config.energy_check and not mbs.actuated:      # the servos do work: not a closed system
             pe, ke = mbs.energy()
             buf["energy"][r] = pe + ke
             e_kin_max = max(e_kin_max, ke)

@@ -117,10 +117,10 @@ DEFAULT_DT = 5e-5
 DEFAULT_INTEGRATOR = "Euler"
 REFERENCE_SEGMENT = 10          # seg[10] of the right ski: the track reference point (Eq. 8)
 # The skier's actions (``actuated=True``, ski_fmu.schedule): servos as joint springs, which the
-# native step integrates implicitly. Roll: the snow's roll moment on a ski about the hinge
-# reaches ~175 N m in WC's turn (measured: a 2e4 N m/rad servo lagged 0.5 deg); at
-# ROLL_STIFFNESS the edge angle lags its target by 0.1 deg. The ski's roll inertia about the axis
-# is ~2e-3 kg m^2 (binding block included): 1.1 kHz, damped near critically by ROLL_DAMPING
+# native step integrates implicitly. Roll: the edges' load (about 1 kN) acts 3-4 cm beside the
+# hinge axis, some 40 N m; at ROLL_STIFFNESS the ski gives 0.02 deg (measured on WC: the edge
+# angle against the snow is the rigid sledge's within 0.02 deg). The ski's roll inertia about the
+# axis is ~2e-3 kg m^2 (binding block included): 1.1 kHz, damped near critically by ROLL_DAMPING
 # (2 sqrt(k I) = 28 N m s/rad); the explicit step (5e-5 s) stays far inside its limit.
 ROLL_STIFFNESS = 1.0e5          # N m/rad
 ROLL_DAMPING = 30.0             # N m s/rad
@@ -627,6 +627,9 @@ class SledgeModel(_SegmentedModel):
                f'rgba="0.5 0.5 0.5 1"/>') if visual else ""
         self.actuated = bool(actuated)
         self.edge_angle0 = self.setup.edge_angle_deg
+        # the edge angle at which the sledge file's lateral centre of mass holds (the run's
+        # beta; the engine sets it when the schedule starts at another angle)
+        self.incline_ref_deg = self.setup.edge_angle_deg
         body_mass, rider, roll = sl.mass, "", ["", ""]
         if self.actuated:
             m_r = LEAN_SHARE * sl.mass
@@ -667,7 +670,8 @@ class SledgeModel(_SegmentedModel):
         The centre of mass also follows the edges across (the skier's inclination): the sledge
         file places it ``com_lateral`` towards the centre of a left turn (the runs' turns), where
         the edges at the set-up's angle b0 keep both skis loaded; at edge angle b it sits
-        com_lateral sin(b) / sin(b0) from the skis' midpoint, over the midpoint with flat skis
+        com_lateral sin(b) / sin(b_ref) from the skis' midpoint (b_ref = ``incline_ref_deg``, the
+        run's edge angle), over the midpoint with flat skis
         and mirrored on the right edges. Without it the right turn of an S-turn tipped the
         sledge over its outside ski (roll 16 deg 1 s after the edge change, over 0.3 s later)."""
         if not self.actuated:
@@ -678,8 +682,10 @@ class SledgeModel(_SegmentedModel):
             self.model.qpos_spring[a] = q
         self.model.qpos_spring[self.lean_qpos] = lean_m / LEAN_SHARE
         lat = self.sledge.com_lateral
-        s0 = math.sin(math.radians(self.edge_angle0))
-        target = lat * math.sin(math.radians(edge_angle_deg)) / s0 if s0 > 0.0 else lat
+        s_ref = math.sin(math.radians(self.incline_ref_deg))
+        target = lat * math.sin(math.radians(edge_angle_deg)) / s_ref if s_ref > 0.0 else lat
+        # both halves of the mass are built at the file's lateral centre of mass: the rider's
+        # offset y moves the whole centre of mass by LEAN_SHARE y
         self.model.qpos_spring[self.incline_qpos] = (target - lat) / LEAN_SHARE
 
     def edge_angles(self) -> np.ndarray:

@@ -131,6 +131,8 @@ def test_a_sweep_with_a_worker_killed_in_the_middle_finishes_with_every_point(cl
             killed.append(victim)
     doc = run_sweep("XT", SWEEP, out=tmp_path / "dask", scheduler=cluster.scheduler_address,
                     progress=False, figures=False, on_point=kill_one)
-    assert killed and doc["computed"] == 4 and ref["computed"] == 4
+    assert killed and ref["computed"] == 4 and len(list((tmp_path / "dask" / "points").glob("*.json"))) == 4
+    with Client(cluster.scheduler_address, timeout=30) as c:
+        assert killed[0] not in c.scheduler_info()["workers"]        # it was killed, not spared
     assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (tmp_path / "local" / "sweep.csv").read_bytes()
     assert len({r["run_time_s"] for r in doc["rows"]}) == 4

@@ -19,7 +19,7 @@ def _write(tmp_path, text, name="s.csv"):
     return p
 
 
-def test_a_schedule_is_linear_between_rows_and_bad_files_name_their_line(tmp_path):
+def test_a_schedule_is_linear_between_rows_and_bad_files_are_one_clear_error(tmp_path):
     s = load_schedule(_write(tmp_path, "# comment\nt_s,edge_angle_deg,lean_m\n0,30,0\n1,-30,0.1\n2,-30,0.1\n"))
     assert s.at(0.25) == pytest.approx((15.0, 0.025)) and s.at(5.0) == (-30.0, 0.1)
     assert s.edge_changes == pytest.approx([0.5])
@@ -39,15 +39,15 @@ def test_a_schedule_is_linear_between_rows_and_bad_files_name_their_line(tmp_pat
 
 def test_the_actuated_sledge_at_a_constant_schedule_is_the_rigid_one_within_its_servos_compliance():
     """WC with the schedule 35 deg, no lean, against the run without a schedule (skis fixed to
-    the sledge): the servos (roll 1e5 N m/rad, the rider on 2e5 N/m springs) give way by a
-    tenth of a degree and a fraction of a millimetre, so the track agrees within 2 cm (Eq. 8's
-    scale is decimetres) and the run time within 0.01 s."""
+    the sledge): the servos (roll 1e5 N m/rad, the rider on 2e5 N/m springs) give way by 0.02 deg
+    and a fraction of a millimetre, so the track agrees within 1.5 cm (measured 1.2 cm; Eq. 8's
+    scale is decimetres) and the run time within 1 ms (measured 0.2 ms)."""
     rigid = simulate("WC", progress=False)
     act = simulate("WC", progress=False, schedule=constant(35.0))
     assert act.reached_length and rigid.reached_length
-    assert abs(act.run_time - rigid.run_time) < 0.01
+    assert abs(act.run_time - rigid.run_time) < 1e-3                  # measured 0.2 ms
     n = min(len(act.ref), len(rigid.ref))
-    assert np.max(np.hypot(*(act.ref[:n] - rigid.ref[:n]).T)) < 0.02
+    assert np.max(np.hypot(*(act.ref[:n] - rigid.ref[:n]).T)) < 0.015   # measured 1.2 cm
     # the edge angle against the snow is the rigid sledge's (which itself rolls by 0.7 deg as
     # the load grows) within 0.1 deg: the servo's own give is 0.02 deg
     assert np.max(np.abs(act.edge_angle[:n] - rigid.edge_angle[:n])) < 0.1
@@ -65,17 +65,18 @@ def test_leaning_forward_loads_the_forebody():
 
 def test_the_shipped_s_turn_changes_edges_through_flat_skis_without_tipping_or_spinning():
     """examples/s-turn.csv on WC: left - right - left. The track's curvature changes sign twice
-    (each turn's heading swing beyond 10 deg), the skis are flat (|edge angle| < 1 deg) at both
-    edge changes, the sledge rolls less than 2 deg (it does not tip), the attack angle stays
-    below 5 deg (no spin-out), and it runs to the track length without diverging."""
+    (each turn's heading swing beyond 10 deg), the skis are flat (|edge angle| < 0.5 deg) at both
+    edge changes, the sledge rolls less than 1.5 deg (it does not tip), the attack angle stays
+    below 3 deg (no spin-out), and it runs to the track length without diverging."""
     sch = load_schedule(S_TURN)
     res = simulate("WC", progress=False, schedule=sch)
     assert "diverged" not in res.extra and res.reached_length
     assert len(sch.edge_changes) == 2
     for tc in sch.edge_changes:
         k = int(np.argmin(np.abs(res.t - tc)))
-        assert np.max(np.abs(res.edge_angle[k])) < 1.0
-    assert np.max(np.abs(res.roll)) < 2.0 and np.max(np.abs(res.attack)) < 5.0
+        assert np.max(np.abs(res.edge_angle[k])) < 0.5                  # measured 0.1 deg
+    # measured: roll 0.7 deg, attack 1.9 deg
+    assert np.max(np.abs(res.roll)) < 1.5 and np.max(np.abs(res.attack)) < 3.0
     # heading of travel along the track: down, up, down again (curvature - + -)
     d = np.diff(res.ref, axis=0)
     head = np.degrees(np.arctan2(d[:, 0], d[:, 1]))

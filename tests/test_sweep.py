@@ -125,4 +125,4 @@ def test_a_sweep_of_edge_angle_and_hardness_reproduces_howes_trend(tmp_path):
         howe = howe_radius(ski, math.radians(b))
         assert 1.0 <= rh / howe < 1.10
     assert soft[2] > 1.05 * hard[2]
-    assert all(abs(s / h - 1.0) < 0.05 for s, h in zip(soft[:2], hard[:2]))
+    assert all(0.95 < s / h < 1.0 for s, h in zip(soft[:2], hard[:2]))   # smaller, by 1-3 %
