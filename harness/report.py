@@ -135,7 +135,7 @@ def _run_section(name, rd, figs, out: Path) -> list:
                  f"departs most from the survey ({u['max_deviation_m']:.2f} m, "
                  f"{'inside' if u['max_deviation_point_within'] else 'outside'} the band), up to "
                  f"{u['max_half_width_m']:.2f} m; {100 * u['survey_share_within']:.0f} % of the survey points lie "
-                 f"inside: the survey is {'within' if u['survey_within_band'] else 'NOT within'} the band "
+                 f"inside (within 2 noise sd of it): the survey is {'within' if u['survey_within_band'] else 'NOT within'} the band "
                  "(90 % of its points inside).")
     t = rd["tail_to_max_depth"]
     L.append(f"- Outside ski tail (segments 14–18) over its maximum depth while carving: hypoplastic {t['hypoplastic']:.2f}, "

@@ -13,7 +13,8 @@ The band of the track: at stations every STATION_SPACING m along the nominal tra
 sample's cross-track offset from it (positive to the left of travel), and the 5 and 95 %
 percentiles of those offsets over the samples that reach the station. Its half-width
 (p95 - p5) / 2 is reported where the nominal prediction departs most from the survey (Eq. 8's
-point) and at its largest. The run-time band is the 5-95 % of the samples' running times (runs
+point) and at its largest. A survey point counts as inside when it lies within the band widened
+by twice its own noise (the header's ``noise_m``, else 3 cm). The run-time band is the 5-95 % of the samples' running times (runs
 that do not reach the track length count as longer than every one that does: an end of the
 band beyond every run that did is None).
 """
@@ -23,7 +24,7 @@ import math
 
 import numpy as np
 
-from ski_fmu.engine import EngineConfig, simulate
+from ski_fmu.engine import EngineConfig, SimulationError, simulate
 
 from .jobs import make_pool
 from .metrics import compare, signed_offsets, track_length
@@ -32,6 +33,7 @@ STATION_SPACING = 0.5       # m between the band's stations along the nominal tr
 PERCENTILES = (5.0, 95.0)
 MIN_SAMPLES = 5             # a band of fewer runs is not a band
 INSIDE_TOL = 1e-6           # m: a point on a band's edge is inside (rounding of the offsets)
+DEFAULT_SURVEY_NOISE = 0.03  # m, a theodolite survey, when its header does not say (as the diagnosis)
 PROFILE_EVERY = 5.0         # m between the half-widths listed in the JSON
 
 
@@ -58,8 +60,12 @@ def _sample_job(run, law, H, p_star, v0, config, schedule=None, stop_time=None):
     from ski_fmu.runs import load_run
     run = load_run(run)
     snow = replace(run.paper_snow(), H=H, p_star=p_star)
-    sim = simulate(run, law=law, snow=snow, v0=v0, config=config, progress=False, on_divergence="stop",
-                   schedule=schedule, stop_time=stop_time)
+    try:
+        sim = simulate(run, law=law, snow=snow, v0=v0, config=config, progress=False,
+                       on_divergence="stop", schedule=schedule, stop_time=stop_time)
+    except SimulationError as exc:    # diverged before it recorded a track (a very soft draw)
+        return {"ref": None, "t": None, "run_time": math.inf, "reached": False,
+                "final_speed": math.nan, "diverged": str(exc)}
     return {"ref": sim.ref, "t": sim.t, "run_time": float(sim.run_time), "reached": bool(sim.reached_length),
             "final_speed": float(sim.final_speed)}
 
@@ -126,8 +132,9 @@ def band(run, law: str, H: float, p_star: float, n: int, *, H_sd: float, p_star_
     finally:
         if own and pool is not None:
             pool.shutdown()
-    offs = np.array([sample_offsets(nom_ref, s["ref"]) for s in samples])
     P, normal, s_st = stations(nom_ref)
+    offs = np.array([sample_offsets(nom_ref, s["ref"]) if s["ref"] is not None and len(s["ref"]) > 1
+                     else np.full(len(P), np.nan) for s in samples])
     count = np.sum(np.isfinite(offs), axis=0)
     ok = count >= MIN_SAMPLES
     lo = np.full(len(P), np.nan)
@@ -136,8 +143,10 @@ def band(run, law: str, H: float, p_star: float, n: int, *, H_sd: float, p_star_
         lo[ok], hi[ok] = np.nanpercentile(offs[:, ok], PERCENTILES, axis=0)
     times = np.array([s["run_time"] if s["reached"] else math.inf for s in samples])
     speeds = np.array([s["final_speed"] for s in samples])
+    diverged = sum(1 for s in samples if s.get("diverged"))
     return {"n": n, "draws": draws, "stations": P, "normal": normal, "s": s_st, "lo": lo, "hi": hi,
             "run_times": times, "final_speeds": speeds, "reached": int(sum(s["reached"] for s in samples)),
+            "diverged": diverged,
             "nominal_ref": nom_ref, "H": H, "p_star": p_star, "H_sd": H_sd, "p_star_sd": p_star_sd,
             "v0": v0, "v0_sd": v0_sd, "seed": seed}
 
@@ -158,8 +167,10 @@ def summary(b: dict, survey=None, measured_run_time: float | None = None) -> dic
            "center": {"H_N_mm3": b["H"] / 1e9, "p_star_kPa": b["p_star"] / 1e3, "v0_m_s": b["v0"]},
            "sd": {"H_N_mm3": b["H_sd"] / 1e9, "p_star_kPa": b["p_star_sd"] / 1e3, "v0_m_s": b["v0_sd"]},
            "percentiles": list(PERCENTILES),
-           "run_time_s": _pct(b["run_times"]), "final_speed_m_s": _pct(b["final_speeds"]),
-           "reached_track_length": b["reached"],
+           "run_time_s": _pct(b["run_times"]),
+           "final_speed_m_s": _pct(b["final_speeds"][np.isfinite(b["final_speeds"])])
+           if np.isfinite(b["final_speeds"]).any() else [None, None],
+           "reached_track_length": b["reached"], "diverged": b.get("diverged", 0),
            "max_half_width_m": float(np.nanmax(half)) if np.isfinite(half).any() else math.nan,
            "half_width_profile_m": [[float(s), None if not math.isfinite(h) else float(h)]
                                     for s, h in zip(b["s"], half)
@@ -174,7 +185,15 @@ def summary(b: dict, survey=None, measured_run_time: float | None = None) -> dic
         s_pts = np.clip(c.s_sim, b["s"][0], b["s"][-1])
         lo_p = np.interp(s_pts, b["s"], b["lo"])
         hi_p = np.interp(s_pts, b["s"], b["hi"])
-        inside = (c.offset >= lo_p - INSIDE_TOL) & (c.offset <= hi_p + INSIDE_TOL)
+        # a survey point has its own noise: it is consistent with the band within 2 of its sd
+        # (where the snow hardly moves the track the band is thinner than a theodolite's scatter)
+        try:
+            noise = float(survey.meta.get("noise_m", DEFAULT_SURVEY_NOISE))
+        except (TypeError, ValueError):
+            noise = DEFAULT_SURVEY_NOISE
+        tol = 2.0 * noise + INSIDE_TOL
+        out["survey_noise_m"] = noise
+        inside = (c.offset >= lo_p - tol) & (c.offset <= hi_p + tol)
         valid = np.isfinite(lo_p) & np.isfinite(hi_p)
         i = c.i_max
         out.update({

@@ -138,7 +138,8 @@ def _cmd_simulate(args) -> int:
         lo, hi = (f"{v:.2f}" if v is not None else "not reached" for v in u["run_time_s"])
         print(f"  {u['percentiles'][0]:.0f}-{u['percentiles'][1]:.0f} %: run time {lo}-{hi} s "
               f"(T = {run.run_time:g} s {'inside' if u['run_time_within'] else 'OUTSIDE'}), final speed "
-              f"{u['final_speed_m_s'][0]:.2f}-{u['final_speed_m_s'][1]:.2f} m/s, track band half-width "
+              + "-".join(f"{v:.2f}" if v is not None else "?" for v in u["final_speed_m_s"])
+              + " m/s, track band half-width "
               f"up to {u['max_half_width_m']:.2f} m (at {u['max_half_width_at_s_m']:.0f} m); "
               f"{u['reached_track_length']} of {u['n']} runs reached s")
     if args.json:
