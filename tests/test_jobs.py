@@ -28,4 +28,5 @@ def test_the_dask_cluster_checks_pass_in_their_own_process():
                           cwd=here.parent, timeout=900)
     tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-40:])
     assert proc.returncode == 0, tail
-    assert "4 passed" in proc.stdout, tail
+    n = (here / "dask_checks.py").read_text().count("\ndef test_")     # every check ran
+    assert f"{n} passed" in proc.stdout and n >= 5, tail
