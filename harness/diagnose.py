@@ -813,13 +813,14 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
                 break
         else:
+            z = {f.effect: strength_z(f) for f in fits.values()}
             ranked = _ranked(fits)
-            weak = [f for f in ranked if strength_z(f) < FURTHER_Z]
-            ranked = [f for f in ranked if strength_z(f) >= FURTHER_Z]
+            weak = [f for f in ranked if z[f.effect] < FURTHER_Z]
+            ranked = [f for f in ranked if z[f.effect] >= FURTHER_Z]
             if not ranked:
                 why = ("every further term refitted ends at the limit of its range" if not weak else
                        "no further term's strength is " + f"{FURTHER_Z:g} sd from its neutral value ("
-                       + ", ".join(f"{f.effect} {strength_z(f):.1f} sd" for f in weak) + ")")
+                       + ", ".join(f"{f.effect} {z[f.effect]:.1f} sd" for f in weak) + ")")
                 steps.append(dict(screen=screen, fits=fits, term=None, fit=None, note=why))
                 break
             best = ranked[0]

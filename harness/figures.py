@@ -5,7 +5,6 @@ y axis and points down the page, hypoplastic solid, elastic dashed, survey point
 """
 from __future__ import annotations
 
-from pathlib import Path
 
 import matplotlib
 
@@ -13,21 +12,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ski_fmu.plots import save_figure as _save  # noqa: E402
 from ski_fmu.plots import slope_plane_axes  # noqa: E402
 
 from .metrics import point_to_polyline, track_length  # noqa: E402
 
 STYLE = {"hypoplastic": "-", "elastic": "--", "elastic_refit": ":"}
 COLOR = {"hypoplastic": "C0", "elastic": "C3", "elastic_refit": "C2"}
-
-
-def _save(fig, path):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def plot_fig3(run: str, sims: dict, labels: dict, survey_xy, path, max_dev=None):

@@ -46,6 +46,18 @@ def track_length(polyline) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(L, axis=0).T))])
 
 
+def circle_radius(points) -> float:
+    """Radius (m) of the least-squares circle through ``points`` (n, 2) (Kasa's algebraic fit,
+    exact for points on a circle): nan for fewer than 5 points, inf for points on a line."""
+    P = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(P) < 5:
+        return float("nan")
+    A = np.column_stack([2 * P[:, 0], 2 * P[:, 1], np.ones(len(P))])
+    (cx, cy, c), *_ = np.linalg.lstsq(A, (P ** 2).sum(axis=1), rcond=None)
+    r2 = c + cx * cx + cy * cy
+    return float(np.sqrt(r2)) if r2 > 0 else float("inf")
+
+
 def signed_offsets(points, polyline) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cross-track offset of each point from the polyline, signed positive to the left of the
     direction of travel (counter-clockwise side seen from +z: the inside of both paper runs'

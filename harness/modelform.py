@@ -40,7 +40,7 @@ from ski_fmu.modelform import ModelForm
 from ski_fmu.runs import load_run
 
 from .jobs import JobRunner
-from .metrics import max_deviation, rms_deviation, track_length
+from .metrics import circle_radius, max_deviation, rms_deviation, track_length
 from .reproduce import fall_line_index, grip_loss_time
 
 DEFAULT_OUT = Path("results") / "model-form"
@@ -167,13 +167,7 @@ def fall_line_radius(sim) -> float:
     FALL_LINE_WINDOW_M of arc length of the fall line."""
     s = track_length(sim.ref)
     s0 = s[fall_line_index(sim)]
-    P = sim.ref[np.abs(s - s0) <= FALL_LINE_WINDOW_M]
-    if len(P) < 5:
-        return math.nan
-    A = np.column_stack([2 * P[:, 0], 2 * P[:, 1], np.ones(len(P))])
-    b = (P ** 2).sum(axis=1)
-    (cx, cy, c), *_ = np.linalg.lstsq(A, b, rcond=None)
-    return float(math.sqrt(c + cx * cx + cy * cy))
+    return circle_radius(sim.ref[np.abs(s - s0) <= FALL_LINE_WINDOW_M])
 
 
 def summarise(sim, gb: dict) -> dict:

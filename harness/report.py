@@ -127,9 +127,9 @@ def _run_section(name, rd, figs, out: Path) -> list:
     L.append(pred)
     u = rd.get("uncertainty")
     if u:
-        lo, hi = (f"{v:.2f}" if v is not None else "not reached" for v in u["run_time_s"])
+        from .uncertainty import band_text
         L.append(f"- Uncertainty of the prediction ({u['n']} Monte Carlo runs over Table 1's snow sd, "
-                 f"log-normal, around the paper's snow): run time {lo}-{hi} s (5-95 %), "
+                 f"log-normal, around the paper's snow): run time {band_text(u['run_time_s'])} s (5-95 %), "
                  f"T = {rd['table1_run_time_s']:.1f} s {'inside' if u['run_time_within'] else 'outside'} the band; "
                  f"track band half-width {u['half_width_at_max_deviation_m']:.2f} m where the prediction "
                  f"departs most from the survey ({u['max_deviation_m']:.2f} m, "

@@ -38,6 +38,7 @@ from ski_fmu.runs import load_run
 from ski_fmu.sledge import load_sledge
 
 from .jobs import make_pool, scheduler_address
+from .metrics import circle_radius, track_length
 from .reproduce import grip_loss_time, tail_ratio
 
 CACHE_VERSION = 1          # raise when a point's physics or summary changes: old cache files are ignored
@@ -193,16 +194,8 @@ def turn_radius(sim) -> float:
     k = int(np.argmin(np.where(moving, np.abs(direction), np.inf)))
     if abs(direction[k]) > FALL_LINE_TOL:
         return math.nan
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
-    w = np.abs(s - s[k]) <= RADIUS_WINDOW
-    P = xy[w]
-    if len(P) < 5:
-        return math.nan
-    # x^2 + y^2 + a x + b y + c = 0 (Kasa's fit; exact for points on a circle)
-    A = np.column_stack([P[:, 0], P[:, 1], np.ones(len(P))])
-    a, b, c = np.linalg.lstsq(A, -(P ** 2).sum(axis=1), rcond=None)[0]
-    r2 = (a * a + b * b) / 4.0 - c
-    return float(math.sqrt(r2)) if r2 > 0 else math.inf
+    s = track_length(xy)
+    return circle_radius(xy[np.abs(s - s[k]) <= RADIUS_WINDOW])
 
 
 def summarise(sim) -> dict:
@@ -262,13 +255,10 @@ def run_fingerprint(run) -> dict:
     return d
 
 
-def point_key(run, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
+def point_key(fingerprint: dict, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
     """The cache key of a point: a hash of everything its numbers depend on (the run's
-    fingerprint, the law, the point, the engine settings, the schedule, CACHE_VERSION)."""
-    return point_key_of(run_fingerprint(run), law, point, config, schedule)
-
-
-def point_key_of(fingerprint: dict, law: str, point: dict, config: EngineConfig, schedule=None) -> str:
+    :func:`run_fingerprint`, the law, the point, the engine settings, the schedule,
+    CACHE_VERSION)."""
     text = json.dumps({"run": fingerprint, "law": law,
                        "point": {k: repr(float(v)) for k, v in sorted(point.items())},
                        "config": _config_key(config), "version": CACHE_VERSION,
@@ -326,22 +316,22 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
     cache = out / "points"
     cache.mkdir(parents=True, exist_ok=True)
     fp = run_fingerprint(run)
-    keys = [point_key_of(fp, law, p, config, schedule) for p in points]
+    keys = [point_key(fp, law, p, config, schedule) for p in points]
     results: dict = {}
-    for k in set(keys):
+    for k in dict.fromkeys(keys):
         got = _read_cached(cache / f"{k}.json")
         if got is not None:
             results[k] = got
     todo = list(dict.fromkeys(k for k in keys if k not in results))
-    by_key = {k: p for k, p in zip(keys, points)}
+    by_key = {k: p for k, p in zip(keys, points)}       # the distinct points
     t0 = time.perf_counter()
-    cached = len(set(keys)) - len(todo)
+    cached = len(by_key) - len(todo)
     bar = None
     if progress is None:
         progress = sys.stderr.isatty()
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=len(set(keys)), initial=cached, desc=f"sweep {run.name}", unit="point",
+        bar = tqdm(total=len(by_key), initial=cached, desc=f"sweep {run.name}", unit="point",
                    file=sys.stderr, dynamic_ncols=True)
     done = cached
 
@@ -354,7 +344,7 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
         if bar is not None:
             bar.update(1)
         if on_point is not None:
-            on_point(done, len(set(keys)))
+            on_point(done, len(by_key))
 
     try:
         remote = scheduler_address(scheduler) is not None

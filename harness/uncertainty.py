@@ -159,6 +159,11 @@ def _pct(a) -> list:
     return [v if math.isfinite(v) else None for v in out]
 
 
+def band_text(values, fmt: str = ".2f", open_end: str = "not reached") -> str:
+    """A [p5, p95] pair of the JSON as text ("9.56-9.99"; an unbounded end as ``open_end``)."""
+    return "-".join(format(v, fmt) if v is not None else open_end for v in values)
+
+
 def summary(b: dict, survey=None, measured_run_time: float | None = None) -> dict:
     """The JSON ``uncertainty`` object of a band (and, with a survey, whether it lies inside)."""
     half = (b["hi"] - b["lo"]) / 2.0
@@ -226,7 +231,7 @@ def plot_band_figure(run_name: str, b: dict, path, survey=None, title: str | Non
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from ski_fmu.plots import slope_plane_axes
+    from ski_fmu.plots import save_figure, slope_plane_axes
     fig, ax = plt.subplots(figsize=(6.4, 7.2))
     draw_band(ax, b)
     ax.plot(b["nominal_ref"][:, 0], b["nominal_ref"][:, 1], "-", color="C0", lw=1.4, label=nominal_label)
@@ -234,5 +239,4 @@ def plot_band_figure(run_name: str, b: dict, path, survey=None, title: str | Non
         ax.plot(survey.xy[:, 0], survey.xy[:, 1], "+", color="k", ms=7, label="survey")
     slope_plane_axes(ax, title or f"{run_name}: prediction and its {PERCENTILES[0]:.0f}-"
                                   f"{PERCENTILES[1]:.0f} % band (snow's measurement sd)")
-    from .figures import _save
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -61,6 +61,13 @@ def _snow_from_args(run, args):
     return replace(base, H=H, p_star=p_star)
 
 
+def _check_uncertainty(n: int) -> None:
+    """--uncertainty N before any simulation runs (band() refuses it too, but after the fits)."""
+    from harness.uncertainty import MIN_SAMPLES
+    if n < MIN_SAMPLES:
+        raise UserError(f"--uncertainty needs at least {MIN_SAMPLES} runs, got {n}")
+
+
 def _cmd_simulate(args) -> int:
     from .engine import EngineConfig, simulate
     from .plots import plot_track
@@ -76,9 +83,7 @@ def _cmd_simulate(args) -> int:
         raise UserError(f"--stop-time must be a positive time in s, got {args.stop_time}")
     cfg = EngineConfig(dt=args.dt, integrator=args.integrator)
     if args.uncertainty is not None:
-        from harness.uncertainty import MIN_SAMPLES
-        if args.uncertainty < MIN_SAMPLES:
-            raise UserError(f"--uncertainty needs at least {MIN_SAMPLES} runs, got {args.uncertainty}")
+        _check_uncertainty(args.uncertainty)
         if args.via == "fmu":
             raise UserError("--uncertainty runs on the engine (--via engine)")
     if args.v0_sd is not None and not (args.v0_sd >= 0 and args.uncertainty is not None):
@@ -125,7 +130,7 @@ def _cmd_simulate(args) -> int:
     band = None
     if args.uncertainty is not None:
         from harness.uncertainty import band as mc_band
-        from harness.uncertainty import relative_sd
+        from harness.uncertainty import band_text, relative_sd
         from harness.uncertainty import summary as band_summary
         rh, rp = relative_sd(run)
         print(f"  uncertainty: {args.uncertainty} runs, H +- {100 * rh:.0f} %, p* +- {100 * rp:.0f} % "
@@ -135,11 +140,10 @@ def _cmd_simulate(args) -> int:
                        p_star_sd=rp * snow.p_star, v0=res.v0, v0_sd=args.v0_sd, seed=args.seed,
                        config=cfg, nominal=res, schedule=schedule, stop_time=args.stop_time)
         u = out["uncertainty"] = band_summary(band, measured_run_time=run.run_time)
-        lo, hi = (f"{v:.2f}" if v is not None else "not reached" for v in u["run_time_s"])
-        print(f"  {u['percentiles'][0]:.0f}-{u['percentiles'][1]:.0f} %: run time {lo}-{hi} s "
-              f"(T = {run.run_time:g} s {'inside' if u['run_time_within'] else 'OUTSIDE'}), final speed "
-              + "-".join(f"{v:.2f}" if v is not None else "?" for v in u["final_speed_m_s"])
-              + " m/s, track band half-width "
+        print(f"  {u['percentiles'][0]:.0f}-{u['percentiles'][1]:.0f} %: run time "
+              f"{band_text(u['run_time_s'])} s (T = {run.run_time:g} s "
+              f"{'inside' if u['run_time_within'] else 'OUTSIDE'}), final speed "
+              f"{band_text(u['final_speed_m_s'], open_end='?')} m/s, track band half-width "
               f"up to {u['max_half_width_m']:.2f} m (at {u['max_half_width_at_s_m']:.0f} m); "
               f"{u['reached_track_length']} of {u['n']} runs reached s")
     if args.json:
@@ -178,9 +182,7 @@ def _cmd_reproduce(args) -> int:
         if name not in runs:
             raise UserError(f"--survey {name}=...: {name} is not among the runs ({', '.join(runs)})")
     if args.uncertainty is not None:
-        from harness.uncertainty import MIN_SAMPLES
-        if args.uncertainty < MIN_SAMPLES:
-            raise UserError(f"--uncertainty needs at least {MIN_SAMPLES} runs, got {args.uncertainty}")
+        _check_uncertainty(args.uncertainty)
     if args.max_sims < 3:
         raise UserError(f"--max-sims must be at least 3 (a fit needs a point and its two "
                         f"differences), got {args.max_sims}")
@@ -201,8 +203,8 @@ def _cmd_reproduce(args) -> int:
     for name, rd in doc["runs"].items():
         u = rd.get("uncertainty")
         if u:
-            lo, hi = (f"{v:.2f}" if v is not None else "not reached" for v in u["run_time_s"])
-            print(f"{name} uncertainty ({u['n']} runs): run time {lo}-{hi} s "
+            from harness.uncertainty import band_text
+            print(f"{name} uncertainty ({u['n']} runs): run time {band_text(u['run_time_s'])} s "
                   f"(T = {rd['table1_run_time_s']:g} s {'inside' if u['run_time_within'] else 'outside'}); "
                   f"band half-width {u['half_width_at_max_deviation_m']:.2f} m at the largest deviation; "
                   f"{100 * u['survey_share_within']:.0f} % of the survey inside")

@@ -10,10 +10,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def plot_contact_detail(results: dict, path, ski_index: int = 1):
-    """Edge depth and normal load along one ski, per law (sub-segment resolution)."""
+def save_figure(fig, path) -> Path:
+    """Lay out ``fig``, write it to ``path`` (folders made) at 110 dpi and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_contact_detail(results: dict, path, ski_index: int = 1):
+    """Edge depth and normal load along one ski, per law (sub-segment resolution)."""
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for law, out in results.items():
         ed = out.edge_depth[ski_index].ravel() * 1e3
@@ -30,17 +38,12 @@ def plot_contact_detail(results: dict, path, ski_index: int = 1):
     a1.grid(alpha=0.3)
     a2.grid(alpha=0.3)
     fig.suptitle("Contact detail along the outside ski")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_track(results, path, title: str = "", survey=None):
     """Track of the reference point (outside ski seg[10]) in the slope plane, fall line = y axis
     pointing down the page (as in the paper's Fig. 3). ``results``: list of SimResult."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6, 7))
     for r in results:
         style = "-" if r.law == "hypoplastic" else "--"
@@ -50,10 +53,7 @@ def plot_track(results, path, title: str = "", survey=None):
     if survey is not None:
         ax.plot(survey[:, 0], survey[:, 1], "+", color="k", label="survey")
     slope_plane_axes(ax, title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def slope_plane_axes(ax, title: str = ""):
@@ -72,8 +72,6 @@ def slope_plane_axes(ax, title: str = ""):
 def plot_actions(res, schedule, path, title: str = ""):
     """A run with a schedule (ski_fmu.schedule): the track (edge changes marked), the speed and
     the edge angle (the schedule's target and the skis' own) and lean over time."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(12, 6.5))
     ax = fig.add_subplot(1, 2, 1)
     ax.plot(res.ref[:, 0], res.ref[:, 1], "-", label=f"{res.law} ({res.run_time:.2f} s)")
@@ -100,7 +98,4 @@ def plot_actions(res, schedule, path, title: str = ""):
         b.plot(res.t, res.lean, color="C4", lw=1, label="lean")
         b.set_ylabel("lean [m]")
     a3.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
