@@ -58,7 +58,14 @@ class CoSim(ctypes.Structure):
     _fields_ = [(n, _P) for n in ("engine", "m", "d", "subtree_vel", "subtree_com", "subtree_linvel",
                                   "xpos", "loads", "state", "outputs", "depth_limit")] + [
         ("sledge_body", _I), ("ref_body", _I), ("ref_segment", _I), ("check_every", _I),
-        ("dt", _D), ("length", _D), ("last_xy", _D * 2), ("steps", ctypes.c_long)]
+        ("dt", _D), ("length", _D), ("last_xy", _D * 2), ("steps", ctypes.c_long),
+        ("edge_input", _P), ("lean_input", _P), ("actuation", _P), ("fixed_edge_deg", _D)]
+
+
+class Actuation(ctypes.Structure):
+    """ske_actuation (ski_engine.h): the servo targets' numbers of an actuated sledge."""
+    _fields_ = [("qpos_spring", _P), ("roll_qpos", _I * 2), ("lean_qpos", _I), ("incline_qpos", _I),
+                ("edge0_deg", _D), ("lean_share", _D), ("com_lateral", _D), ("incline_ref_deg", _D)]
 
 
 _lib = ck.lib
@@ -70,6 +77,8 @@ _lib.ske_cosim_step.restype = _I
 _lib.ske_cosim_step.argtypes = [_P, _D, _D, ctypes.c_char_p, ctypes.c_size_t]
 #: the address of ske_cosim_step, for a host that calls it directly (the FMU guard's step hook)
 COSIM_STEP_ADDRESS = ctypes.cast(_lib.ske_cosim_step, _P).value
+_lib.ske_set_actions.restype = None
+_lib.ske_set_actions.argtypes = [_P, _D, _D]
 _lib.ske_free.restype = None
 _lib.ske_free.argtypes = [_P]
 _lib.ske_step.restype = _I
@@ -256,6 +265,25 @@ class CoSimStep:
         self.address = ctypes.addressof(self._cs)
         self._msg = ctypes.create_string_buffer(512)
 
+    def actions(self, inputs: np.ndarray, edge_index: int, lean_index: int) -> None:
+        """Skier actions read at every step from ``inputs[edge_index]`` (edge angle, deg) and
+        ``inputs[lean_index]`` (lean, m), e.g. an FMU's value buffer: an actuated sledge's servos
+        follow them; a sledge without servos fails a step whose inputs leave its start edge angle
+        and lean 0."""
+        if not (isinstance(inputs, np.ndarray) and inputs.dtype == np.float64 and inputs.flags.c_contiguous):
+            raise ValueError("inputs: a C-contiguous float64 array is needed")
+        for name, i in (("edge_index", edge_index), ("lean_index", lean_index)):
+            if not 0 <= i < inputs.size:
+                raise ValueError(f"{name} {i} is outside the inputs (size {inputs.size})")
+        mbs = self._keep[0].mbs
+        base = inputs.ctypes.data
+        self._cs.edge_input = base + 8 * int(edge_index)
+        self._cs.lean_input = base + 8 * int(lean_index)
+        self._cs.fixed_edge_deg = float(mbs.edge_angle0)
+        self._actuation = mbs.actuation() if mbs.actuated else None
+        self._cs.actuation = ctypes.addressof(self._actuation) if mbs.actuated else None
+        self._inputs = inputs
+
     def reset_path(self) -> None:
         """The path starts at the reference point's current position, length 0."""
         mbs = self._keep[0].mbs
@@ -281,3 +309,9 @@ class CoSimStep:
         self._cs.length = float(p["length"])
         self._cs.last_xy[0], self._cs.last_xy[1] = (float(x) for x in p["last_xy"])
         self._cs.steps = int(p.get("steps", 0))
+
+
+def set_actions(actuation: Actuation, edge_angle_deg: float, lean_m: float) -> None:
+    """The servos' targets of an actuated sledge (ske_set_actions, the code the Sledge FMU's
+    step runs)."""
+    _lib.ske_set_actions(ctypes.addressof(actuation), float(edge_angle_deg), float(lean_m))

@@ -51,9 +51,12 @@ RIGHT = 1                    # array index of the right (outside) ski, ski[2]
 # normal force at t = 0 within 1.1 % of the weight) but not another mass (WC + 20 kg: -5.0 %;
 # the bounce's phase, not its decay); at 0.8 s WC with -20 .. +50 kg was within 0.1 %
 EXTRA_MASS_SETTLE_TIME = 0.8
-# the servos' targets of a schedule are updated this often (a staircase of 2 ms steps: 0.14 deg
-# at an edge change of 70 deg/s, against the roll servo's 2 ms period)
-ACTION_INTERVAL = 2e-3
+# the servos' targets of a schedule are updated at every multibody step, from the schedule at the
+# step's start (as a fixed-step co-simulation master hands the Sledge FMU its inputs). A 2 ms
+# staircase (targets at its middles) moved the S-turn's end by 37 mm against 0.5 ms and 0.5 ms
+# by 5 mm against every step (explicit, 5e-5 s), more than halving the step does (4 mm): the
+# second edge change amplifies any difference. Every step costs 16 % more wall time there.
+ACTION_INTERVAL = 0.0
 
 
 class SimulationError(RuntimeError):
@@ -350,7 +353,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
     changes modelling choices and construction estimates (the model-form study); its changes
     are recorded in ``extra["model_form"]``. ``schedule`` (:class:`ski_fmu.schedule.Schedule`
     or a CSV path): the skier's actions (edge angle, lean) as functions of time, played by the
-    actuated sledge's servos (targets updated every ACTION_INTERVAL; the last row's values held
+    actuated sledge's servos (targets set at every step from the step's start; the last row's values held
     after it); the run ends as any other. Without one the run is the constant edge angle's, bit
     for bit.
     """
@@ -394,7 +397,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         t=(), ref=(2,), sledge_pos=(3,), speed=(), heading=(), attack=(), depth=(2, N_SEGMENTS),
         force=(2, N_SEGMENTS, 3), Fn=(2,), Fs=(2,), Ff=(2,), capacity=(2,), roll=(),
         energy=(), edge_angle=(2,), lean=()).items()}
-    act_every = max(1, int(round(ACTION_INTERVAL / config.dt)))
+    act_every = max(1, int(round(ACTION_INTERVAL / config.dt)))       # 1: every step
     vary = contact.snow_gradient != 0.0 or contact.hardness_step is not None
     n_done = 0
     length = 0.0
@@ -462,7 +465,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
                 n = min(rec_every - k % rec_every, n_steps - k)
                 if schedule is not None:
                     n = min(n, act_every - k % act_every)
-                    act(d.time + 0.5 * n * config.dt)      # the target at the chunk's middle
+                    act(d.time)                    # the targets at the chunk's start, held
                 status, rep = stepper.step(n, check_at_end=k + n == n_steps)
                 k += rep.steps
                 length = rep.length

@@ -674,19 +674,28 @@ class SledgeModel(_SegmentedModel):
         run's edge angle), over the midpoint with flat skis
         and mirrored on the right edges. Without it the right turn of an S-turn tipped the
         sledge over its outside ski (roll 16 deg 1 s after the edge change, over 0.3 s later)."""
+        from ._cengine import set_actions
+        # the C code the Sledge FMU's step runs (ske_set_actions, ski_fmu/csrc/ski_engine.c)
+        set_actions(self.actuation(), edge_angle_deg, lean_m)
+
+    def actuation(self):
+        """The servos' numbers as the C code reads them (``ski_fmu._cengine.Actuation``, written
+        into this model's ``qpos_spring``); ``incline_ref_deg`` as it is now."""
         if not self.actuated:
             raise ValueError("set_actions needs a SledgeModel(actuated=True)")
-        # the hinge about the ski's forward axis: +q lifts the left edge (edged_frame rolls by -b)
-        q = -math.radians(edge_angle_deg - self.edge_angle0)
-        for a in self.roll_qpos:
-            self.model.qpos_spring[a] = q
-        self.model.qpos_spring[self.lean_qpos] = lean_m / LEAN_SHARE
-        lat = self.sledge.com_lateral
-        s_ref = math.sin(math.radians(self.incline_ref_deg))
-        target = lat * math.sin(math.radians(edge_angle_deg)) / s_ref if s_ref > 0.0 else lat
-        # both halves of the mass are built at the file's lateral centre of mass: the rider's
-        # offset y moves the whole centre of mass by LEAN_SHARE y
-        self.model.qpos_spring[self.incline_qpos] = (target - lat) / LEAN_SHARE
+        from ._cengine import Actuation
+        a = getattr(self, "_actuation", None)
+        if a is None:
+            spring = self.model.qpos_spring
+            if not (spring.dtype == np.float64 and spring.flags.c_contiguous):
+                raise ValueError("mjModel.qpos_spring is not a C-contiguous float64 array")
+            a = Actuation(qpos_spring=spring.ctypes.data, lean_qpos=self.lean_qpos,
+                          incline_qpos=self.incline_qpos, edge0_deg=float(self.edge_angle0),
+                          lean_share=LEAN_SHARE, com_lateral=float(self.sledge.com_lateral))
+            a.roll_qpos[0], a.roll_qpos[1] = self.roll_qpos
+            self._actuation = a
+        a.incline_ref_deg = float(self.incline_ref_deg)
+        return a
 
     def edge_angles(self) -> np.ndarray:
         """(2,) the skis' edge angles at their seg[10], deg, from their lateral axes (kinematics

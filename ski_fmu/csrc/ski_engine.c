@@ -817,6 +817,48 @@ static skc_status implicit_step(ske_engine *e, const skc_params *par, double h, 
 
 /* ------------------------------------------------------------------ co-simulation */
 
+#define DEG_TO_RAD (3.14159265358979323846 / 180.0)
+
+void ske_set_actions(const ske_actuation *a, double edge_deg, double lean_m)
+{
+    /* the hinge about the ski's forward axis: +q lifts the left edge (the skis were built rolled
+     * by -edge0) */
+    const double q = -((edge_deg - a->edge0_deg) * DEG_TO_RAD);
+    const double s_ref = sin(a->incline_ref_deg * DEG_TO_RAD);
+    const double target = s_ref > 0.0 ? a->com_lateral * sin(edge_deg * DEG_TO_RAD) / s_ref
+                                      : a->com_lateral;
+    a->qpos_spring[a->roll_qpos[0]] = q;
+    a->qpos_spring[a->roll_qpos[1]] = q;
+    a->qpos_spring[a->lean_qpos] = lean_m / a->lean_share;
+    /* both halves of the mass are built at the file's lateral centre of mass: the rider's
+     * offset y moves the whole centre of mass by lean_share y */
+    a->qpos_spring[a->incline_qpos] = (target - a->com_lateral) / a->lean_share;
+}
+
+/* The skier actions of a co-simulation step: the servos' targets from the inputs, or the check
+ * that a sledge without servos is not asked to move them. */
+static int cosim_actions(const ske_cosim *cs, double t, char *msg, size_t msg_size)
+{
+    double edge, lean;
+    if (cs->edge_input == NULL || cs->lean_input == NULL)
+        return 0;
+    edge = *cs->edge_input;
+    lean = *cs->lean_input;
+    if (cs->actuation != NULL) {
+        ske_set_actions(cs->actuation, edge, lean);
+        return 0;
+    }
+    if (edge != cs->fixed_edge_deg || lean != 0.0) {
+        if (msg != NULL && msg_size > 0)
+            snprintf(msg, msg_size, "edge_angle_deg = %.6g deg, lean_m = %.6g m at t = %.6g s: "
+                     "this sledge has no servos (actuated = 0), its skis stay at %.6g deg and "
+                     "lean 0; set actuated = 1 for skier actions", edge, lean, t,
+                     cs->fixed_edge_deg);
+        return 1;
+    }
+    return 0;
+}
+
 void ske_cosim_export(ske_cosim *cs)
 {
     ske_engine *e = cs->engine;
@@ -862,6 +904,8 @@ int ske_cosim_step(void *ctx, double t, double h, char *msg, size_t msg_size)
     /* the multibody steps in this communication step: a whole number, at least one */
     n_real = floor(h / cs->dt + 0.5);
     n = n_real < 1.0 ? 1 : (n_real > 1e9 ? 1000000000 : (int)n_real);
+    if (cosim_actions(cs, t, msg, msg_size) != 0)
+        return 1;
     if (ske_step_loads(cs->engine, cs->loads, n) != SKC_OK) {
         set_msg(msg, msg_size, "ske_cosim_step: the engine is not an explicit one");
         return 2;

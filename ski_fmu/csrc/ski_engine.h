@@ -169,6 +169,26 @@ SKC_API int ske_step_loads(ske_engine *eng, const double *loads, int n_steps);
  * state reaches the reference point within a step: the joints couple every body), and, every
  * check_every multibody steps, a segment origin deeper below the snow than depth_limit[k].
  * All arrays are the caller's (e.g. slots of an FMU's value buffer), in S, SI units. */
+/* The servo targets of an actuated sledge (ski_fmu.sledge.SledgeModel(actuated=True)): a roll
+ * hinge per ski at its binding, and the rider's mass on two slide joints (lean along the skis,
+ * inclination across them), all joint springs whose rest positions (mjModel.qpos_spring) are the
+ * targets. The model's numbers, read by ske_set_actions. */
+typedef struct ske_actuation {
+    double *qpos_spring;         /* mjModel.qpos_spring, written */
+    int roll_qpos[2];            /* the skis' roll hinges */
+    int lean_qpos, incline_qpos; /* the rider's slides */
+    double edge0_deg;            /* the edge angle the model was built at (hinges at 0) */
+    double lean_share;           /* the rider's share of the sledge's mass */
+    double com_lateral;          /* m, the sledge file's lateral centre of mass */
+    double incline_ref_deg;      /* the edge angle at which com_lateral holds */
+} ske_actuation;
+
+/* The targets of edge angle edge_deg (deg, + on the skis' left edges) and lean lean_m (m, the
+ * centre of mass forward along the skis): the hinges at -(edge - edge0); the rider at lean /
+ * lean_share forward and across so that the centre of mass sits com_lateral sin(edge) /
+ * sin(incline_ref) from the skis' midpoint (com_lateral with incline_ref <= 0). */
+SKC_API void ske_set_actions(const ske_actuation *a, double edge_deg, double lean_m);
+
 typedef struct ske_cosim {
     ske_engine *engine;          /* SKE_EXPLICIT, made for the sledge's model */
     const void *m;               /* mjModel * (for subtree_vel) */
@@ -188,6 +208,12 @@ typedef struct ske_cosim {
     /* the run so far (FMU state: saved and restored by the caller) */
     double length, last_xy[2];
     long steps;                  /* multibody steps since the last depth check */
+    /* skier actions, read at every step (NULL: none): the slots of the edge angle (deg) and the
+     * lean (m) inputs; with actuation the servos follow them, without it the skis are fixed at
+     * fixed_edge_deg and an input that leaves (fixed_edge_deg, 0) fails the step */
+    const double *edge_input, *lean_input;
+    const ske_actuation *actuation;
+    double fixed_edge_deg;
 } ske_cosim;
 
 /* Outputs of the current state (after the kinematics were computed), the path unchanged. */
