@@ -43,6 +43,7 @@ class SkiFmuSlave(Fmi2Slave):
     one feedthrough FMU, is native C, fmu_src/native)."""
 
     VARIABLES: list[Var] = []
+    BUILD_INPUTS: tuple = ()
     author = "ski-fmu developers"
     license = "MIT"
     version = "0.1.0"
@@ -133,7 +134,10 @@ class SkiFmuSlave(Fmi2Slave):
         self._in_init_mode = False
 
     def _parameter_values(self) -> tuple:
-        return tuple(self.param(v.name) for v in self.VARIABLES if v.causality == "parameter")
+        """What builds the physics: the parameters and the BUILD_INPUTS (inputs whose value at
+        initialisation sets the model up; a host may set them until exitInitializationMode)."""
+        return tuple(self.param(v.name) for v in self.VARIABLES
+                     if v.causality == "parameter" or v.name in self.BUILD_INPUTS)
 
     def _ensure_initialized(self):
         """Build the physics from the parameters (again if they changed since): errors -> fmi2Error."""

@@ -43,8 +43,8 @@ _warm = set()
 
 
 def warm_up(kind: str) -> None:
-    """Load (or compile) the numba kernels the ``kind`` FMU ('contact', 'sledge') uses, once per
-    process, on an ordinary thread. Seen here after the dict fix: a process whose first use of
+    """Load (or compile) the numba kernels the ``kind`` FMU ('contact', 'sledge'; 'schedule' has
+    none) uses, once per process, on an ordinary thread. Seen here after the dict fix: a process whose first use of
     the kernels happened inside a pythonfmu call (cold numba cache) sometimes aborted at exit with
     'corrupted double-linked list' (1 of 4 fresh-clone CI runs of ``ski-fmu check``)."""
     if kind in _warm:
@@ -54,7 +54,10 @@ def warm_up(kind: str) -> None:
 
     def run():
         try:
-            (_warm_sledge if kind == "sledge" else _warm_contact)()
+            if kind == "schedule":
+                import ski_fmu.schedule  # noqa: F401  (numpy only: no kernels)
+            else:
+                (_warm_sledge if kind == "sledge" else _warm_contact)()
         except BaseException as exc:          # re-raised in the calling thread
             err.append(exc)
 

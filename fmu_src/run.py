@@ -106,3 +106,54 @@ def max_track_difference(a_t, a_xy, b_t, b_xy) -> float:
     if common.sum() < 0.9 * min(len(a_t), len(b_t)):
         raise ValueError("the two tracks are not sampled at the same times")
     return float(np.max(np.hypot(*(np.asarray(a_xy)[common] - np.asarray(b_xy)[j[common]]).T)))
+
+
+@dataclass
+class SspRunResult:
+    t: np.ndarray                # s, every output_interval
+    ref: np.ndarray              # (n, 2) m, the reference point
+    length: np.ndarray           # (n,) m, its path
+    edge_angle: np.ndarray       # (n,) deg, the Sledge's edge_angle_deg input
+    wall_time: float
+    step: float                  # s, the master's step (the SSD's annotation)
+
+
+def simulate_ssp_libcosim(ssp, stop_time: float | None = None, output_interval: float = 0.01,
+                          progress=None) -> SspRunResult:
+    """Run an SSP of ``ski-fmu build`` (SledgeOnSnow.ssp, SledgeOnSnowSchedule.ssp) with
+    libcosim's fixed-step master (step and parameter values from the SSD) to ``stop_time``
+    (default: the SSD's); the Sledge's reference point every ``output_interval``."""
+    import re
+    import zipfile
+
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    from .pythonfmu_fix import warm_up
+    warm_up("sledge")
+    ssd = zipfile.ZipFile(ssp).read("SystemStructure.ssd").decode()
+    step = float(re.search(r'baseStepSize="([^"]+)"', ssd).group(1))
+    if stop_time is None:
+        stop_time = float(re.search(r'<ssd:DefaultExperiment[^>]*stopTime="([^"]+)"', ssd).group(1))
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp))
+    i = ex.slave_index_from_instance_name("sledge")
+    vr = {x.name.decode(): x.reference for x in ex.slave_variables(i)}
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    names = ["track.x", "track.y", "track.length"] + (["edge_angle_deg"] if "edge_angle_deg" in vr else [])
+    wall0 = _time.perf_counter()
+    rows = []
+    n = int(round(stop_time / output_interval))
+    for k in range(1, n + 1):
+        if not ex.simulate_until(int(round(k * output_interval * 1e9))):
+            raise RuntimeError(f"libcosim stopped at t = {(k - 1) * output_interval:.2f} s "
+                               f"(the FMUs' log says why)")
+        rows.append([k * output_interval, *obs.last_real_values(i, [vr[x] for x in names])])
+        if progress is not None:
+            progress(k * output_interval)
+    a = np.array(rows)
+    edge = a[:, 4] if a.shape[1] > 4 else np.full(len(a), np.nan)
+    return SspRunResult(t=a[:, 0], ref=a[:, 1:3], length=a[:, 3], edge_angle=edge,
+                        wall_time=_time.perf_counter() - wall0, step=step)

@@ -5,7 +5,9 @@ The start state is settled on the snow exactly as the in-process engine does
 (``ski_fmu.engine.start_state``, with the snow parameters), so a co-simulation at the engine's
 step reproduces the engine. A doStep of h advances round(h / dt) multibody steps with the
 inputs held: C (``ske_cosim_step``, ski_fmu/csrc/ski_engine.c), which the guard calls directly
-(``Block.set_step``), so a step costs no Python.
+(``Block.set_step``), so a step costs no Python. The skier actions' inputs (``edge_angle_deg``,
+``lean_m``) are read there at every step: with ``actuated = 1`` they set the servos' targets
+(``ske_set_actions``, the code the engine's schedule uses), without it a change fails the step.
 """
 from __future__ import annotations
 
@@ -13,13 +15,14 @@ import numpy as np
 from pythonfmu import DefaultExperiment
 
 from .base import FmuInputError, SkiFmuSlave
-from .variables import sledge_variables
+from .variables import BUILD_INPUTS, sledge_variables
 
 VARIABLES = sledge_variables()
 _NAMES = {v.name: vr for vr, v in enumerate(VARIABLES)}
 LOAD0 = _NAMES["ski[1].seg[0].force.x"]
 POSE0 = _NAMES["ski[1].seg[0].pos.x"]
 OUT0 = _NAMES["sledge.pos.x"]                  # sledge.pos(3), sledge.vel(3), track.x, track.y, speed, length
+EDGE, LEAN = _NAMES["edge_angle_deg"], _NAMES["lean_m"]     # the skier actions' input slots
 
 
 DEPTH_CHECK_STEPS = 20        # multibody steps between the divergence checks (1 ms at 5e-5 s)
@@ -27,8 +30,10 @@ DEPTH_CHECK_STEPS = 20        # multibody steps between the divergence checks (1
 
 class Sledge(SkiFmuSlave):
     VARIABLES = VARIABLES
+    BUILD_INPUTS = BUILD_INPUTS
     description = ("Rigid sledge on two segmented skis (MuJoCo): snow forces in, segment poses and "
-                   "velocities out, slope frame S; the reference point is the right ski's seg[10]")
+                   "velocities out, slope frame S; the reference point is the right ski's seg[10]; "
+                   "with actuated = 1 servos follow the skier actions edge_angle_deg and lean_m")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -46,12 +51,24 @@ class Sledge(SkiFmuSlave):
             self._block.set_step(None)   # the old step's context goes with the old physics
         self._cosim = None
         p = self.param
-        setup = RunSetup(slope_deg=p("slope_deg"), edge_angle_deg=p("edge_angle_deg"),
+        edge0, actuated = p("edge_angle_deg"), p("actuated") == 1
+        if not edge0 > 0.0:
+            raise FmuInputError(f"edge_angle_deg = {edge0:g} deg at initialisation: the sledge is "
+                                "built on its skis' left edges (> 0); a right turn follows by a "
+                                "skier action (actuated = 1)")
+        if not actuated and p("lean_m") != 0.0:
+            raise FmuInputError(f"lean_m = {p('lean_m'):g} m needs actuated = 1 (servos)")
+        setup = RunSetup(slope_deg=p("slope_deg"), edge_angle_deg=edge0,
                          heading_deg=p("heading_deg"), v0=p("v0"))
         try:
-            self.mbs = SledgeModel(p("ski_left"), p("ski_right"), p("sledge"), setup, dt=p("dt"))
+            self.mbs = SledgeModel(p("ski_left"), p("ski_right"), p("sledge"), setup, dt=p("dt"),
+                                   actuated=actuated)
         except ValueError as exc:
             raise FmuInputError(f"ski_left/ski_right/sledge: {exc}") from None
+        if actuated:
+            # as the engine with a schedule: the centre of mass follows the edges across
+            self.mbs.incline_ref_deg = p("incline_ref_deg")
+            self.mbs.set_actions(edge0, p("lean_m"))
         contact = self.contact_model(self.mbs.skis)
         # settled by the explicit scheme at the FMU's own step, as the engine's explicit scheme
         # does (a co-simulation couples the contact explicitly anyway)
@@ -65,6 +82,8 @@ class Sledge(SkiFmuSlave):
                                       for s in self.mbs.skis]).reshape(-1)
         self._cosim = self._stepper.cosim(self._load.reshape(-1), self._pose.reshape(-1), self._out,
                                           self._depth_limit, DEPTH_CHECK_STEPS)
+        # the actions' inputs are read from the value buffer at every step
+        self._cosim.actions(self._buf, EDGE, LEAN)
         self.mbs.step1()
         self._cosim.reset_path()
         self._cosim.export()

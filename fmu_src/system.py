@@ -35,7 +35,8 @@ def connections() -> list[tuple[str, list[str], str, list[str]]]:
 def parameter_targets() -> dict[str, list[str]]:
     """Top-level parameter -> the components that have it (snow and skis: both)."""
     c = {v.name for v in V.contact_variables() if v.causality == "parameter"}
-    s = {v.name for v in V.sledge_variables() if v.causality == "parameter"}
+    s = {v.name for v in V.sledge_variables()
+         if v.causality == "parameter" or v.name in V.BUILD_INPUTS}
     return {p: [comp for comp, names in ((CONTACT, c), (SLEDGE, s)) if p in names]
             for p in V.SYSTEM_PARAMETERS}
 
@@ -47,15 +48,46 @@ def output_sources() -> dict[str, str]:
 
 def build_container(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float) -> Path:
     """SledgeOnSnow.fmu: FMPy container with a fixed internal step ``step``."""
+    return write_container(
+        out, "SledgeOnSnow", "The paper's sledge (Sledge.fmu) on the ski-snow contact "
+        "(SkiSnowContact.fmu), co-simulated at a fixed step; reference point track.x/track.y in "
+        "the slope frame", {CONTACT: Path(contact_fmu), SLEDGE: Path(sledge_fmu)}, connections(),
+        step, stop_time=9.6)
+
+
+def build_schedule_container(contact_fmu: Path, sledge_fmu: Path, schedule_fmu: Path, out: Path,
+                             step: float, stop_time: float, table, parameters: dict | None = None,
+                             incline_ref_deg: float = 35.0) -> Path:
+    """SledgeOnSnowSchedule.fmu: the FMPy container of SledgeOnSnowSchedule.ssp (the same FMUs,
+    connections and start values; see build_schedule_ssp), so that ``fmpy simulate`` runs the
+    schedule's turns. The top level exposes the snow and run parameters as SledgeOnSnow does
+    (``edge_angle_deg``: the table's first row) and the Sledge's ``actuated`` (1),
+    ``incline_ref_deg`` and ``lean_m`` (its start value: the table's first row)."""
+    edge0, lean0 = table.at(0.0)
+    fixed = {SLEDGE: {"actuated": 1, "incline_ref_deg": incline_ref_deg, "lean_m": lean0}}
+    return write_container(
+        out, "SledgeOnSnowSchedule", "The paper's sledge on the ski-snow contact with its skier "
+        "actions from a schedule table (SkierSchedule.fmu), co-simulated at a fixed step",
+        {CONTACT: Path(contact_fmu), SLEDGE: Path(sledge_fmu), SCHEDULE: Path(schedule_fmu)},
+        schedule_connections(), step, stop_time, starts={**(parameters or {}), "edge_angle_deg": edge0},
+        fixed=fixed)
+
+
+def write_container(out: Path, name: str, description: str, files: dict, conns: list, step: float,
+                    stop_time: float, starts: dict | None = None, fixed: dict | None = None) -> Path:
+    """An FMPy container FMU of ``files`` {component: FMU}, connected by ``conns`` in that order,
+    the top-level SYSTEM_PARAMETERS (start values from ``starts`` or the components') mapped onto
+    every component that has them, the SYSTEM_OUTPUTS, and ``fixed`` {component: {variable:
+    value}}: further top-level parameters, each mapped to its component's variable."""
     from fmpy import read_model_description
     from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component, Configuration, Connection
     from fmpy.model_description import (Category, CoSimulation, DefaultExperiment, ModelDescription,
                                         ModelVariable, Unit, Unknown)
 
-    mds = {CONTACT: read_model_description(contact_fmu), SLEDGE: read_model_description(sledge_fmu)}
-    comps = {CONTACT: Component(name=CONTACT, filename=Path(contact_fmu), modelDescription=mds[CONTACT]),
-             SLEDGE: Component(name=SLEDGE, filename=Path(sledge_fmu), modelDescription=mds[SLEDGE])}
+    starts, fixed = starts or {}, fixed or {}
+    mds = {k: read_model_description(f) for k, f in files.items()}
+    comps = {k: Component(name=k, filename=Path(f), modelDescription=mds[k]) for k, f in files.items()}
     mv = {k: {v.name: v for v in md.modelVariables} for k, md in mds.items()}
 
     def f64(v):             # container.json rejects connection type 'Real'
@@ -63,45 +95,55 @@ def build_container(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float)
         c.type = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Int32"}.get(v.type, v.type)
         return c
 
-    conns = [Connection(comps[a], [f64(mv[a][n]) for n in na], comps[b], [f64(mv[b][n]) for n in nb])
-             for a, na, b, nb in connections()]
+    links = [Connection(comps[a], [f64(mv[a][n]) for n in na], comps[b], [f64(mv[b][n]) for n in nb])
+             for a, na, b, nb in conns]
     table = {v.name: v for v in V.contact_variables() + V.sledge_variables()}
     top = [ModelVariable(type="Real", name="time", causality="independent", variability="continuous",
                          description="simulation time")]
     mappings = {}
-    for name, targets in parameter_targets().items():
-        src = mv[targets[0]][name]
-        v = ModelVariable(type="Integer" if src.type == "Enumeration" else src.type, name=name,
-                          causality="parameter", variability="fixed", start=src.start,
-                          description=table[name].description)
-        v.unit = table[name].unit
+    for pname, targets in parameter_targets().items():
+        src = mv[targets[0]][pname]
+        v = ModelVariable(type="Integer" if src.type == "Enumeration" else src.type, name=pname,
+                          causality="parameter", variability="fixed",
+                          start=str(starts[pname]) if pname in starts else src.start,
+                          description=table[pname].description)
+        v.unit = table[pname].unit
         top.append(v)
-        mappings[v] = [(comps[t], mv[t][name]) for t in targets]
+        mappings[v] = [(comps[t], mv[t][pname]) for t in targets]
+    # the container sets only what it maps (a component starts from its own defaults): the
+    # fixed values are top-level parameters of their component's variable
+    for comp, values in fixed.items():
+        for vname, value in values.items():
+            src = mv[comp][vname]
+            v = ModelVariable(type=src.type, name=vname, causality="parameter", variability="fixed",
+                              start=str(value), description=table[vname].description)
+            v.unit = table[vname].unit
+            top.append(v)
+            mappings[v] = [(comps[comp], src)]
     outs = []
-    for name, comp in output_sources().items():
-        v = ModelVariable(type="Real", name=name, causality="output", variability="continuous",
-                          initial="calculated", description=table[name].description)
-        v.unit = table[name].unit
+    for oname, comp in output_sources().items():
+        v = ModelVariable(type="Real", name=oname, causality="output", variability="continuous",
+                          initial="calculated", description=table[oname].description)
+        v.unit = table[oname].unit
         top.append(v)
         outs.append(v)
-        mappings[v] = [(comps[comp], mv[comp][name])]
+        mappings[v] = [(comps[comp], mv[comp][oname])]
     units = sorted({v.unit for v in top if getattr(v, "unit", None)})
     md = ModelDescription(
-        fmiVersion="2.0", modelName="SledgeOnSnow", instantiationToken="{" + str(uuid.uuid4()) + "}",
-        description="The paper's sledge (Sledge.fmu) on the ski-snow contact (SkiSnowContact.fmu), "
-                    "co-simulated at a fixed step; reference point track.x/track.y in the slope frame",
-        author="ski-fmu developers", version="0.1.0", generationTool="ski-fmu build (fmpy.container_fmu)",
-        variableNamingConvention="structured",
+        fmiVersion="2.0", modelName=name, instantiationToken="{" + str(uuid.uuid4()) + "}",
+        description=description, author="ski-fmu developers", version="0.1.0",
+        generationTool="ski-fmu build (fmpy.container_fmu)", variableNamingConvention="structured",
         coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step,
                                   canHandleVariableCommunicationStepSize=True),
-        defaultExperiment=DefaultExperiment(startTime="0", stopTime="9.6", stepSize="0.01"),
+        defaultExperiment=DefaultExperiment(startTime="0", stopTime=repr(float(stop_time)),
+                                            stepSize="0.01"),
         unitDefinitions=[Unit(name=u) for u in units],
         logCategories=[Category(name="logStatusError"), Category(name="logFMICalls")],
         modelVariables=top)
     md.outputs = [Unknown(variable=v, dependencies=[]) for v in outs]
     md.initialUnknowns = [Unknown(variable=v, dependencies=[]) for v in outs]
     config = Configuration(parallelDoStep=False, modelDescription=md,
-                           components=[comps[CONTACT], comps[SLEDGE]], connections=conns,
+                           components=list(comps.values()), connections=links,
                            variableMappings=mappings)
     with tempfile.TemporaryDirectory(prefix="skifmu_container_") as tmp:
         unzip = Path(tmp) / "unzip"
@@ -138,40 +180,88 @@ def build_ssp(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float, stop_
     fixed-step annotation libcosim needs. Enumeration parameters (``law``) are left out: libcosim
     0.0.6 rejects a parameter set naming one; the FMUs' start value (hypoplastic) applies."""
     parameters = parameters or {}
-    comp_vars = {CONTACT: V.contact_variables(), SLEDGE: V.sledge_variables()}
-    files = {CONTACT: Path(contact_fmu), SLEDGE: Path(sledge_fmu)}
-    connected_in = {b: set(nb) for _, _, b, nb in connections()}
-    connected_out = {a: set(na) for a, na, _, _ in connections()}
+    comps = {CONTACT: (Path(contact_fmu), V.contact_variables(), parameters),
+             SLEDGE: (Path(sledge_fmu), V.sledge_variables(), parameters)}
+    return write_ssp(out, "SledgeOnSnow", "The paper's sledge on the ski-snow contact", comps,
+                     connections(), step, stop_time)
+
+
+SCHEDULE = "schedule"
+
+
+def schedule_connections() -> list[tuple[str, list[str], str, list[str]]]:
+    """The SledgeOnSnow connections and the skier actions: schedule -> sledge."""
+    actions = [v.name for v in V.schedule_variables() if v.causality == "output"]
+    return [*connections(), (SCHEDULE, actions, SLEDGE, actions)]
+
+
+def build_schedule_ssp(contact_fmu: Path, sledge_fmu: Path, schedule_fmu: Path, out: Path,
+                       step: float, stop_time: float, table, parameters: dict | None = None,
+                       incline_ref_deg: float = 35.0) -> Path:
+    """SledgeOnSnowSchedule.ssp: SledgeOnSnow with skier actions, SkierSchedule.fmu playing
+    ``table`` (the :class:`ski_fmu.schedule.Schedule` built into it) into the actuated Sledge's
+    ``edge_angle_deg`` and ``lean_m``; the Sledge is built at the table's first row (bound as the
+    inputs' start values, so that the order in which a master initialises does not matter) with
+    its centre of mass's inclination referred to ``incline_ref_deg`` (the run's edge angle, as
+    the engine's schedule does)."""
+    parameters = parameters or {}
+    edge0, lean0 = table.at(0.0)
+    sledge = {**parameters, "actuated": 1, "incline_ref_deg": incline_ref_deg,
+              "edge_angle_deg": edge0, "lean_m": lean0}
+    comps = {CONTACT: (Path(contact_fmu), V.contact_variables(), parameters),
+             SLEDGE: (Path(sledge_fmu), V.sledge_variables(), sledge),
+             SCHEDULE: (Path(schedule_fmu), V.schedule_variables(), {})}
+    return write_ssp(out, "SledgeOnSnowSchedule",
+                     "The paper's sledge on the ski-snow contact, its skier actions from a schedule "
+                     "table", comps, schedule_connections(), step, stop_time)
+
+
+def write_ssp(out: Path, name: str, description: str, comps: dict, conns: list, step: float,
+              stop_time: float) -> Path:
+    """An SSP 1.0 file: ``comps`` {component: (FMU path, variable table, parameter values)},
+    ``conns`` [(from, variables, to, variables)]. Each component binds its parameters (start
+    values unless given; Enumerations left out, see build_ssp) and the BUILD_INPUTS given; its
+    connectors are those and the connected inputs and outputs, and the system outputs."""
+    connected_in = {}
+    connected_out = {}
+    for a, na, b, nb in conns:
+        connected_out.setdefault(a, set()).update(na)
+        connected_in.setdefault(b, set()).update(nb)
     elements = []
-    for comp, variables in comp_vars.items():
+    for comp, (path, variables, given) in comps.items():
         rows, values = [], {}
         for v in variables:
             if v.causality == "parameter" and v.type == "Enumeration":
                 continue        # libcosim does not see Enumeration variables; the start value applies
+            # a build input is bound when given; unconnected and not given it is left out, as
+            # FMPy's SSP master sets every unconnected input connector to 0 at each step
+            bound = v.causality == "parameter" or (v.causality == "input" and v.name in V.BUILD_INPUTS
+                                                   and comp == SLEDGE and v.name in given)
             if v.causality == "parameter":
                 rows.append(_connector(v.name, "parameter", v.type))
-                values[v.name] = (v.type, parameters.get(v.name, v.start))
-            elif v.causality == "input" and v.name in connected_in.get(comp, ()):
+            elif v.causality == "input" and (v.name in connected_in.get(comp, ()) or bound):
                 rows.append(_connector(v.name, "input", v.type))
             elif v.causality == "output" and (v.name in connected_out.get(comp, ())
                                               or v.name in V.SYSTEM_OUTPUTS):
                 rows.append(_connector(v.name, "output", v.type))
+            if bound:
+                values[v.name] = (v.type, given.get(v.name, v.start))
         elements.append(
             f'<ssd:Component name="{comp}" type="application/x-fmu-sharedlibrary" '
-            f'source="resources/{files[comp].name}"><ssd:Connectors>{"".join(rows)}</ssd:Connectors>'
+            f'source="resources/{path.name}"><ssd:Connectors>{"".join(rows)}</ssd:Connectors>'
             f'{_binding(values)}</ssd:Component>')
-    conns = [f'<ssd:Connection startElement="{a}" startConnector={quoteattr(x)} endElement="{b}" '
+    lines = [f'<ssd:Connection startElement="{a}" startConnector={quoteattr(x)} endElement="{b}" '
              f'endConnector={quoteattr(y)}/>'
-             for a, na, b, nb in connections() for x, y in zip(na, nb)]
+             for a, na, b, nb in conns for x, y in zip(na, nb)]
     ssd = f'''<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription version="1.0" name="SledgeOnSnow"
+<ssd:SystemStructureDescription version="1.0" name="{name}"
     xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
     xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
     xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
     xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">
-  <ssd:System name="SledgeOnSnow" description="The paper's sledge on the ski-snow contact">
+  <ssd:System name="{name}" description={quoteattr(description)}>
     <ssd:Elements>{"".join(elements)}</ssd:Elements>
-    <ssd:Connections>{"".join(conns)}</ssd:Connections>
+    <ssd:Connections>{"".join(lines)}</ssd:Connections>
   </ssd:System>
   <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time!r}">
     <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">
@@ -183,7 +273,6 @@ def build_ssp(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float, stop_
     out = Path(out)
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
-        for f in files.values():
-            z.write(f, f"resources/{f.name}")
+        for path, _, _ in comps.values():
+            z.write(path, f"resources/{path.name}")
     return out
-

@@ -170,8 +170,10 @@ def sledge_variables() -> list[Var]:
     setup = [
         Var("slope_deg", "Real", P, "fixed", start=13.0, unit="deg", min=0.0, max=60.0,
             description="slope inclination"),
-        Var("edge_angle_deg", "Real", P, "fixed", start=35.0, unit="deg", min=0.0, max=90.0,
-            min_exclusive=True, description="edging angle of both skis (the boot soles)"),
+        Var("edge_angle_deg", "Real", "input", "continuous", start=35.0, unit="deg", min=-80.0,
+            max=80.0, description="edging angle of both skis (the boot soles; + on their left "
+            "edges, - on their right ones): its value at initialisation (> 0) builds the sledge; "
+            "a skier action afterwards (actuated = 1)"),
         Var("heading_deg", "Real", P, "fixed", start=44.0, unit="deg", min=-180.0, max=180.0,
             description="start heading phi from the fall line, positive towards +x"),
         Var("v0", "Real", P, "fixed", start=0.8, unit="m/s", min=0.0, description="start speed"),
@@ -195,7 +197,39 @@ def sledge_variables() -> list[Var]:
              Var("track.length", "Real", "output", "continuous", unit="m",
                  description="distance travelled by the reference point")]
     snow = [v for v in _snow_parameters()]
-    return [*setup, *_ski_parameters(), *snow, *load_variables("input"), *pose_variables("output"), *outs]
+    # appended: the value references above are those of the FMUs before skier actions
+    actions = [
+        Var("lean_m", "Real", "input", "continuous", start=0.0, unit="m", min=-0.5, max=0.5,
+            description="fore/aft lean: the centre of mass's shift along the skis, + forward "
+            "(a skier action, actuated = 1)"),
+        Var("actuated", "Integer", P, "fixed", start=0, min=0, max=1,
+            description="1: servos roll the skis to edge_angle_deg and move the rider's mass "
+            "(lean_m and the inclination); 0: the skis are fixed at the start edge angle, lean 0"),
+        Var("incline_ref_deg", "Real", P, "fixed", start=35.0, unit="deg", min=0.0, max=80.0,
+            min_exclusive=True, description="edge angle at which the sledge file's lateral "
+            "centre of mass holds (actuated = 1: the centre of mass follows the edges across)"),
+    ]
+    return [*setup, *_ski_parameters(), *snow, *load_variables("input"), *pose_variables("output"),
+            *outs, *actions]
+
+
+# the Sledge's inputs whose value at initialisation builds it (the run's set-up and the start
+# state, settled at the first actions), as parameters do; the container and the SSP set
+# edge_angle_deg from the top-level parameter of the same name
+BUILD_INPUTS = ("edge_angle_deg", "lean_m")
+
+
+def schedule_variables() -> list[Var]:
+    """SkierSchedule.fmu: a schedule table (DESIGN 7) played as the skier actions' signals."""
+    return [
+        Var("schedule", "String", "parameter", "fixed", start="",
+            description="schedule CSV (t_s,edge_angle_deg,lean_m, linear between rows, held "
+            "after the last): a path, or empty for the table built into the FMU (resources/)"),
+        Var("edge_angle_deg", "Real", "output", "continuous", unit="deg",
+            description="edging angle of both skis: + on their left edges, - on their right ones"),
+        Var("lean_m", "Real", "output", "continuous", unit="m",
+            description="fore/aft lean: the centre of mass's shift along the skis, + forward"),
+    ]
 
 
 def by_name(variables: list[Var]) -> dict[str, int]:

@@ -543,3 +543,73 @@ def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu", json_path=No
     path.write_text(json.dumps(figures, indent=2))
     print(f"figures written to {path}")
     return figures
+
+
+def bench_s_turn(build: str = "build", json_path=None, schedule=None) -> dict:
+    """The shipped S-turn (examples/s-turn.csv on WC) co-simulated against the engine: the FMPy
+    container SledgeOnSnowSchedule.fmu (5e-5 s) and libcosim on SledgeOnSnowSchedule.ssp (its
+    step, 2.5e-5 s, and on the same SSP rebuilt at 5e-5 s, to show what Jacobi's delay costs),
+    each against the engine's explicit scheme at the same step; the engine's own step
+    convergence (5e-5 against 2.5e-5 s). Prints the largest track differences over the whole
+    run and the wall times; JSON (default results/bench-s-turn.json)."""
+    import json
+    import tempfile
+
+    from fmu_src.build import DEFAULT_SCHEDULE, SCHEDULE_SSP_STEP, SCHEDULE_STOP_TIME, _paper_snow
+    from fmu_src.run import max_track_difference, simulate_ssp_libcosim, simulate_via_fmu
+    from fmu_src.system import build_schedule_ssp
+
+    from .engine import EngineConfig, simulate
+    from .runs import load_run
+    from .schedule import load_schedule
+    build = Path(build)
+    need = [build / n for n in ("SledgeOnSnowSchedule.fmu", "SledgeOnSnowSchedule.ssp",
+                                "SkiSnowContact.fmu", "Sledge.fmu", "SkierSchedule.fmu")]
+    missing = [str(p) for p in need if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"{', '.join(missing)} not found: run 'ski-fmu build' first")
+    table = load_schedule(schedule or DEFAULT_SCHEDULE)
+    run = load_run("WC")
+    fig = {"schedule": str(schedule or DEFAULT_SCHEDULE), "run": run.name}
+
+    def engine(dt):
+        r = simulate(run, config=EngineConfig(integrator="explicit", dt=dt), schedule=table, progress=False)
+        print(f"  engine, explicit {dt:g} s: {r.wall_time:.1f} s wall, s = {r.track_length:.1f} m at "
+              f"{r.run_time:.3f} s")
+        return r
+    print("S-turn on WC: the engine (explicit) and the co-simulations, whole run")
+    e1, e2 = engine(5e-5), engine(SCHEDULE_SSP_STEP)
+    fig["engine_step_convergence_m"] = max_track_difference(e1.t, e1.ref, e2.t, e2.ref)
+    fig["engine_wall_s"] = {"5e-05": e1.wall_time, repr(SCHEDULE_SSP_STEP): e2.wall_time}
+    print(f"  engine 5e-5 s against {SCHEDULE_SSP_STEP:g} s: {1e3 * fig['engine_step_convergence_m']:.2f} mm")
+    c = simulate_via_fmu(run, fmu=build / "SledgeOnSnowSchedule.fmu")
+    fig["container_vs_engine_m"] = max_track_difference(e1.t, e1.ref, c.t, c.ref)
+    fig["container_wall_s"] = c.wall_time
+    print(f"  FMPy container (5e-5 s, poses before loads): {c.wall_time:.1f} s wall, "
+          f"{1e3 * fig['container_vs_engine_m']:.3f} mm from the engine at 5e-5 s")
+    lc = simulate_ssp_libcosim(build / "SledgeOnSnowSchedule.ssp")
+    fig["libcosim_step_s"] = lc.step
+    fig["libcosim_vs_engine_m"] = max_track_difference(e2.t, e2.ref, lc.t, lc.ref)
+    fig["libcosim_vs_engine_5e-5_m"] = max_track_difference(e1.t, e1.ref, lc.t, lc.ref)
+    fig["libcosim_wall_s"] = lc.wall_time
+    print(f"  libcosim (Jacobi, {lc.step:g} s): {lc.wall_time:.1f} s wall, "
+          f"{1e3 * fig['libcosim_vs_engine_m']:.2f} mm from the engine at the same step, "
+          f"{1e3 * fig['libcosim_vs_engine_5e-5_m']:.2f} mm from it at 5e-5 s")
+    with tempfile.TemporaryDirectory(prefix="skifmu_sturn_") as tmp:
+        coarse = build_schedule_ssp(
+            build / "SkiSnowContact.fmu", build / "Sledge.fmu", build / "SkierSchedule.fmu",
+            Path(tmp) / "coarse.ssp", step=5e-5, stop_time=SCHEDULE_STOP_TIME, table=table,
+            incline_ref_deg=run.edge_angle_deg,
+            parameters={"heading_deg": run.phi_deg, "v0": run.v0, "slope_deg": run.slope_deg,
+                        **_paper_snow(run), "dt": 5e-5})
+        lc5 = simulate_ssp_libcosim(coarse)
+    fig["libcosim_5e-5_vs_engine_m"] = max_track_difference(e1.t, e1.ref, lc5.t, lc5.ref)
+    fig["libcosim_5e-5_wall_s"] = lc5.wall_time
+    print(f"  libcosim at 5e-5 s: {lc5.wall_time:.1f} s wall, "
+          f"{1e3 * fig['libcosim_5e-5_vs_engine_m']:.1f} mm from the engine at 5e-5 s (the snow "
+          f"forces one step late)")
+    path = Path(json_path or Path("results") / "bench-s-turn.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(fig, indent=2))
+    print(f"figures written to {path}")
+    return fig

@@ -315,6 +315,11 @@ def _cmd_bench(args) -> int:
         bench.bench_robustness(json_path=args.json)
     elif args.what == "fmu":
         bench.bench_fmu(args.run, args.fmu, json_path=args.json)
+    elif args.what == "s-turn":
+        try:
+            bench.bench_s_turn(str(Path(args.fmu).parent), json_path=args.json)
+        except FileNotFoundError as exc:
+            raise UserError(str(exc)) from None
     elif args.what == "model-form":
         from harness.modelform import DEFAULT_OUT, RUNS, study
         from .runs import load_run
@@ -483,18 +488,21 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true", help="no progress display")
     sw.set_defaults(func=_cmd_sweep)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "
-                                      "SledgeOnSnow.fmu and .ssp")
+                                      "SledgeOnSnow.fmu and .ssp, SkierSchedule.fmu, "
+                                      "SledgeOnSnowSchedule.ssp and .fmu (the S-turn)")
     bu.add_argument("--out", default="build", help="output folder (default: build)")
     bu.set_defaults(func=_cmd_build)
     ch = sub.add_parser("check", help="FMU compliance: fmpy validate, fmutool -check, lifecycle")
     ch.add_argument("fmu", nargs="+", help="FMU files")
     ch.set_defaults(func=_cmd_check)
     b = sub.add_parser("bench", help="benchmarks that print figures")
-    b.add_argument("what", choices=["contact", "run", "convergence", "robustness", "fmu", "model-form"],
+    b.add_argument("what", choices=["contact", "run", "convergence", "robustness", "fmu", "s-turn", "model-form"],
                    help="contact: µs per contact evaluation; run: wall time and accuracy of whole "
                         "runs, the engine before the native step beside today's; convergence: track "
                         "error against wall time of the schemes and steps; robustness: whole runs over "
-                        "snow x0.5-x3 and every effect's range; model-form: every "
+                        "snow x0.5-x3 and every effect's range; fmu: the FMUs against the kernel "
+                        "and the engine; s-turn: the S-turn's co-simulations (FMPy container, "
+                        "libcosim) against the engine; model-form: every "
                         "modelling choice and construction estimate moved, one at a time")
     b.add_argument("runs", nargs="*", metavar="RUN",
                    help="model-form: the runs (default: WC XT; a shipped name or a run JSON)")
@@ -508,7 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--refit", action="store_true",
                    help="model-form: also fit the default's snow (and an edge-angle offset) to a survey "
                         "of the bending-plate model (about 5 more minutes)")
-    b.add_argument("--fmu", default="build/SledgeOnSnow.fmu", help="container FMU for 'bench fmu'")
+    b.add_argument("--fmu", default="build/SledgeOnSnow.fmu",
+                   help="container FMU for 'bench fmu'; its folder holds the FMUs of 'bench s-turn'")
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
     b.set_defaults(func=_cmd_bench)

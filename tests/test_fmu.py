@@ -16,13 +16,13 @@ from fmu_src.run import max_track_difference, simulate_via_fmu
 from ski_fmu.engine import EngineConfig, simulate
 
 
-@pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow"])
+@pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow", "SkierSchedule", "SledgeOnSnowSchedule"])
 def test_fmpy_validate_and_fmutool_report_no_problem(built, name):
     assert check_validate(built[name]) == []
     assert check_fmutool(built[name]) == []
 
 
-@pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow"])
+@pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow", "SkierSchedule", "SledgeOnSnowSchedule"])
 def test_lifecycle(built, name):
     """instantiate, setup, initialise, step, terminate, free; reset then rerun gives identical
     outputs; a second instance alongside starts and steps alike (no shared state)."""
@@ -117,6 +117,15 @@ def test_sledge_fmu_state_save_and_restore(built):
     s.freeInstance()
 
 
+def _sledge_instance(built, log):
+    """(instance of the built Sledge.fmu with ``log``'s callbacks, name -> value reference)."""
+    path = str(built["Sledge"])
+    md = read_model_description(path)
+    s = fmi2.FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Sledge", instanceName="s")
+    s.instantiate(callbacks=log.callbacks)
+    return s, {v.name: v.valueReference for v in md.modelVariables}
+
+
 def _python_calls(fn):
     """(file, function) of every Python function of the FMU's slave (fmu_src, ski_fmu, pythonfmu)
     that runs during fn(): pythonfmu calls the slave in this interpreter, on this thread."""
@@ -146,12 +155,8 @@ def test_sledge_fmu_steps_without_python(built):
 
     from fmi_helpers import Log
     from fmpy.fmi1 import FMICallException
-    path = str(built["Sledge"])
-    md = read_model_description(path)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
     log = Log()
-    s = fmi2.FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Sledge", instanceName="s")
-    s.instantiate(callbacks=log.callbacks)
+    s, vr = _sledge_instance(built, log)
     to_step_mode(s)
     vz = [vr["sledge.vel.z"]]
     vz0 = s.getReal(vz)[0]
@@ -187,3 +192,92 @@ def test_sledge_fmu_steps_without_python(built):
     assert any("below the snow" in m and "ski[" in m for m in log.messages())
     s.terminate()
     s.freeInstance()
+
+
+S_TURN = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples" / "s-turn.csv"
+
+
+@pytest.fixture(scope="module")
+def s_turn_engine():
+    """The shipped S-turn on WC in the in-process engine at the co-simulation's scheme and step
+    (explicit, 5e-5 s)."""
+    return simulate("WC", config=EngineConfig(integrator="explicit"), schedule=S_TURN, progress=False)
+
+
+def _heading_swings(t, xy, cuts):
+    d = np.diff(xy, axis=0)
+    head = np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+    t = np.asarray(t)[1:]
+    return [head[(t >= a) & (t < b)][-1] - head[(t >= a) & (t < b)][0] for a, b in zip(cuts, cuts[1:])]
+
+
+def test_the_s_turn_container_agrees_with_the_engine_over_the_whole_run(built, s_turn_engine):
+    """SledgeOnSnowSchedule.fmu (FMPy's container: SkierSchedule.fmu plays examples/s-turn.csv
+    into the actuated Sledge's edge_angle_deg / lean_m, the Sledge and SkiSnowContact exchange
+    poses and loads as SledgeOnSnow does) against the engine at the same step, both taking the
+    schedule's value at each step's start: the issue asks 1 cm over the whole run; the two make
+    the same step, so 1 mm here (measured 0.04 mm), the run time within 10 ms, and the
+    co-simulated track turns left, right, left (heading swings beyond 10 deg each)."""
+    from ski_fmu.schedule import load_schedule
+    eng = s_turn_engine
+    cos = simulate_via_fmu("WC", fmu=built["SledgeOnSnowSchedule"])
+    d = max_track_difference(eng.t, eng.ref, cos.t, cos.ref)
+    print(f"S-turn container vs engine: {1e3 * d:.3f} mm; running time {cos.run_time:.4f} vs "
+          f"{eng.run_time:.4f} s; wall {cos.wall_time:.1f} s vs {eng.wall_time:.1f} s")
+    assert cos.reached_length and d < 1e-3
+    assert cos.run_time == pytest.approx(eng.run_time, abs=0.01)
+    swings = _heading_swings(cos.t, cos.ref, [0.0, *load_schedule(S_TURN).edge_changes, cos.t[-1]])
+    assert swings[0] < -10 and swings[1] > 10 and swings[2] < -10
+
+
+def test_the_sledge_fmu_refuses_actions_it_cannot_perform(built):
+    """Without servos (actuated = 0, the default) an edge angle or lean that leaves the start
+    ends the step with fmi2Discard and a message saying so; an edge angle <= 0 at initialisation
+    (the sledge is built on its left edges) is fmi2Error naming the input (the physics is built
+    at fmi2EnterInitializationMode)."""
+    from fmi_helpers import Log, status_of
+    log = Log()
+    s, vr = _sledge_instance(built, log)
+    to_step_mode(s)
+    assert status_of(s.doStep, 0.0, 5e-5) == 0
+    s.setReal([vr["edge_angle_deg"]], [30.0])
+    assert status_of(s.doStep, 5e-5, 5e-5) == 2                            # fmi2Discard
+    assert any("no servos" in m and "actuated = 1" in m for m in log.messages())
+    s.terminate()
+    s.freeInstance()
+    log.clear()
+    s, vr = _sledge_instance(built, log)
+    s.setupExperiment(startTime=0.0)
+    s.setReal([vr["edge_angle_deg"]], [-5.0])
+    assert status_of(s.enterInitializationMode) == 3                      # fmi2Error
+    assert any("edge_angle_deg = -5" in m for m in log.messages())
+    s.freeInstance()
+
+
+def test_the_s_turn_ssp_runs_in_libcosim_and_fmpy(built, s_turn_engine):
+    """SledgeOnSnowSchedule.ssp, the same three FMUs at 2.5e-5 s. libcosim's fixed-step master
+    over its first 0.5 s, and FMPy's SSP master (Python, about 20 ms a step here) over its first
+    0.01 s: within 1 mm of the engine (at 5e-5 s: the two steps' runs lie 0.7 mm apart over the
+    whole S-turn), the schedule's edge angle reaching the Sledge. The whole run in libcosim
+    (about 100 s here) is `ski-fmu bench s-turn`: 2.3 mm from the engine."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
+    from fmu_src.run import simulate_ssp_libcosim
+    ssp = str(built["schedule_ssp"])
+    eng = s_turn_engine
+    lc = simulate_ssp_libcosim(ssp, stop_time=0.5, output_interval=0.1)
+    assert lc.step == pytest.approx(2.5e-5)
+    worst = max(float(np.hypot(*(xy - eng.ref[int(np.argmin(np.abs(eng.t - t)))])))
+                for t, xy in zip(lc.t, lc.ref))
+    print(f"S-turn libcosim vs engine over 0.5 s: {1e3 * worst:.3f} mm")
+    assert worst < 1e-3 and np.all(lc.edge_angle == 35.0)
+    ssd = read_ssd(ssp)
+    params = [Parameter(name=f"{c.name}.{p.name}", type=p.type, value=p.value)
+              for c in ssd.system.elements for b in c.parameterBindings for ps in b.parameterValues
+              for p in ps.parameters if p.type != "String"]
+    r = simulate_ssp(ssp, start_time=0.0, stop_time=0.01, step_size=2.5e-5,
+                     parameter_set=ParameterSet(parameters=params))
+    k = int(np.argmin(np.abs(eng.t - 0.01)))
+    d = math.hypot(r["sledge.track.x"][-1] - eng.ref[k, 0], r["sledge.track.y"][-1] - eng.ref[k, 1])
+    assert np.hypot(*eng.ref[k]) > 0.005 and d < 1e-3
+    assert r["sledge.edge_angle_deg"][-1] == pytest.approx(35.0)
