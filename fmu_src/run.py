@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_FMU = Path("build") / "SledgeOnSnow.fmu"
+DEFAULT_SCHEDULE_FMU = Path("build") / "SledgeOnSnowSchedule.fmu"
 
 
 @dataclass
@@ -25,6 +26,7 @@ class FmuRunResult:
     target_length: float
     wall_time: float
     snow: dict = field(default_factory=dict)
+    schedule: dict | None = None      # the skier actions played (Schedule.to_json)
 
     @property
     def final_speed(self) -> float:
@@ -37,20 +39,23 @@ class FmuRunResult:
                 "reached_track_length": self.reached_length,
                 "target_track_length_m": self.target_length, "final_speed_m_s": self.final_speed,
                 "wall_time_s": self.wall_time,
-                "track": np.column_stack([self.t, self.ref]).round(5).tolist()}
+                "track": np.column_stack([self.t, self.ref]).round(5).tolist(),
+                **({"schedule": self.schedule} if self.schedule is not None else {})}
 
 
 def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=None, *, fmu=None,
-                     stop_time=None, output_interval=0.01) -> FmuRunResult:
+                     stop_time=None, output_interval=0.01, schedule=None) -> FmuRunResult:
     """Simulate ``run`` with FMPy's master on the container FMU; stops when the reference point
-    has travelled the run's track length (or at ``stop_time``)."""
+    has travelled the run's track length (or at ``stop_time``). ``schedule`` (a schedule CSV):
+    the skier actions, played by SkierSchedule in SledgeOnSnowSchedule.fmu (the default FMU
+    then), the sledge built at its first row."""
     from fmpy import simulate_fmu
 
     from .pythonfmu_fix import warm_up
     warm_up("sledge")                 # the host loads the numba kernels itself, before any FMU
 
     from ski_fmu.runs import load_run
-    fmu = Path(fmu or DEFAULT_FMU)
+    fmu = Path(fmu or (DEFAULT_FMU if schedule is None else DEFAULT_SCHEDULE_FMU))
     if not fmu.is_file():
         raise FileNotFoundError(f"{fmu} not found: run 'ski-fmu build' first")
     run = load_run(run)
@@ -62,6 +67,20 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
              "c_n": snow.c_n, "ski_left": run.ski, "ski_right": run.ski, "sledge": run.sledge,
              "slope_deg": run.slope_deg, "edge_angle_deg": run.edge_angle_deg,
              "heading_deg": heading, "v0": v0}
+    if schedule is not None:
+        from fmpy import read_model_description
+
+        from ski_fmu.schedule import load_schedule
+        table = load_schedule(schedule)
+        names = {v.name for v in read_model_description(str(fmu)).modelVariables}
+        if "schedule" not in names:
+            raise ValueError(f"{fmu} plays no schedule (no parameter 'schedule'): use "
+                             f"{DEFAULT_SCHEDULE_FMU}")
+        # the table's path for SkierSchedule, absolute (the host's working directory may move),
+        # and its first row for the sledge's build (edge angle, lean)
+        start["schedule"] = str(Path(schedule).resolve())
+        start["edge_angle_deg"], start["lean_m"] = table.at(0.0)
+        start["incline_ref_deg"] = run.edge_angle_deg
     t_end = stop_time if stop_time is not None else 2.0 * run.run_time
 
     def step_finished(time, recorder):
@@ -93,7 +112,8 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
                         ref=np.column_stack([x, y]), speed=np.asarray(sp, float),
                         track_length=track_length, run_time=run_time, reached_length=reached,
                         target_length=run.track_length, wall_time=wall,
-                        snow={"H_N_mm3": snow.H / 1e9, "p_star_kPa": snow.p_star / 1e3})
+                        snow={"H_N_mm3": snow.H / 1e9, "p_star_kPa": snow.p_star / 1e3},
+                        schedule=None if schedule is None else table.to_json())
 
 
 def max_track_difference(a_t, a_xy, b_t, b_xy) -> float:

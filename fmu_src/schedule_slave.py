@@ -36,7 +36,8 @@ class SkierSchedule(SkiFmuSlave):
     def initialize(self):
         from ski_fmu.schedule import ScheduleError, load_schedule
         name = str(self.param("schedule")).strip()
-        path = Path(name) if name else Path(self.resources) / BUILT_IN
+        # a relative path is taken from the host process's working directory (said in the error)
+        path = Path(name).resolve() if name else Path(self.resources) / BUILT_IN
         try:
             self.table = load_schedule(path)
         except ScheduleError as exc:
@@ -47,6 +48,8 @@ class SkierSchedule(SkiFmuSlave):
         self._buf[EDGE], self._buf[LEAN] = self.table.at(t)
 
     def step(self, t, h):
+        if self.table is None:
+            raise FmuInputError("doStep before the schedule was read (initialise the FMU first)")
         self._play(t + h)
 
     # FMU state: the outputs live in the value buffer; the table comes from the parameters

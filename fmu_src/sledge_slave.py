@@ -50,7 +50,10 @@ class Sledge(SkiFmuSlave):
         if self._block is not None:
             self._block.set_step(None)   # the old step's context goes with the old physics
         self._cosim = None
+        self.mbs = None                  # a failed rebuild leaves no half-built physics behind
         p = self.param
+        if p("actuated") not in (0, 1):
+            raise FmuInputError(f"actuated = {p('actuated')}: 0 (no servos) or 1 (skier actions)")
         edge0, actuated = p("edge_angle_deg"), p("actuated") == 1
         if not edge0 > 0.0:
             raise FmuInputError(f"edge_angle_deg = {edge0:g} deg at initialisation: the sledge is "
@@ -98,13 +101,13 @@ class Sledge(SkiFmuSlave):
         if msg is not None:
             raise FmuInputError(msg)
 
-    # FMU state: the MuJoCo state and the travelled length
+    # FMU state: the MuJoCo state, the servos' targets and the travelled length
     def get_extra_state(self):
-        if self.mbs is None:
+        if self.mbs is None or self._cosim is None:
             return None
         d = self.mbs.data
         return {"time": float(d.time), "qpos": d.qpos.tolist(), "qvel": d.qvel.tolist(),
-                **self._cosim.path}
+                "qpos_spring": self.mbs.model.qpos_spring.tolist(), **self._cosim.path}
 
     def set_extra_state(self, extra):
         if extra is None or self.mbs is None:
@@ -114,6 +117,9 @@ class Sledge(SkiFmuSlave):
         d.time = extra["time"]
         d.qpos[:] = extra["qpos"]
         d.qvel[:] = extra["qvel"]
+        if "qpos_spring" in extra:
+            # the targets in force when the state was saved (in place: the C step holds the array)
+            self.mbs.model.qpos_spring[:] = extra["qpos_spring"]
         mujoco.mj_forward(self.mbs.model, d)
         self.mbs.step1()
         self._cosim.path = extra       # the outputs come back with the value buffer

@@ -62,9 +62,12 @@ def build_schedule_container(contact_fmu: Path, sledge_fmu: Path, schedule_fmu: 
     connections and start values; see build_schedule_ssp), so that ``fmpy simulate`` runs the
     schedule's turns. The top level exposes the snow and run parameters as SledgeOnSnow does
     (``edge_angle_deg``: the table's first row) and the Sledge's ``actuated`` (1),
-    ``incline_ref_deg`` and ``lean_m`` (its start value: the table's first row)."""
+    ``incline_ref_deg`` and ``lean_m`` (its start value: the table's first row), and the
+    SkierSchedule's ``schedule`` (empty: its built-in table). ``edge_angle_deg`` and ``lean_m``
+    build the sledge: with another table give them its first row (``simulate_via_fmu`` does)."""
     edge0, lean0 = table.at(0.0)
-    fixed = {SLEDGE: {"actuated": 1, "incline_ref_deg": incline_ref_deg, "lean_m": lean0}}
+    fixed = {SLEDGE: {"actuated": 1, "incline_ref_deg": incline_ref_deg, "lean_m": lean0},
+             SCHEDULE: {"schedule": ""}}
     return write_container(
         out, "SledgeOnSnowSchedule", "The paper's sledge on the ski-snow contact with its skier "
         "actions from a schedule table (SkierSchedule.fmu), co-simulated at a fixed step",
@@ -97,7 +100,7 @@ def write_container(out: Path, name: str, description: str, files: dict, conns: 
 
     links = [Connection(comps[a], [f64(mv[a][n]) for n in na], comps[b], [f64(mv[b][n]) for n in nb])
              for a, na, b, nb in conns]
-    table = {v.name: v for v in V.contact_variables() + V.sledge_variables()}
+    table = {v.name: v for v in V.contact_variables() + V.sledge_variables() + V.schedule_variables()}
     top = [ModelVariable(type="Real", name="time", causality="independent", variability="continuous",
                          description="simulation time")]
     mappings = {}
@@ -220,8 +223,9 @@ def write_ssp(out: Path, name: str, description: str, comps: dict, conns: list, 
               stop_time: float) -> Path:
     """An SSP 1.0 file: ``comps`` {component: (FMU path, variable table, parameter values)},
     ``conns`` [(from, variables, to, variables)]. Each component binds its parameters (start
-    values unless given; Enumerations left out, see build_ssp) and the BUILD_INPUTS given; its
-    connectors are those and the connected inputs and outputs, and the system outputs."""
+    values unless given; Enumerations left out, see build_ssp), the Sledge also its BUILD_INPUTS;
+    its connectors are the parameters, the connected inputs and outputs, and the system
+    outputs."""
     connected_in = {}
     connected_out = {}
     for a, na, b, nb in conns:
@@ -233,13 +237,14 @@ def write_ssp(out: Path, name: str, description: str, comps: dict, conns: list, 
         for v in variables:
             if v.causality == "parameter" and v.type == "Enumeration":
                 continue        # libcosim does not see Enumeration variables; the start value applies
-            # a build input is bound when given; unconnected and not given it is left out, as
-            # FMPy's SSP master sets every unconnected input connector to 0 at each step
+            # the Sledge's build inputs are bound as its parameters are, but a connector only
+            # where connected: FMPy's SSP master sets every unconnected input connector to 0 at
+            # each step, and libcosim applies a binding by the variable's name without one
             bound = v.causality == "parameter" or (v.causality == "input" and v.name in V.BUILD_INPUTS
-                                                   and comp == SLEDGE and v.name in given)
+                                                   and comp == SLEDGE)
             if v.causality == "parameter":
                 rows.append(_connector(v.name, "parameter", v.type))
-            elif v.causality == "input" and (v.name in connected_in.get(comp, ()) or bound):
+            elif v.causality == "input" and v.name in connected_in.get(comp, ()):
                 rows.append(_connector(v.name, "input", v.type))
             elif v.causality == "output" and (v.name in connected_out.get(comp, ())
                                               or v.name in V.SYSTEM_OUTPUTS):

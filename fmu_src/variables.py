@@ -170,8 +170,8 @@ def sledge_variables() -> list[Var]:
     setup = [
         Var("slope_deg", "Real", P, "fixed", start=13.0, unit="deg", min=0.0, max=60.0,
             description="slope inclination"),
-        Var("edge_angle_deg", "Real", "input", "continuous", start=35.0, unit="deg", min=-80.0,
-            max=80.0, description="edging angle of both skis (the boot soles; + on their left "
+        Var("edge_angle_deg", "Real", "input", "continuous", start=35.0, unit="deg", min=-90.0,
+            max=90.0, description="edging angle of both skis (the boot soles; + on their left "
             "edges, - on their right ones): its value at initialisation (> 0) builds the sledge; "
             "a skier action afterwards (actuated = 1)"),
         Var("heading_deg", "Real", P, "fixed", start=44.0, unit="deg", min=-180.0, max=180.0,

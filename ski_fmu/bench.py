@@ -545,7 +545,7 @@ def bench_fmu(run: str = "WC", fmu: str = "build/SledgeOnSnow.fmu", json_path=No
     return figures
 
 
-def bench_s_turn(build: str = "build", json_path=None, schedule=None) -> dict:
+def bench_s_turn(build: str = "build", json_path=None) -> dict:
     """The shipped S-turn (examples/s-turn.csv on WC) co-simulated against the engine: the FMPy
     container SledgeOnSnowSchedule.fmu (5e-5 s) and libcosim on SledgeOnSnowSchedule.ssp (its
     step, 2.5e-5 s, and on the same SSP rebuilt at 5e-5 s, to show what Jacobi's delay costs),
@@ -568,9 +568,9 @@ def bench_s_turn(build: str = "build", json_path=None, schedule=None) -> dict:
     missing = [str(p) for p in need if not p.is_file()]
     if missing:
         raise FileNotFoundError(f"{', '.join(missing)} not found: run 'ski-fmu build' first")
-    table = load_schedule(schedule or DEFAULT_SCHEDULE)
+    table = load_schedule(DEFAULT_SCHEDULE)          # the table built into SkierSchedule.fmu
     run = load_run("WC")
-    fig = {"schedule": str(schedule or DEFAULT_SCHEDULE), "run": run.name}
+    fig = {"schedule": str(DEFAULT_SCHEDULE), "run": run.name}
 
     def engine(dt):
         r = simulate(run, config=EngineConfig(integrator="explicit", dt=dt), schedule=table, progress=False)

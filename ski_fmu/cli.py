@@ -91,14 +91,11 @@ def _cmd_simulate(args) -> int:
     schedule = None
     if args.via == "fmu":
         from fmu_src.run import simulate_via_fmu
-        if args.schedule:
-            raise UserError("--schedule runs on the engine (--via engine); the Sledge FMU's "
-                            "inputs edge_angle_deg and lean_m are not built yet")
         if args.dt is not None:
             raise UserError("--dt is fixed in the container FMU (its communication step); "
                             "rebuild to change it")
         res = simulate_via_fmu(run, law=args.law, snow=snow, v0=args.v0, fmu=args.fmu,
-                               stop_time=args.stop_time)
+                               stop_time=args.stop_time, schedule=args.schedule)
     else:
         if args.schedule:
             from .schedule import load_schedule
@@ -110,7 +107,7 @@ def _cmd_simulate(args) -> int:
         else "container FMU"
     print(f"{run.name} {args.law}: H = {snow.H / 1e9:.3g} N/mm^3, p* = {snow.p_star / 1e3:.4g} kPa, "
           f"v0 = {res.v0:.3g} m/s, heading {res.heading_deg:.0f} deg ({scheme})")
-    passed = res.extra.get("passed_track_length_t_s")
+    passed = getattr(res, "extra", {}).get("passed_track_length_t_s")    # the engine's only
     if res.reached_length:
         print(f"  track length {res.track_length:.2f} m (reached: the run's s = {run.track_length:g} m) "
               f"in {res.run_time:.3f} s (run's T = {run.run_time:g} s, "
@@ -157,8 +154,10 @@ def _cmd_simulate(args) -> int:
             from .plots import plot_actions
             png = plot_actions(res, schedule, Path(args.out) / f"actions_{run.name}_{args.law}.png",
                                title=f"{run.name}, {args.law}, schedule {Path(args.schedule).name}")
-            print(f"  track, speed and edge angle: {png} (edge changes at "
-                  + ", ".join(f"{t:.2f}" for t in schedule.edge_changes) + " s)")
+            changes = schedule.edge_changes
+            print(f"  track, speed and edge angle: {png} ("
+                  + ("edge changes at " + ", ".join(f"{t:.2f}" for t in changes) + " s)"
+                     if changes else "no edge change)"))
         if band is not None:
             from harness.uncertainty import plot_band_figure
             png = plot_band_figure(run.name, band, Path(args.out) / f"band_{run.name}_{args.law}.png",
@@ -405,7 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", help="write the result JSON (DESIGN 9) to this file")
     s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
     s.add_argument("--quiet", action="store_true", help="no progress display")
-    s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu)")
+    s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu; "
+                                 "with --schedule build/SledgeOnSnowSchedule.fmu)")
     s.add_argument("--schedule", metavar="F.csv",
                    help="the skier's actions over time: CSV t_s,edge_angle_deg,lean_m (DESIGN 7), "
                         "linear between rows, held after the last (e.g. examples/s-turn.csv)")

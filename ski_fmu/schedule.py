@@ -94,6 +94,8 @@ def load_schedule(path) -> Schedule:
         text = path.read_text()
     except OSError as exc:
         raise ScheduleError(f"{path}: cannot read the schedule ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ScheduleError(f"{path}: not a text (CSV) file") from None
     rows = [(n, r) for n, r in enumerate(csv.reader(text.splitlines()), start=1)
             if any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     if not rows:

@@ -281,3 +281,80 @@ def test_the_s_turn_ssp_runs_in_libcosim_and_fmpy(built, s_turn_engine):
     d = math.hypot(r["sledge.track.x"][-1] - eng.ref[k, 0], r["sledge.track.y"][-1] - eng.ref[k, 1])
     assert np.hypot(*eng.ref[k]) > 0.005 and d < 1e-3
     assert r["sledge.edge_angle_deg"][-1] == pytest.approx(35.0)
+
+
+def _edge_angle(q):
+    """Edge angle (deg, + on the left edge) of a segment from its quaternion (w, x, y, z): the
+    elevation of its lateral axis, as SledgeModel.edge_angles."""
+    w, x, y, z = q
+    r21 = 2.0 * (y * z + w * x)                  # R[2, 1] of the rotation matrix
+    return math.degrees(math.asin(max(-1.0, min(1.0, -r21))))
+
+
+def test_an_actuated_sledge_fmu_follows_its_inputs_and_its_state_holds_the_targets(built):
+    """actuated = 1, no snow forces (free fall: no external torque): an edge-angle input of
+    25 deg (built at 35) rolls both skis towards 25 deg. The hinge servo makes the skis' roll
+    relative to the sledge -10 deg; the sledge's counter-roll takes a share of it (angular
+    momentum), so the skis' own edge angle falls by 5-10 deg and both skis alike. An FMU state
+    saved while the inputs change, restored after they changed again, repeats the outputs (the
+    servos' targets are part of the state)."""
+    from fmi_helpers import Log
+    log = Log()
+    s, vr = _sledge_instance(built, log)
+    s.setupExperiment(startTime=0.0)
+    s.setInteger([vr["actuated"]], [1])
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    quat = [[vr[f"ski[{k}].seg[10].quat.{c}"] for c in "wxyz"] for k in (1, 2)]
+    b0 = [_edge_angle(s.getReal(q)) for q in quat]
+    t, h = 0.0, 5e-5
+    s.setReal([vr["edge_angle_deg"]], [25.0])
+    # 0.05 s: the servo settles in ~0.02 s; the free fall must stay short of the depth check
+    # (the skis 12 mm below the snow at its end)
+    for _ in range(1000):
+        s.doStep(t, h)
+        t += h
+    b1 = [_edge_angle(s.getReal(q)) for q in quat]
+    drop = [a - b for a, b in zip(b0, b1)]
+    print(f"actuated Sledge.fmu: edge angles {b0} -> {b1}")
+    assert all(5.0 < d < 10.0 for d in drop) and abs(drop[0] - drop[1]) < 0.2
+    state = s.getFMUstate()
+    s.setReal([vr["edge_angle_deg"], vr["lean_m"]], [20.0, 0.05])
+    out = [vr[n] for n in ("track.x", "track.y", "sledge.pos.z")] + quat[1]
+    t0 = t
+    for _ in range(100):
+        s.doStep(t, h)
+        t += h
+    ref = s.getReal(out)
+    s.setReal([vr["edge_angle_deg"], vr["lean_m"]], [30.0, -0.05])
+    for _ in range(50):
+        s.doStep(t, h)
+        t += h
+    s.setFMUstate(state)
+    s.setReal([vr["edge_angle_deg"], vr["lean_m"]], [20.0, 0.05])
+    t = t0
+    for _ in range(100):
+        s.doStep(t, h)
+        t += h
+    assert s.getReal(out) == ref
+    s.freeFMUstate(state)
+    s.terminate()
+    s.freeInstance()
+
+
+def test_any_schedule_runs_through_the_schedule_container(built, tmp_path):
+    """simulate_via_fmu(schedule=F) (``ski-fmu simulate --via fmu --schedule F``): the container
+    plays a user's table (SkierSchedule's top-level ``schedule``, the sledge built at its first
+    row: 30 deg, leaning 0.05 m) and its first 0.5 s equal the engine's with the same schedule
+    within 1 mm (measured at the same step, both holding each step's start value)."""
+    table = tmp_path / "lean.csv"
+    table.write_text("t_s,edge_angle_deg,lean_m\n0,30,0.05\n0.3,25,0.1\n")
+    eng = simulate("WC", config=EngineConfig(integrator="explicit"), schedule=table, stop_time=0.5,
+                   progress=False)
+    cos = simulate_via_fmu("WC", fmu=built["SledgeOnSnowSchedule"], schedule=table, stop_time=0.5)
+    d = max_track_difference(eng.t, eng.ref, cos.t, cos.ref)
+    print(f"user schedule through the container vs engine over 0.5 s: {1e3 * d:.4f} mm")
+    assert d < 1e-3 and cos.schedule["rows"][0] == [0.0, 30.0, 0.05]
+    # and the schedule matters: the plain container (35 deg, no lean) is elsewhere
+    plain = simulate_via_fmu("WC", fmu=built["SledgeOnSnow"], stop_time=0.5)
+    assert max_track_difference(eng.t, eng.ref, plain.t, plain.ref) > 10 * max(d, 1e-5)

@@ -819,7 +819,7 @@ static skc_status implicit_step(ske_engine *e, const skc_params *par, double h, 
 
 #define DEG_TO_RAD (3.14159265358979323846 / 180.0)
 
-void ske_set_actions(const ske_actuation *a, double edge_deg, double lean_m)
+void ske_set_actions(ske_actuation *a, double edge_deg, double lean_m)
 {
     /* the hinge about the ski's forward axis: +q lifts the left edge (the skis were built rolled
      * by -edge0) */

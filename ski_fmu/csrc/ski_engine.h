@@ -162,13 +162,6 @@ SKC_API int ske_step(ske_engine *eng, const skc_params *par, int n_steps, int ch
  * Sledge FMU's step, whose snow forces come from outside. No contact evaluation, no checks. */
 SKC_API int ske_step_loads(ske_engine *eng, const double *loads, int n_steps);
 
-/* The multibody side of one co-simulation step (the Sledge FMU's doStep, whose snow forces come
- * from outside): round(h / dt) (at least 1) steps of ske_step_loads with the loads held, then
- * the segment state and the run's outputs of the new state; the plan path of the reference
- * point grows by the chord of the step. Divergence: a non-finite path (a NaN anywhere in the
- * state reaches the reference point within a step: the joints couple every body), and, every
- * check_every multibody steps, a segment origin deeper below the snow than depth_limit[k].
- * All arrays are the caller's (e.g. slots of an FMU's value buffer), in S, SI units. */
 /* The servo targets of an actuated sledge (ski_fmu.sledge.SledgeModel(actuated=True)): a roll
  * hinge per ski at its binding, and the rider's mass on two slide joints (lean along the skis,
  * inclination across them), all joint springs whose rest positions (mjModel.qpos_spring) are the
@@ -187,8 +180,15 @@ typedef struct ske_actuation {
  * centre of mass forward along the skis): the hinges at -(edge - edge0); the rider at lean /
  * lean_share forward and across so that the centre of mass sits com_lateral sin(edge) /
  * sin(incline_ref) from the skis' midpoint (com_lateral with incline_ref <= 0). */
-SKC_API void ske_set_actions(const ske_actuation *a, double edge_deg, double lean_m);
+SKC_API void ske_set_actions(ske_actuation *a, double edge_deg, double lean_m);
 
+/* The multibody side of one co-simulation step (the Sledge FMU's doStep, whose snow forces come
+ * from outside): round(h / dt) (at least 1) steps of ske_step_loads with the loads held, then
+ * the segment state and the run's outputs of the new state; the plan path of the reference
+ * point grows by the chord of the step. Divergence: a non-finite path (a NaN anywhere in the
+ * state reaches the reference point within a step: the joints couple every body), and, every
+ * check_every multibody steps, a segment origin deeper below the snow than depth_limit[k].
+ * All arrays are the caller's (e.g. slots of an FMU's value buffer), in S, SI units. */
 typedef struct ske_cosim {
     ske_engine *engine;          /* SKE_EXPLICIT, made for the sledge's model */
     const void *m;               /* mjModel * (for subtree_vel) */
@@ -212,7 +212,7 @@ typedef struct ske_cosim {
      * lean (m) inputs; with actuation the servos follow them, without it the skis are fixed at
      * fixed_edge_deg and an input that leaves (fixed_edge_deg, 0) fails the step */
     const double *edge_input, *lean_input;
-    const ske_actuation *actuation;
+    ske_actuation *actuation;
     double fixed_edge_deg;
 } ske_cosim;
 
