@@ -112,7 +112,9 @@ AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this 
 # deviations (a Wald test, from the fit's Jacobian). Its score gain alone can come from the snow
 # refitted with it (the fits stop at their budgets, so the nested fit's snow is not the optimum):
 # benchmark v2 case 12 (no effect) took a snow gradient of 0.078 +- 0.037 (2.1 sd) for a gain of
-# 32 in score, the snow moving from 0.77 / 202 to 0.72 / 167.
+# 32 in score, the snow moving from 0.77 / 202 to 0.72 / 167. The sd is not scaled by the
+# dispersion (the needed gain is): scaled, it refused the true further terms of cases 19 and 23
+# (benchmark v2 at fb61bc4: 16/24, 8 of 15 above the floor; unscaled 17/24, 9 of 15).
 FURTHER_Z = 3.0
 FRAME_START_SHARE = 0.3
 FRAME_START_CHI2 = 12.0
@@ -707,17 +709,17 @@ def _ranked(fits: dict) -> list:
 
 def strength_z(fit: Fit) -> float:
     """The largest |value - neutral| / sd among the parameters of the term ``fit`` added, the sd
-    scaled by the square root of the fit's dispersion when that is above 1 (a structured misfit
-    makes the Jacobian's sd too small, as in further_gain_needed); inf for a switch, which has no
-    sd, and where the sd is unknown: the test cannot refuse it."""
+    the Jacobian's at the noise the survey states (not scaled by the fit's dispersion: the score
+    gain a further term needs already grows with it, see further_gain_needed, and scaling both
+    refused the true further terms of benchmark v2 cases 19 and 23 at fb61bc4); inf for a
+    switch, which has no sd, and where the sd is unknown: the test cannot refuse it."""
     if not fit.terms or PARAM[fit.effect].get("fixed"):
         return math.inf
-    scale = math.sqrt(max(1.0, fit.dispersion))
     zs = []
     for v, s0, sd in zip(fit.theta, PARAM[fit.effect]["start"], fit.sd.get(fit.effect, ())):
         if not (isinstance(sd, float) and math.isfinite(sd) and sd > 0.0):
             return math.inf
-        zs.append(abs(v - s0) / (sd * scale))
+        zs.append(abs(v - s0) / sd)
     return max(zs) if zs else math.inf
 
 

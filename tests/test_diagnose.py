@@ -404,14 +404,17 @@ def test_a_frame_error_is_a_candidate_only_where_the_tracks_start_shows_it():
 
 def test_a_further_terms_strength_must_be_three_of_its_sds_from_neutral():
     """The Wald test of a further term: a snow gradient of 0.078 +- 0.037 (benchmark v2 case 12,
-    no effect in the survey) is 2.1 sd from 0 and refused; 0.078 +- 0.02 passes at a dispersion
-    of 1 and is refused at 2.5 (its sd scaled by sqrt(2.5)); a switch (plate_binding) has no sd
-    and is never refused."""
+    no effect in the survey) is 2.1 sd from 0 and refused; 0.078 +- 0.02 (3.9 sd) passes, at a
+    dispersion of 1 and of 2.5 alike: the sd is the Jacobian's at the survey's noise (the score
+    gain a further term needs grows with the dispersion instead; scaling both refused true
+    terms in benchmark v2 at fb61bc4); a switch (plate_binding) has no sd and is never
+    refused."""
     from dataclasses import replace
     from harness.diagnose import FURTHER_Z, strength_z
     weak = replace(_fit("snow_gradient", 0.078, 50.0), sd={"snow_gradient": (0.037,)})
     assert strength_z(weak) == pytest.approx(2.11, abs=0.01) and strength_z(weak) < FURTHER_Z
     strong = replace(weak, sd={"snow_gradient": (0.02,)}, chi2_pos=16.0, n_pos=19)
-    assert strong.dispersion == pytest.approx(1.0) and strength_z(strong) > FURTHER_Z
-    assert strength_z(replace(strong, chi2_pos=40.0)) < FURTHER_Z
+    assert strong.dispersion == pytest.approx(1.0) and strength_z(strong) == pytest.approx(3.9)
+    loud = replace(strong, chi2_pos=40.0)
+    assert loud.dispersion == pytest.approx(2.5) and strength_z(loud) == strength_z(strong) > FURTHER_Z
     assert strength_z(_fit("plate_binding", 1.0, 50.0)) == math.inf
