@@ -290,6 +290,7 @@ class Fit:
     sim: object = field(repr=False, default=None)
     coarse_score: float | None = None
     sd: dict = field(default_factory=dict)     # name -> standard deviations (tuple; nan: unknown)
+    cov: dict = field(default_factory=dict)    # name -> its parameters' covariance (rows, tuples)
     snow_sd: tuple = (math.nan, math.nan)      # of ln H, ln p* (relative sd of H, p*)
     n_fit: int = 0                             # whitened values of the fit (points, times, priors)
     chi2_pos: float = math.nan                 # of the fit points' cross-track offsets alone
@@ -396,12 +397,20 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
     sd = {name: [math.nan] * len(EFFECTS[name].params) for name in terms}
     for (name, k), v in zip(free, sd_x[2:]):
         sd[name][k] = float(v)
+    blocks = {}
+    if cov is not None:
+        for name in terms:
+            idx = [2 + j for j, (n, _) in enumerate(free) if n == name]
+            if idx and len(idx) == len(EFFECTS[name].params):
+                c = cov[np.ix_(idx, idx)] * np.outer(scale[idx], scale[idx])
+                blocks[name] = tuple(tuple(float(v) for v in row) for row in c)
     n_params = 2 + sum(len(EFFECTS[n].params) for n in terms)
     n_pos = int(fitmask.sum())          # the residual's first entries (Model.residual)
     chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
     return Fit(terms=terms, values=values, H=H, p_star=p, chi2_fit=res.cost, chi2_held=chi2_held,
                score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
-               sd={n: tuple(v) for n, v in sd.items()}, snow_sd=(float(sd_x[0]), float(sd_x[1])),
+               sd={n: tuple(v) for n, v in sd.items()}, cov=blocks,
+               snow_sd=(float(sd_x[0]), float(sd_x[1])),
                n_fit=len(res.r), chi2_pos=float(res.r[:n_pos] @ res.r[:n_pos]), n_pos=n_pos)
 
 
@@ -708,19 +717,32 @@ def _ranked(fits: dict) -> list:
 
 
 def strength_z(fit: Fit) -> float:
-    """The largest |value - neutral| / sd among the parameters of the term ``fit`` added, the sd
-    the Jacobian's at the noise the survey states (not scaled by the fit's dispersion: the score
-    gain a further term needs already grows with it, see further_gain_needed, and scaling both
-    refused the true further terms of benchmark v2 cases 19 and 23 at fb61bc4); inf for a
-    switch, which has no sd, and where the sd is unknown: the test cannot refuse it."""
+    """The Wald test's z of the term ``fit`` added: |value - neutral| / sd for one parameter (the
+    sd the Jacobian's at the noise the survey states; not scaled by the fit's dispersion: the
+    score gain a further term needs already grows with it, see further_gain_needed, and scaling
+    both refused the true further terms of benchmark v2 cases 19 and 23 at fb61bc4). For several
+    parameters the joint test, W = d' C^-1 d with their covariance C, as the z of the same
+    p-value: a frame error's shift and rotation are strongly correlated, each sd alone is large
+    (5.6 m, 16 deg in case 23) while together they are well determined. inf for a switch, which
+    has no sd, and where the sd is unknown: the test cannot refuse it."""
     if not fit.terms or PARAM[fit.effect].get("fixed"):
         return math.inf
-    zs = []
-    for v, s0, sd in zip(fit.theta, PARAM[fit.effect]["start"], fit.sd.get(fit.effect, ())):
-        if not (isinstance(sd, float) and math.isfinite(sd) and sd > 0.0):
-            return math.inf
-        zs.append(abs(v - s0) / sd)
-    return max(zs) if zs else math.inf
+    d = np.array(fit.theta, float) - np.array(PARAM[fit.effect]["start"], float)
+    sds = fit.sd.get(fit.effect, ())
+    if len(sds) != len(d) or not all(isinstance(s, float) and math.isfinite(s) and s > 0.0 for s in sds):
+        return math.inf
+    if len(d) == 1:
+        return float(abs(d[0]) / sds[0])
+    C = fit.cov.get(fit.effect)
+    try:
+        W = float(d @ np.linalg.solve(np.array(C, float), d)) if C is not None else math.nan
+    except np.linalg.LinAlgError:
+        W = math.nan
+    if not (math.isfinite(W) and W >= 0.0):
+        return float(np.max(np.abs(d) / np.array(sds)))      # the marginal test: conservative
+    from scipy.stats import chi2, norm
+    p = float(chi2.sf(W, len(d)))
+    return math.inf if p <= 0.0 else float(norm.isf(0.5 * p))
 
 
 def further_gain_needed(fit: Fit) -> float:

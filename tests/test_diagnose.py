@@ -418,3 +418,32 @@ def test_a_further_terms_strength_must_be_three_of_its_sds_from_neutral():
     loud = replace(strong, chi2_pos=40.0)
     assert loud.dispersion == pytest.approx(2.5) and strength_z(loud) == strength_z(strong) > FURTHER_Z
     assert strength_z(_fit("plate_binding", 1.0, 50.0)) == math.inf
+
+
+def test_a_frame_errors_strength_is_tested_jointly():
+    """A frame error (dx, dy, rotation) whose parameters are correlated: each marginal sd large
+    (5 m, 5 m, 5 deg: each alone 0.1 sd from 0), the combination the survey sees well determined
+    (its sd a fifth of the fitted shift): the joint Wald test, W = d' C^-1 d = 25 with 3 degrees
+    of freedom (p = 1.6e-5, z = 4.3), keeps it where the largest marginal z refused it
+    (benchmark v2 case 23); a frame of the same size along a poorly determined direction is
+    refused (W = 0.014)."""
+    from dataclasses import replace
+    from scipy.stats import chi2, norm
+
+    from harness.diagnose import FURTHER_Z, Fit, strength_z
+    d = np.array([0.3, 0.1, -0.5])
+    u = d / np.linalg.norm(d)
+    big, small = 5.0, np.linalg.norm(d) / 5.0
+    C = big ** 2 * (np.eye(3) - np.outer(u, u)) + small ** 2 * np.outer(u, u)
+    sd = tuple(float(v) for v in np.sqrt(np.diag(C)))
+    assert max(abs(d) / sd) < 0.2
+    frame = Fit(terms=("survey_bias",), values={"survey_bias": tuple(d)}, H=1e9, p_star=2e5,
+                chi2_fit=50.0, chi2_held=50.0, score=50.0, n_params=5, sims=0,
+                sd={"survey_bias": sd}, cov={"survey_bias": tuple(map(tuple, C))})
+    z = strength_z(frame)
+    assert z == pytest.approx(norm.isf(0.5 * chi2.sf(25.0, 3)), rel=1e-6) and z > FURTHER_Z
+    # the same size along a direction the survey does not determine
+    v = np.cross(u, [0.0, 0.0, 1.0])
+    v *= np.linalg.norm(d) / np.linalg.norm(v)
+    loose = replace(frame, values={"survey_bias": tuple(v)})
+    assert strength_z(loose) < 1.0
