@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ski_fmu.engine import RIGHT
+from ski_fmu.engine import LEFT, RIGHT
 from ski_fmu.runs import load_run
 
 from . import figures
@@ -49,11 +49,16 @@ def _fit_job(run, survey, law, *, config, max_sims, report=None):
 
 def tail_ratio(sim) -> float:
     """Mean over the carving part of the run (attack angle < 1 deg, t > 0.5 s) of the outside
-    ski's tail depth (segments 14-18) over its maximum depth."""
+    ski's tail depth (segments 14-18) over its maximum depth. The outside ski is the right one
+    on the left edges (a left turn, the runs' turns) and the left one on the right edges (a
+    scheduled right turn), from the sign of the skis' mean edge angle."""
     grip = (np.abs(sim.attack) < 1.0) & (sim.t > 0.5)
     if not grip.any():
         return math.nan
-    d = sim.depth[grip, RIGHT]
+    edge = getattr(sim, "edge_angle", None)
+    outside = np.full(int(grip.sum()), RIGHT) if edge is None else \
+        np.where(np.asarray(edge)[grip].mean(axis=1) >= 0.0, RIGHT, LEFT)
+    d = sim.depth[grip][np.arange(len(outside)), outside]
     dmax = np.maximum(d.max(axis=1), 1e-12)
     return float((d[:, TAIL_SEGMENTS].mean(axis=1) / dmax).mean())
 

@@ -41,7 +41,8 @@ from .jobs import make_pool, scheduler_address
 from .metrics import circle_radius, track_length
 from .reproduce import grip_loss_time, tail_ratio
 
-CACHE_VERSION = 1          # raise when a point's physics or summary changes: old cache files are ignored
+CACHE_VERSION = 2          # raise when a point's physics or summary changes: old cache files are ignored
+# (2: scheduled runs set the servos at every step; the tail depth ratio reads the outside ski)
 RADIUS_WINDOW = 2.5        # m of track either side of the fall-line crossing for the turn radius's circle
 FALL_LINE_TOL = 2.0        # deg: a track whose direction never comes this close to the fall line has none
 
@@ -86,8 +87,8 @@ OUTPUT_HELP = {
     "final_speed_m_s": "speed of the reference point at the end",
     "max_attack_deg": "largest skid (attack) angle of the reference segment",
     "grip_lost_t_s": "first time the attack angle exceeds 10 deg after 0.5 s (nan: kept grip)",
-    "tail_depth_ratio": "the right ski's (the outside ski of a left turn) tail depth over its "
-                        "maximum depth while carving",
+    "tail_depth_ratio": "the outside ski's tail depth over its maximum depth while carving "
+                        "(the right ski on the left edges, the left one on the right edges)",
     "grip_lost_x_m": "where the grip was lost (slope frame x)",
     "grip_lost_y_m": "where the grip was lost (slope frame y)",
 }

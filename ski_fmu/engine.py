@@ -46,7 +46,8 @@ from .schedule import Schedule, load_schedule
 from .sledge import DEFAULT_DT, LEAN_SHARE, REFERENCE_SEGMENT, RunSetup, SledgeModel, load_sledge
 from .ski import N_SEGMENTS
 
-RIGHT = 1                    # array index of the right (outside) ski, ski[2]
+LEFT = 0                     # array index of the left ski, ski[1]
+RIGHT = 1                    # array index of the right (outside, on the runs' left turns) ski, ski[2]
 # s, settling time with the extra_mass effect: the default 0.3 s suits the shipped sledge (WC:
 # normal force at t = 0 within 1.1 % of the weight) but not another mass (WC + 20 kg: -5.0 %;
 # the bounce's phase, not its decay); at 0.8 s WC with -20 .. +50 kg was within 0.1 %

@@ -84,3 +84,24 @@ def test_the_shipped_s_turn_changes_edges_through_flat_skis_without_tipping_or_s
     cuts = [0.0, *sch.edge_changes, t[-1]]
     swings = [head[(t >= a) & (t < b)][-1] - head[(t >= a) & (t < b)][0] for a, b in zip(cuts, cuts[1:])]
     assert swings[0] < -10 and swings[1] > 10 and swings[2] < -10
+
+
+def test_the_tail_depth_ratio_reads_the_outside_ski_of_either_turn():
+    """tail_ratio takes the right ski on the left edges (a left turn) and the left ski on the
+    right edges: two records of the same depths mirrored between the skis and the edges give
+    the same ratio (the outside ski's tail at half its maximum depth, the inside ski's at a
+    fifth), and a constant-beta run (left edges) reads the right ski as before."""
+    from types import SimpleNamespace
+    outside = np.linspace(1.0, 0.5, 19)            # tail (14-18) about half of the maximum
+    inside = np.linspace(1.0, 0.2, 19)
+    left_turn = SimpleNamespace(attack=np.zeros(2), t=np.array([1.0, 1.1]),
+                                edge_angle=np.full((2, 2), 35.0),
+                                depth=np.stack([np.stack([inside, outside])] * 2))
+    right_turn = SimpleNamespace(attack=np.zeros(2), t=np.array([1.0, 1.1]),
+                                 edge_angle=np.full((2, 2), -35.0),
+                                 depth=np.stack([np.stack([outside, inside])] * 2))
+    expected = float(outside[14:19].mean())
+    assert tail_ratio(left_turn) == pytest.approx(expected)
+    assert tail_ratio(right_turn) == pytest.approx(expected)
+    assert tail_ratio(right_turn) > tail_ratio(SimpleNamespace(**{**vars(right_turn),
+                                                                  "edge_angle": np.full((2, 2), 35.0)}))
