@@ -51,7 +51,7 @@ SCHEDULE_STOP_TIME = 9.5  # s, the shipped S-turn's last row (the run's length i
 # s, the step of SledgeOnSnowSchedule.ssp (and the Sledge's dt in it). libcosim's master is
 # Jacobi: the Sledge steps with the snow forces of the poses one communication step old. At
 # 5e-5 s that delay took the S-turn 98 mm from the engine, growing from the flat skis of the
-# first edge change (the whole base in the snow: the stiffest contact of the run); at 2.5e-5 s
+# first edge change (the whole base in the snow: likely the stiffest contact); at 2.5e-5 s
 # 2.3 mm (`ski-fmu bench s-turn`). The container updates poses before loads (no delay): 5e-5 s.
 SCHEDULE_SSP_STEP = 2.5e-5
 
