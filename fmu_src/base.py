@@ -24,7 +24,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .model_xml import fmt as _fmt
 from .model_xml import type_definitions, unit_definitions
-from .variables import Var
+from .variables import SNOW_PARAMETERS, Var
 
 _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
               "parameter": Fmi2Causality.parameter}
@@ -178,8 +178,6 @@ class SkiFmuSlave(Fmi2Slave):
             self.log(msg, Fmi2Status.error)
         return False
 
-    SNOW_PARAMETERS = ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n")
-
     def contact_model(self, skis):
         """The ContactModel of the snow parameters (``law``, ``H`` ... ``c_n``, ``n_sub``); bad
         values raise FmuInputError naming the parameter."""
@@ -189,7 +187,7 @@ class SkiFmuSlave(Fmi2Slave):
         if law not in names:
             raise FmuInputError(f"law = {law} is not 1 (elastic) or 2 (hypoplastic)")
         try:
-            snow = Snow(**{k: self.param(k) for k in self.SNOW_PARAMETERS})
+            snow = Snow(**{k: self.param(k) for k in SNOW_PARAMETERS})
         except ValueError as exc:
             raise FmuInputError(str(exc).replace("Snow.", "")) from None
         return ContactModel(skis, snow, law=names[law], n_sub=int(self.param("n_sub")))

@@ -115,26 +115,24 @@ def build_all(out="build", guard: bool = True, progress=print) -> dict[str, Path
                              step=COMM_STEP)
     progress("building SkierSchedule.fmu (pythonfmu) and SledgeOnSnowSchedule.ssp ...")
     paths["SkierSchedule"] = build_component("SkierSchedule", out, guard=guard)
-    from ski_fmu.runs import load_run
-    from ski_fmu.schedule import load_schedule
     from .system import build_schedule_container, build_schedule_ssp
-    run = load_run("WC")            # the shipped table's run: the S-turn on WC
-    system = dict(step=COMM_STEP, stop_time=SCHEDULE_STOP_TIME, table=load_schedule(DEFAULT_SCHEDULE),
-                  incline_ref_deg=run.edge_angle_deg,
-                  parameters={"heading_deg": run.phi_deg, "v0": run.v0, "slope_deg": run.slope_deg,
-                              **_paper_snow(run)})
     components = (paths["SkiSnowContact"], paths["Sledge"], paths["SkierSchedule"])
-    ssp_system = {**system, "step": SCHEDULE_SSP_STEP,
-                  "parameters": {**system["parameters"], "dt": SCHEDULE_SSP_STEP}}
     paths["schedule_ssp"] = build_schedule_ssp(*components, out / "SledgeOnSnowSchedule.ssp",
-                                               **ssp_system)
+                                               **s_turn_system(SCHEDULE_SSP_STEP))
     progress("building SledgeOnSnowSchedule.fmu (FMPy container) ...")
     paths["SledgeOnSnowSchedule"] = build_schedule_container(
-        *components, out / "SledgeOnSnowSchedule.fmu", **system)
+        *components, out / "SledgeOnSnowSchedule.fmu", **s_turn_system(COMM_STEP))
     return paths
 
 
-def _paper_snow(run) -> dict:
-    """The run's paper snow as FMU parameter values (SI)."""
-    sn = run.paper_snow()
-    return {k: getattr(sn, k) for k in ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n")}
+def s_turn_system(step: float) -> dict:
+    """The settings of the S-turn systems at communication step ``step`` (the Sledge's dt
+    equal to it): the shipped table (DEFAULT_SCHEDULE) on its run, WC, with the run's set-up
+    and paper snow, the inclination referred to the run's edge angle."""
+    from ski_fmu.runs import load_run
+    from ski_fmu.schedule import load_schedule
+    run = load_run("WC")
+    return dict(step=step, stop_time=SCHEDULE_STOP_TIME, table=load_schedule(DEFAULT_SCHEDULE),
+                incline_ref_deg=run.edge_angle_deg,
+                parameters={"heading_deg": run.phi_deg, "v0": run.v0, "slope_deg": run.slope_deg,
+                            **V.snow_values(run.paper_snow()), "dt": step})

@@ -44,9 +44,10 @@ _warm = set()
 
 def warm_up(kind: str) -> None:
     """Load (or compile) the numba kernels the ``kind`` FMU ('contact', 'sledge'; 'schedule' has
-    none) uses, once per process, on an ordinary thread. Seen here after the dict fix: a process whose first use of
-    the kernels happened inside a pythonfmu call (cold numba cache) sometimes aborted at exit with
-    'corrupted double-linked list' (1 of 4 fresh-clone CI runs of ``ski-fmu check``)."""
+    none) uses, once per process, on an ordinary thread. Seen here after the dict fix: a process
+    whose first use of the kernels happened inside a pythonfmu call (cold numba cache) sometimes
+    aborted at exit with 'corrupted double-linked list' (1 of 4 fresh-clone CI runs of
+    ``ski-fmu check``)."""
     if kind in _warm:
         return
     import threading

@@ -52,6 +52,8 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
     from fmpy import simulate_fmu
 
     from .pythonfmu_fix import warm_up
+    from .system import schedule_start
+    from .variables import snow_values
     warm_up("sledge")                 # the host loads the numba kernels itself, before any FMU
 
     from ski_fmu.runs import load_run
@@ -62,9 +64,8 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
     snow = snow or run.paper_snow()
     v0 = run.v0 if v0 is None else float(v0)
     heading = run.phi_deg if heading_deg is None else float(heading_deg)
-    start = {"law": 1 if law == "elastic" else 2, "H": snow.H, "p_star": snow.p_star, "mu": snow.mu,
-             "v_star": snow.v_star, "e1_ratio": snow.e1_ratio, "e2_ratio": snow.e2_ratio,
-             "c_n": snow.c_n, "ski_left": run.ski, "ski_right": run.ski, "sledge": run.sledge,
+    start = {"law": 1 if law == "elastic" else 2, **snow_values(snow),
+             "ski_left": run.ski, "ski_right": run.ski, "sledge": run.sledge,
              "slope_deg": run.slope_deg, "edge_angle_deg": run.edge_angle_deg,
              "heading_deg": heading, "v0": v0}
     if schedule is not None:
@@ -79,8 +80,7 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
         # the table's path for SkierSchedule, absolute (the host's working directory may move),
         # and its first row for the sledge's build (edge angle, lean)
         start["schedule"] = str(Path(schedule).resolve())
-        start["edge_angle_deg"], start["lean_m"] = table.at(0.0)
-        start["incline_ref_deg"] = run.edge_angle_deg
+        start.update(schedule_start(table, run.edge_angle_deg))
     t_end = stop_time if stop_time is not None else 2.0 * run.run_time
 
     def step_finished(time, recorder):

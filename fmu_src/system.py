@@ -65,9 +65,9 @@ def build_schedule_container(contact_fmu: Path, sledge_fmu: Path, schedule_fmu: 
     ``incline_ref_deg`` and ``lean_m`` (its start value: the table's first row), and the
     SkierSchedule's ``schedule`` (empty: its built-in table). ``edge_angle_deg`` and ``lean_m``
     build the sledge: with another table give them its first row (``simulate_via_fmu`` does)."""
-    edge0, lean0 = table.at(0.0)
-    fixed = {SLEDGE: {"actuated": 1, "incline_ref_deg": incline_ref_deg, "lean_m": lean0},
-             SCHEDULE: {"schedule": ""}}
+    sledge = schedule_start(table, incline_ref_deg)
+    edge0 = sledge.pop("edge_angle_deg")               # a top-level parameter (SledgeOnSnow's)
+    fixed = {SLEDGE: sledge, SCHEDULE: {"schedule": ""}}
     return write_container(
         out, "SledgeOnSnowSchedule", "The paper's sledge on the ski-snow contact with its skier "
         "actions from a schedule table (SkierSchedule.fmu), co-simulated at a fixed step",
@@ -104,25 +104,23 @@ def write_container(out: Path, name: str, description: str, files: dict, conns: 
     top = [ModelVariable(type="Real", name="time", causality="independent", variability="continuous",
                          description="simulation time")]
     mappings = {}
-    for pname, targets in parameter_targets().items():
+
+    def parameter(pname, targets, start):
         src = mv[targets[0]][pname]
         v = ModelVariable(type="Integer" if src.type == "Enumeration" else src.type, name=pname,
-                          causality="parameter", variability="fixed",
-                          start=str(starts[pname]) if pname in starts else src.start,
+                          causality="parameter", variability="fixed", start=start,
                           description=table[pname].description)
         v.unit = table[pname].unit
         top.append(v)
         mappings[v] = [(comps[t], mv[t][pname]) for t in targets]
+
+    for pname, targets in parameter_targets().items():
+        parameter(pname, targets, str(starts[pname]) if pname in starts else mv[targets[0]][pname].start)
     # the container sets only what it maps (a component starts from its own defaults): the
     # fixed values are top-level parameters of their component's variable
     for comp, values in fixed.items():
         for vname, value in values.items():
-            src = mv[comp][vname]
-            v = ModelVariable(type=src.type, name=vname, causality="parameter", variability="fixed",
-                              start=str(value), description=table[vname].description)
-            v.unit = table[vname].unit
-            top.append(v)
-            mappings[v] = [(comps[comp], src)]
+            parameter(vname, [comp], str(value))
     outs = []
     for oname, comp in output_sources().items():
         v = ModelVariable(type="Real", name=oname, causality="output", variability="continuous",
@@ -192,6 +190,15 @@ def build_ssp(contact_fmu: Path, sledge_fmu: Path, out: Path, step: float, stop_
 SCHEDULE = "schedule"
 
 
+def schedule_start(table, incline_ref_deg: float) -> dict:
+    """The actuated Sledge's values for a schedule ``table``: servos on, built at the table's
+    first row (edge angle and lean), the inclination referred to ``incline_ref_deg`` (the run's
+    edge angle, as the engine's schedule does)."""
+    edge0, lean0 = table.at(0.0)
+    return {"actuated": 1, "incline_ref_deg": incline_ref_deg, "edge_angle_deg": edge0,
+            "lean_m": lean0}
+
+
 def schedule_connections() -> list[tuple[str, list[str], str, list[str]]]:
     """The SledgeOnSnow connections and the skier actions: schedule -> sledge."""
     actions = [v.name for v in V.schedule_variables() if v.causality == "output"]
@@ -208,9 +215,7 @@ def build_schedule_ssp(contact_fmu: Path, sledge_fmu: Path, schedule_fmu: Path, 
     its centre of mass's inclination referred to ``incline_ref_deg`` (the run's edge angle, as
     the engine's schedule does)."""
     parameters = parameters or {}
-    edge0, lean0 = table.at(0.0)
-    sledge = {**parameters, "actuated": 1, "incline_ref_deg": incline_ref_deg,
-              "edge_angle_deg": edge0, "lean_m": lean0}
+    sledge = {**parameters, **schedule_start(table, incline_ref_deg)}
     comps = {CONTACT: (Path(contact_fmu), V.contact_variables(), parameters),
              SLEDGE: (Path(sledge_fmu), V.sledge_variables(), sledge),
              SCHEDULE: (Path(schedule_fmu), V.schedule_variables(), {})}

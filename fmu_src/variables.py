@@ -117,6 +117,15 @@ def load_variables(causality: str) -> list[Var]:
     return out
 
 
+# the Real snow parameters of the FMUs, named as ski_fmu.contact.Snow's fields
+SNOW_PARAMETERS = ("H", "p_star", "mu", "v_star", "e1_ratio", "e2_ratio", "c_n")
+
+
+def snow_values(snow) -> dict:
+    """A :class:`ski_fmu.contact.Snow` as the FMUs' snow parameter values (SI)."""
+    return {k: getattr(snow, k) for k in SNOW_PARAMETERS}
+
+
 def _snow_parameters() -> list[Var]:
     P = "parameter"
     return [

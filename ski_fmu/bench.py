@@ -555,7 +555,7 @@ def bench_s_turn(build: str = "build", json_path=None) -> dict:
     import json
     import tempfile
 
-    from fmu_src.build import DEFAULT_SCHEDULE, SCHEDULE_SSP_STEP, SCHEDULE_STOP_TIME, _paper_snow
+    from fmu_src.build import DEFAULT_SCHEDULE, SCHEDULE_SSP_STEP, s_turn_system
     from fmu_src.run import max_track_difference, simulate_ssp_libcosim, simulate_via_fmu
     from fmu_src.system import build_schedule_ssp
 
@@ -598,10 +598,7 @@ def bench_s_turn(build: str = "build", json_path=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="skifmu_sturn_") as tmp:
         coarse = build_schedule_ssp(
             build / "SkiSnowContact.fmu", build / "Sledge.fmu", build / "SkierSchedule.fmu",
-            Path(tmp) / "coarse.ssp", step=5e-5, stop_time=SCHEDULE_STOP_TIME, table=table,
-            incline_ref_deg=run.edge_angle_deg,
-            parameters={"heading_deg": run.phi_deg, "v0": run.v0, "slope_deg": run.slope_deg,
-                        **_paper_snow(run), "dt": 5e-5})
+            Path(tmp) / "coarse.ssp", **s_turn_system(5e-5))
         lc5 = simulate_ssp_libcosim(coarse)
     fig["libcosim_5e-5_vs_engine_m"] = max_track_difference(e1.t, e1.ref, lc5.t, lc5.ref)
     fig["libcosim_5e-5_wall_s"] = lc5.wall_time

@@ -52,12 +52,6 @@ RIGHT = 1                    # array index of the right (outside, on the runs' l
 # normal force at t = 0 within 1.1 % of the weight) but not another mass (WC + 20 kg: -5.0 %;
 # the bounce's phase, not its decay); at 0.8 s WC with -20 .. +50 kg was within 0.1 %
 EXTRA_MASS_SETTLE_TIME = 0.8
-# the servos' targets of a schedule are updated at every multibody step, from the schedule at the
-# step's start (as a fixed-step co-simulation master hands the Sledge FMU its inputs). A 2 ms
-# staircase (targets at its middles) moved the S-turn's end by 37 mm against 0.5 ms and 0.5 ms
-# by 5 mm against every step (explicit, 5e-5 s), more than halving the step does (4 mm): the
-# second edge change amplifies any difference. Every step costs 16 % more wall time there.
-ACTION_INTERVAL = 0.0
 
 
 class SimulationError(RuntimeError):
@@ -398,7 +392,6 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         t=(), ref=(2,), sledge_pos=(3,), speed=(), heading=(), attack=(), depth=(2, N_SEGMENTS),
         force=(2, N_SEGMENTS, 3), Fn=(2,), Fs=(2,), Ff=(2,), capacity=(2,), roll=(),
         energy=(), edge_angle=(2,), lean=()).items()}
-    act_every = max(1, int(round(ACTION_INTERVAL / config.dt)))       # 1: every step
     vary = contact.snow_gradient != 0.0 or contact.hardness_step is not None
     n_done = 0
     length = 0.0
@@ -465,8 +458,14 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
             while k < n_steps:
                 n = min(rec_every - k % rec_every, n_steps - k)
                 if schedule is not None:
-                    n = min(n, act_every - k % act_every)
-                    act(d.time)                    # the targets at the chunk's start, held
+                    # the servos' targets at every multibody step, from the schedule at the
+                    # step's start (as a fixed-step co-simulation master hands the Sledge FMU
+                    # its inputs). A 2 ms staircase (targets at its middles) moved the S-turn's
+                    # end by 37 mm against 0.5 ms, and 0.5 ms by 5 mm against every step
+                    # (explicit, 5e-5 s; halving the step now moves it 0.73 mm): the second
+                    # edge change amplifies any difference. 16 % more wall time there.
+                    n = 1
+                    act(d.time)
                 status, rep = stepper.step(n, check_at_end=k + n == n_steps)
                 k += rep.steps
                 length = rep.length

@@ -96,25 +96,26 @@ def test_sledge_fmu_state_save_and_restore(built):
     to_step_mode(s)
     out = [vr[n] for n in ("track.x", "track.y", "speed", "ski[2].seg[14].pos.z")]
     t, h = 0.0, 5e-5
-    for _ in range(20):
-        s.doStep(t, h)
-        t += h
+    t = _steps(s, t, 20, h)
     state = s.getFMUstate()
     blob = s.serializeFMUstate(state)
-    for _ in range(20):
-        s.doStep(t, h)
-        t += h
+    _steps(s, t, 20, h)
     ref = s.getReal(out)
     for restore in (state, s.deSerializeFMUstate(blob)):
         s.setFMUstate(restore)
-        t2 = 20 * h
-        for _ in range(20):
-            s.doStep(t2, h)
-            t2 += h
+        _steps(s, 20 * h, 20, h)
         assert s.getReal(out) == ref
     s.freeFMUstate(state)
     s.terminate()
     s.freeInstance()
+
+
+def _steps(s, t: float, n: int, h: float) -> float:
+    """``n`` doSteps of ``h`` from ``t`` on FMU instance ``s``; the time after them."""
+    for _ in range(n):
+        s.doStep(t, h)
+        t += h
+    return t
 
 
 def _sledge_instance(built, log):
@@ -311,9 +312,7 @@ def test_an_actuated_sledge_fmu_follows_its_inputs_and_its_state_holds_the_targe
     s.setReal([vr["edge_angle_deg"]], [25.0])
     # 0.05 s: the servo settles in ~0.02 s; the free fall must stay short of the depth check
     # (the skis 12 mm below the snow at its end)
-    for _ in range(1000):
-        s.doStep(t, h)
-        t += h
+    t = _steps(s, t, 1000, h)
     b1 = [_edge_angle(s.getReal(q)) for q in quat]
     drop = [a - b for a, b in zip(b0, b1)]
     print(f"actuated Sledge.fmu: edge angles {b0} -> {b1}")
@@ -322,20 +321,13 @@ def test_an_actuated_sledge_fmu_follows_its_inputs_and_its_state_holds_the_targe
     s.setReal([vr["edge_angle_deg"], vr["lean_m"]], [20.0, 0.05])
     out = [vr[n] for n in ("track.x", "track.y", "sledge.pos.z")] + quat[1]
     t0 = t
-    for _ in range(100):
-        s.doStep(t, h)
-        t += h
+    t = _steps(s, t, 100, h)
     ref = s.getReal(out)
     s.setReal([vr["edge_angle_deg"], vr["lean_m"]], [30.0, -0.05])
-    for _ in range(50):
-        s.doStep(t, h)
-        t += h
+    t = _steps(s, t, 50, h)
     s.setFMUstate(state)
     s.setReal([vr["edge_angle_deg"], vr["lean_m"]], [20.0, 0.05])
-    t = t0
-    for _ in range(100):
-        s.doStep(t, h)
-        t += h
+    _steps(s, t0, 100, h)
     assert s.getReal(out) == ref
     s.freeFMUstate(state)
     s.terminate()
