@@ -35,7 +35,11 @@ Method
    GROUP_DELTA of each other (the data cannot separate them); without point times, a
    speed-effect winner is grouped with the other speed effects that remove SPEED_SHARE of its
    gain (all three are refitted then: positions and one running time cannot tell drag, speed
-   friction and a slope offset apart); else the winning effect.
+   friction and a slope offset apart); else the winning effect When no refit gains NONE_GAIN,
+   the next candidates the screening predicted to gain it are refitted before the verdict (a
+   second round): the screening is linear, and a snow gradient predicted at 37 gained -7 in
+   benchmark v2 case 0, while the edge-angle offset the survey held, predicted at 20, was never
+   refitted.
 6. *Forward selection*: with the first term in the model, steps 3-5 again for the others (each
    candidate refitted together with the terms found so far and the snow, from their fitted
    values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty;
@@ -116,6 +120,14 @@ AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this 
 # dispersion (the needed gain is): scaled, it refused the true further terms of cases 19 and 23
 # (benchmark v2 at fb61bc4: 16/24, 8 of 15 above the floor; unscaled 17/24, 9 of 15).
 FURTHER_Z = 3.0
+# Construction terms are estimates, not unknowns: the ski and sledge files come with a typical
+# range for each (ski_fmu.effects: bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass
+# +-3 cm high and +-2 cm sideways, up to 20 kg of load), read as the estimate's 2-sigma interval.
+# Each enters the fits and the scores as a prior, (value - start) / prior_sd, like the snow's
+# measurements. Without it a construction term could take any value in its allowed range and
+# stand in for an effect: a torsion x2.07 (10 sd beyond its estimate) took the place of a true
+# 5 deg edge-angle offset in benchmark v2 case 4, ranked first by EFFECT_BURDEN.
+CONSTRUCTION_PRIOR = ("bend_fore", "bend_tail", "torsion", "camber", "com_height", "com_lateral", "extra_mass")
 FRAME_START_SHARE = 0.3
 FRAME_START_CHI2 = 12.0
 FRAME_START_MIN_POINTS = 4     # three coefficients and one degree of freedom
@@ -134,14 +146,16 @@ PARAM = {
     "plastic_snow": dict(start=(0.90,), scale=(0.02,), span=(0.05,), probe=(0.90,), fixed=True,
                          from_measured=True),
     "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), span=(0.3, 0.3, 1.0), probe=None),
-    # construction terms: factors on the files' estimates (start 1) and offsets (start 0)
-    "bend_fore": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,)),
-    "bend_tail": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,)),
-    "torsion": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,)),
-    "camber": dict(start=(1.0,), scale=(0.1,), span=(0.5,), probe=(1.4,)),
-    "com_height": dict(start=(0.0,), scale=(0.005,), span=(0.03,), probe=(0.02,)),
-    "com_lateral": dict(start=(0.0,), scale=(0.003,), span=(0.02,), probe=(0.015,)),
-    "extra_mass": dict(start=(0.0,), scale=(3.0,), span=(15.0,), probe=(10.0,)),
+    # construction terms: factors on the files' estimates (start 1) and offsets (start 0), each
+    # with its estimate's uncertainty as a prior (prior_sd: half the library's typical range,
+    # which is taken as the estimate's 2-sigma interval, see CONSTRUCTION_PRIOR)
+    "bend_fore": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), prior_sd=0.1),
+    "bend_tail": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), prior_sd=0.1),
+    "torsion": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), prior_sd=0.1),
+    "camber": dict(start=(1.0,), scale=(0.1,), span=(0.5,), probe=(1.4,), prior_sd=0.15),
+    "com_height": dict(start=(0.0,), scale=(0.005,), span=(0.03,), probe=(0.02,), prior_sd=0.015),
+    "com_lateral": dict(start=(0.0,), scale=(0.003,), span=(0.02,), probe=(0.015,), prior_sd=0.01),
+    "extra_mass": dict(start=(0.0,), scale=(3.0,), span=(15.0,), probe=(10.0,), prior_sd=10.0),
     # a model-form switch (the ski bending under the boot): not fitted, counted as one parameter
     "plate_binding": dict(start=(1.0,), scale=(1.0,), span=(1.0,), probe=(1.0,), fixed=True),
 }
@@ -251,7 +265,15 @@ class Model:
         if prior:
             tn = tension_sigma(self.run, H, p)
             parts.append([tn["H"], tn["p_star"]])
+            parts.append(construction_tension(eff))
         return np.concatenate([np.atleast_1d(np.asarray(x, float)) for x in parts])
+
+
+def construction_tension(eff: Effects) -> np.ndarray:
+    """The construction terms' distances from their estimates in prior sd (CONSTRUCTION_PRIOR
+    order; 0 where a term is off)."""
+    return np.array([(getattr(eff, n) - PARAM[n]["start"][0]) / PARAM[n]["prior_sd"]
+                     for n in CONSTRUCTION_PRIOR])
 
 
 def _safe_sim(case):
@@ -451,7 +473,9 @@ def score_of(model: Model, H, p, eff: Effects, sim, n_params: int):
     chi2_held = float(pos_held @ pos_held) * len(obs.survey) / max(n_held_pts, 1)
     rt = float(r_held[n_held_pts] ** 2) if rt_part else 0.0
     tn = tension_sigma(model.run, H, p)
-    score = chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + n_params * math.log(max(obs.n_obs, 2))
+    ct = construction_tension(eff)
+    score = (chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + float(ct @ ct)
+             + n_params * math.log(max(obs.n_obs, 2)))
     return chi2_held, score
 
 
@@ -625,31 +649,38 @@ def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
     return base
 
 
-def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool) -> list:
+def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool,
+                 done=()) -> list:
     """Which candidates to refit: the n_refit most promising (a law switch always at the first
     step; at a further step only those predicted to gain NEXT_MIN_GAIN, since a further term
     must gain NONE_GAIN to be kept), and without point times every speed effect once one of
-    them is among them."""
-    order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
+    them is among them. ``done``: candidates refitted already (not again)."""
+    order = sorted((n for n in screen if n not in done), key=lambda n: -screen[n]["predicted_gain"])
     always = [n for n in order if PARAM[n].get("from_measured")] if first else []
     floor = 0.0 if first else NEXT_MIN_GAIN
     names = (always + [n for n in order if screen[n]["predicted_gain"] > floor
                        and n not in always])[:max(n_refit, len(always))]
     # the nuisance alternative: an effect is named only if it beats the construction terms by
     # EFFECT_BURDEN (_ranked), so the best-screened construction term is refitted beside the
-    # effects (added at the first step; at a further step in place of the last effect, which
-    # keeps its cost)
+    # effects: beside them, never in place of one (replacing the second effect at a further step
+    # left a true air drag, screened at 114 beside a slope offset's 120, unrefitted in benchmark
+    # v2 case 4)
     nuisance = [n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor]
     if nuisance and names and not any(EFFECTS[n].construction for n in names):
-        if first or len(names) < 2:
-            names.append(nuisance[0])
-        else:
-            names[-1] = nuisance[0]
+        names.append(nuisance[0])
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):
         # refit them all, so that the verdict can name the group they form
-        names += [n for n in SPEED_EFFECTS if n in cands and n not in names]
+        names += [n for n in SPEED_EFFECTS if n in cands and n not in names and n not in done]
     return names
+
+
+def second_round(screen: dict, fits: dict, n_refit: int, obs: Observations) -> list:
+    """The candidates to refit when none of the first refits gained NONE_GAIN: the next ones the
+    screening predicted to gain it (the screening is linear; see step 5 of the module
+    docstring). A law switch is always refitted in the first round, so none is here."""
+    left = {n: v for n, v in screen.items() if n not in fits and v["predicted_gain"] >= NONE_GAIN}
+    return _refit_names(left, list(left), n_refit, obs, first=False, done=tuple(fits)) if left else []
 
 
 def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int) -> dict:
@@ -833,6 +864,15 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 # provisional: a first term that removes less than half of the excess on its own
                 # is kept while further terms are sought, and judged with them at the end
                 term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per, provisional=max_terms > 1)
+                more = second_round(screen, fits, n_refit, obs) if winner is None and not at_noise else []
+                if more:
+                    log(f"no refit gains {NONE_GAIN:g}: second round, {', '.join(more)} ...")
+                    extra = refit_candidates(model, cur, more, screen, max_sims=max_sims)
+                    if final_config is not None:
+                        rescore_converged(model, list(extra.values()), config=final_config)
+                    fits.update(extra)
+                    term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per,
+                                                  provisional=max_terms > 1)
             if winner is None:
                 steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
                 break
@@ -899,6 +939,10 @@ def attribution_flags(run, steps: list, final: Fit | None) -> list:
         if abs(tn[worst]) > TENSION_FLAG:
             flags.append(f"the fitted snow's {'H' if worst == 'H' else 'p*'} is {tn[worst]:+.1f} sigma from its "
                          "measurement: the terms found may stand in for something the library lacks")
+        for n, z in zip(CONSTRUCTION_PRIOR, construction_tension(final.effects)):
+            if abs(z) > TENSION_FLAG:
+                flags.append(f"{n} is fitted {z:+.1f} sigma from its estimate ({final.values[n][0]:.3g}): "
+                             "it may stand in for something the library lacks")
     return flags
 
 

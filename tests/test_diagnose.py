@@ -447,3 +447,49 @@ def test_a_frame_errors_strength_is_tested_jointly():
     v *= np.linalg.norm(d) / np.linalg.norm(v)
     loose = replace(frame, values={"survey_bias": tuple(v)})
     assert strength_z(loose) < 1.0
+
+
+def test_a_construction_term_is_an_estimate_with_a_prior():
+    """A construction term enters fits and scores as a prior, (value - start) / prior_sd, like
+    the snow's measurements: torsion x1.2 is 2 sd from its estimate (0.8-1.2 typical: a 2-sigma
+    interval), 15 kg of load 1.5 sd; the prior residuals are zero with every term off, and the
+    score of a fit carries their squares (so a torsion x2.07, benchmark v2 case 4, pays 114);
+    beyond TENSION_FLAG sd the verdict is flagged."""
+    from harness.diagnose import (CONSTRUCTION_PRIOR, PARAM, TENSION_FLAG, attribution_flags,
+                                  construction_tension)
+    from ski_fmu.effects import EFFECTS
+    assert set(CONSTRUCTION_PRIOR) == {n for n in EFFECTS if EFFECTS[n].construction} - {"plate_binding"}
+    assert np.all(construction_tension(Effects()) == 0.0)
+    ct = dict(zip(CONSTRUCTION_PRIOR, construction_tension(Effects(torsion=1.2, extra_mass=15.0))))
+    assert ct["torsion"] == pytest.approx(2.0) and ct["extra_mass"] == pytest.approx(1.5)
+    assert sum(v != 0.0 for v in ct.values()) == 2
+    assert float(np.sum(construction_tension(Effects(torsion=2.07)) ** 2)) == pytest.approx(114.5, abs=0.1)
+    for n in CONSTRUCTION_PRIOR:        # half the typical range: bending/torsion 0.8-1.2 -> 0.1
+        assert PARAM[n]["prior_sd"] > 0
+    f = _fit("torsion", 1.0 + (TENSION_FLAG + 0.5) * PARAM["torsion"]["prior_sd"], 50.0)
+    flags = attribution_flags(load_run("XT"), [], f)
+    assert any(fl.startswith("torsion is fitted +3.5 sigma") for fl in flags)
+    assert not any("torsion" in fl for fl in attribution_flags(load_run("XT"), [], _fit("torsion", 1.2, 50.0)))
+
+
+def test_refits_keep_every_promising_effect_and_a_second_round_follows_a_failed_first():
+    """The refit lists: at a further step the two best-screened effects are both refitted and the
+    best construction term beside them (benchmark v2 case 4 had replaced a true air drag, screened
+    at 114, by it); when no first refit gains NONE_GAIN the next candidates screened to gain it
+    are refitted (case 0: a snow gradient screened at 37 gained -7), never one refitted already."""
+    from harness.diagnose import NONE_GAIN, _refit_names, second_round
+    obs = observations(load_run("XT"), shipped_track("XT"))
+    screen = {n: {"predicted_gain": g} for n, g in
+              (("slope_offset", 120.0), ("air_drag", 113.5), ("snow_gradient", 74.6),
+               ("com_lateral", 66.9), ("torsion", 20.0))}
+    obs.sigma_t = 0.036                                 # point times: no speed-effect grouping
+    names = _refit_names(screen, list(screen), 2, obs, first=False)
+    assert names == ["slope_offset", "air_drag", "com_lateral"]
+    first = {n: {"predicted_gain": g} for n, g in
+             (("extra_mass", 38.6), ("snow_gradient", 37.3), ("edge_angle_offset", 20.3),
+              ("torsion", 16.3), ("bend_tail", 12.1), ("camber", 9.8))}
+    fits = {"extra_mass": None, "snow_gradient": None}
+    more = second_round(first, fits, 2, obs)
+    assert more == ["edge_angle_offset", "torsion"]
+    assert all(first[n]["predicted_gain"] >= NONE_GAIN for n in more)
+    assert second_round(first, {n: None for n in first if n != "camber"}, 2, obs) == []
