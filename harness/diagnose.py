@@ -35,11 +35,7 @@ Method
    GROUP_DELTA of each other (the data cannot separate them); without point times, a
    speed-effect winner is grouped with the other speed effects that remove SPEED_SHARE of its
    gain (all three are refitted then: positions and one running time cannot tell drag, speed
-   friction and a slope offset apart); else the winning effect When no refit gains NONE_GAIN,
-   the next candidates the screening predicted to gain it are refitted before the verdict (a
-   second round): the screening is linear, and a snow gradient predicted at 37 gained -7 in
-   benchmark v2 case 0, while the edge-angle offset the survey held, predicted at 20, was never
-   refitted.
+   friction and a slope offset apart); else the winning effect
 6. *Forward selection*: with the first term in the model, steps 3-5 again for the others (each
    candidate refitted together with the terms found so far and the snow, from their fitted
    values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty;
@@ -649,13 +645,12 @@ def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
     return base
 
 
-def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool,
-                 done=()) -> list:
+def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool) -> list:
     """Which candidates to refit: the n_refit most promising (a law switch always at the first
     step; at a further step only those predicted to gain NEXT_MIN_GAIN, since a further term
     must gain NONE_GAIN to be kept), and without point times every speed effect once one of
-    them is among them. ``done``: candidates refitted already (not again)."""
-    order = sorted((n for n in screen if n not in done), key=lambda n: -screen[n]["predicted_gain"])
+    them is among them."""
+    order = sorted(screen, key=lambda n: -screen[n]["predicted_gain"])
     always = [n for n in order if PARAM[n].get("from_measured")] if first else []
     floor = 0.0 if first else NEXT_MIN_GAIN
     names = (always + [n for n in order if screen[n]["predicted_gain"] > floor
@@ -671,16 +666,9 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):
         # refit them all, so that the verdict can name the group they form
-        names += [n for n in SPEED_EFFECTS if n in cands and n not in names and n not in done]
+        names += [n for n in SPEED_EFFECTS if n in cands and n not in names]
     return names
 
-
-def second_round(screen: dict, fits: dict, n_refit: int, obs: Observations) -> list:
-    """The candidates to refit when none of the first refits gained NONE_GAIN: the next ones the
-    screening predicted to gain it (the screening is linear; see step 5 of the module
-    docstring). A law switch is always refitted in the first round, so none is here."""
-    left = {n: v for n, v in screen.items() if n not in fits and v["predicted_gain"] >= NONE_GAIN}
-    return _refit_names(left, list(left), n_refit, obs, first=False, done=tuple(fits)) if left else []
 
 
 def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int) -> dict:
@@ -864,15 +852,6 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
                 # provisional: a first term that removes less than half of the excess on its own
                 # is kept while further terms are sought, and judged with them at the end
                 term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per, provisional=max_terms > 1)
-                more = second_round(screen, fits, n_refit, obs) if winner is None and not at_noise else []
-                if more:
-                    log(f"no refit gains {NONE_GAIN:g}: second round, {', '.join(more)} ...")
-                    extra = refit_candidates(model, cur, more, screen, max_sims=max_sims)
-                    if final_config is not None:
-                        rescore_converged(model, list(extra.values()), config=final_config)
-                    fits.update(extra)
-                    term, note, winner = _verdict(base, fits, at_noise, obs, chi2_per,
-                                                  provisional=max_terms > 1)
             if winner is None:
                 steps.append(dict(screen=screen, fits=fits, term=term, note=note, fit=None))
                 break

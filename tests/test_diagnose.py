@@ -472,24 +472,17 @@ def test_a_construction_term_is_an_estimate_with_a_prior():
     assert not any("torsion" in fl for fl in attribution_flags(load_run("XT"), [], _fit("torsion", 1.2, 50.0)))
 
 
-def test_refits_keep_every_promising_effect_and_a_second_round_follows_a_failed_first():
-    """The refit lists: at a further step the two best-screened effects are both refitted and the
-    best construction term beside them (benchmark v2 case 4 had replaced a true air drag, screened
-    at 114, by it); when no first refit gains NONE_GAIN the next candidates screened to gain it
-    are refitted (case 0: a snow gradient screened at 37 gained -7), never one refitted already."""
-    from harness.diagnose import NONE_GAIN, _refit_names, second_round
+def test_a_further_step_refits_both_best_effects_and_the_nuisance_beside_them():
+    """At a further step the two best-screened effects are both refitted and the best
+    construction term beside them: benchmark v2 case 4 had replaced a true air drag, screened at
+    114 beside a slope offset's 120, by com_lateral."""
+    from harness.diagnose import _refit_names
     obs = observations(load_run("XT"), shipped_track("XT"))
     screen = {n: {"predicted_gain": g} for n, g in
               (("slope_offset", 120.0), ("air_drag", 113.5), ("snow_gradient", 74.6),
                ("com_lateral", 66.9), ("torsion", 20.0))}
     obs.sigma_t = 0.036                                 # point times: no speed-effect grouping
-    names = _refit_names(screen, list(screen), 2, obs, first=False)
-    assert names == ["slope_offset", "air_drag", "com_lateral"]
-    first = {n: {"predicted_gain": g} for n, g in
-             (("extra_mass", 38.6), ("snow_gradient", 37.3), ("edge_angle_offset", 20.3),
-              ("torsion", 16.3), ("bend_tail", 12.1), ("camber", 9.8))}
-    fits = {"extra_mass": None, "snow_gradient": None}
-    more = second_round(first, fits, 2, obs)
-    assert more == ["edge_angle_offset", "torsion"]
-    assert all(first[n]["predicted_gain"] >= NONE_GAIN for n in more)
-    assert second_round(first, {n: None for n in first if n != "camber"}, 2, obs) == []
+    assert _refit_names(screen, list(screen), 2, obs, first=False) == ["slope_offset", "air_drag", "com_lateral"]
+    obs.sigma_t = None                                  # without: every speed effect as well
+    assert _refit_names(screen, list(screen) + ["speed_friction"], 2, obs, first=False) == \
+        ["slope_offset", "air_drag", "com_lateral", "speed_friction"]
