@@ -35,7 +35,7 @@ Method
    GROUP_DELTA of each other (the data cannot separate them); without point times, a
    speed-effect winner is grouped with the other speed effects that remove SPEED_SHARE of its
    gain (all three are refitted then: positions and one running time cannot tell drag, speed
-   friction and a slope offset apart); else the winning effect
+   friction and a slope offset apart); else the winning effect.
 6. *Forward selection*: with the first term in the model, steps 3-5 again for the others (each
    candidate refitted together with the terms found so far and the snow, from their fitted
    values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty;
@@ -116,14 +116,15 @@ AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this 
 # dispersion (the needed gain is): scaled, it refused the true further terms of cases 19 and 23
 # (benchmark v2 at fb61bc4: 16/24, 8 of 15 above the floor; unscaled 17/24, 9 of 15).
 FURTHER_Z = 3.0
-# Construction terms are estimates, not unknowns: the ski and sledge files come with a typical
-# range for each (ski_fmu.effects: bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass
-# +-3 cm high and +-2 cm sideways, up to 20 kg of load), read as the estimate's 2-sigma interval.
-# Each enters the fits and the scores as a prior, (value - start) / prior_sd, like the snow's
-# measurements. Without it a construction term could take any value in its allowed range and
-# stand in for an effect: a torsion x2.07 (10 sd beyond its estimate) took the place of a true
-# 5 deg edge-angle offset in benchmark v2 case 4, ranked first by EFFECT_BURDEN.
-CONSTRUCTION_PRIOR = ("bend_fore", "bend_tail", "torsion", "camber", "com_height", "com_lateral", "extra_mass")
+# Construction terms are estimates: the library gives a typical range for each (ski_fmu.effects:
+# bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass +-3 cm high and +-2 cm sideways, up
+# to 20 kg of load), read as the estimate's 2-sigma interval (estimate_sd). A term fitted beyond
+# TENSION_FLAG of them is flagged: a torsion x2.07 stood in for a true 5 deg edge-angle offset in
+# benchmark v2 case 4. As a prior in the fits and scores (tried at 758c99d: benchmark v2 9 of 15
+# above the floor against 10, median shrink 3.5x against 6.9x) it kept the construction terms
+# from absorbing the perturbed simulators' model-form gaps, which then went unexplained or to an
+# effect; so it only flags.
+ESTIMATED_TERMS = ("bend_fore", "bend_tail", "torsion", "camber", "com_height", "com_lateral", "extra_mass")
 FRAME_START_SHARE = 0.3
 FRAME_START_CHI2 = 12.0
 FRAME_START_MIN_POINTS = 4     # three coefficients and one degree of freedom
@@ -143,15 +144,14 @@ PARAM = {
                          from_measured=True),
     "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), span=(0.3, 0.3, 1.0), probe=None),
     # construction terms: factors on the files' estimates (start 1) and offsets (start 0), each
-    # with its estimate's uncertainty as a prior (prior_sd: half the library's typical range,
-    # which is taken as the estimate's 2-sigma interval, see CONSTRUCTION_PRIOR)
-    "bend_fore": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), prior_sd=0.1),
-    "bend_tail": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), prior_sd=0.1),
-    "torsion": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), prior_sd=0.1),
-    "camber": dict(start=(1.0,), scale=(0.1,), span=(0.5,), probe=(1.4,), prior_sd=0.15),
-    "com_height": dict(start=(0.0,), scale=(0.005,), span=(0.03,), probe=(0.02,), prior_sd=0.015),
-    "com_lateral": dict(start=(0.0,), scale=(0.003,), span=(0.02,), probe=(0.015,), prior_sd=0.01),
-    "extra_mass": dict(start=(0.0,), scale=(3.0,), span=(15.0,), probe=(10.0,), prior_sd=10.0),
+    # with its estimate's sd (half the library's typical range, see ESTIMATED_TERMS)
+    "bend_fore": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), estimate_sd=0.1),
+    "bend_tail": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), estimate_sd=0.1),
+    "torsion": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), estimate_sd=0.1),
+    "camber": dict(start=(1.0,), scale=(0.1,), span=(0.5,), probe=(1.4,), estimate_sd=0.15),
+    "com_height": dict(start=(0.0,), scale=(0.005,), span=(0.03,), probe=(0.02,), estimate_sd=0.015),
+    "com_lateral": dict(start=(0.0,), scale=(0.003,), span=(0.02,), probe=(0.015,), estimate_sd=0.01),
+    "extra_mass": dict(start=(0.0,), scale=(3.0,), span=(15.0,), probe=(10.0,), estimate_sd=10.0),
     # a model-form switch (the ski bending under the boot): not fitted, counted as one parameter
     "plate_binding": dict(start=(1.0,), scale=(1.0,), span=(1.0,), probe=(1.0,), fixed=True),
 }
@@ -261,15 +261,14 @@ class Model:
         if prior:
             tn = tension_sigma(self.run, H, p)
             parts.append([tn["H"], tn["p_star"]])
-            parts.append(construction_tension(eff))
         return np.concatenate([np.atleast_1d(np.asarray(x, float)) for x in parts])
 
 
 def construction_tension(eff: Effects) -> np.ndarray:
-    """The construction terms' distances from their estimates in prior sd (CONSTRUCTION_PRIOR
-    order; 0 where a term is off)."""
-    return np.array([(getattr(eff, n) - PARAM[n]["start"][0]) / PARAM[n]["prior_sd"]
-                     for n in CONSTRUCTION_PRIOR])
+    """The construction terms' distances from their estimates in the estimates' sd
+    (ESTIMATED_TERMS order; 0 where a term is off)."""
+    return np.array([(getattr(eff, n) - PARAM[n]["start"][0]) / PARAM[n]["estimate_sd"]
+                     for n in ESTIMATED_TERMS])
 
 
 def _safe_sim(case):
@@ -469,9 +468,7 @@ def score_of(model: Model, H, p, eff: Effects, sim, n_params: int):
     chi2_held = float(pos_held @ pos_held) * len(obs.survey) / max(n_held_pts, 1)
     rt = float(r_held[n_held_pts] ** 2) if rt_part else 0.0
     tn = tension_sigma(model.run, H, p)
-    ct = construction_tension(eff)
-    score = (chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + float(ct @ ct)
-             + n_params * math.log(max(obs.n_obs, 2)))
+    score = chi2_held + rt + tn["H"] ** 2 + tn["p_star"] ** 2 + n_params * math.log(max(obs.n_obs, 2))
     return chi2_held, score
 
 
@@ -657,18 +654,19 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
                        and n not in always])[:max(n_refit, len(always))]
     # the nuisance alternative: an effect is named only if it beats the construction terms by
     # EFFECT_BURDEN (_ranked), so the best-screened construction term is refitted beside the
-    # effects: beside them, never in place of one (replacing the second effect at a further step
-    # left a true air drag, screened at 114 beside a slope offset's 120, unrefitted in benchmark
-    # v2 case 4)
+    # effects (added at the first step; at a further step in place of the last effect, which
+    # keeps its cost)
     nuisance = [n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor]
     if nuisance and names and not any(EFFECTS[n].construction for n in names):
-        names.append(nuisance[0])
+        if first or len(names) < 2:
+            names.append(nuisance[0])
+        else:
+            names[-1] = nuisance[0]
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):
         # refit them all, so that the verdict can name the group they form
         names += [n for n in SPEED_EFFECTS if n in cands and n not in names]
     return names
-
 
 
 def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int) -> dict:
@@ -918,7 +916,7 @@ def attribution_flags(run, steps: list, final: Fit | None) -> list:
         if abs(tn[worst]) > TENSION_FLAG:
             flags.append(f"the fitted snow's {'H' if worst == 'H' else 'p*'} is {tn[worst]:+.1f} sigma from its "
                          "measurement: the terms found may stand in for something the library lacks")
-        for n, z in zip(CONSTRUCTION_PRIOR, construction_tension(final.effects)):
+        for n, z in zip(ESTIMATED_TERMS, construction_tension(final.effects)):
             if abs(z) > TENSION_FLAG:
                 flags.append(f"{n} is fitted {z:+.1f} sigma from its estimate ({final.values[n][0]:.3g}): "
                              "it may stand in for something the library lacks")

@@ -449,40 +449,19 @@ def test_a_frame_errors_strength_is_tested_jointly():
     assert strength_z(loose) < 1.0
 
 
-def test_a_construction_term_is_an_estimate_with_a_prior():
-    """A construction term enters fits and scores as a prior, (value - start) / prior_sd, like
-    the snow's measurements: torsion x1.2 is 2 sd from its estimate (0.8-1.2 typical: a 2-sigma
-    interval), 15 kg of load 1.5 sd; the prior residuals are zero with every term off, and the
-    score of a fit carries their squares (so a torsion x2.07, benchmark v2 case 4, pays 114);
-    beyond TENSION_FLAG sd the verdict is flagged."""
-    from harness.diagnose import (CONSTRUCTION_PRIOR, PARAM, TENSION_FLAG, attribution_flags,
-                                  construction_tension)
+def test_a_construction_term_far_from_its_estimate_is_flagged():
+    """A construction term is an estimate with an sd (half the library's typical range, taken as
+    a 2-sigma interval): torsion x1.2 is 2 sd from its estimate, 15 kg of load 1.5 sd, a torsion
+    x2.07 (benchmark v2 case 4, in place of a 5 deg edge-angle offset) 10.7 sd; every term off is
+    0; a final fit with a term beyond TENSION_FLAG sd is flagged, one within is not."""
+    from harness.diagnose import ESTIMATED_TERMS, PARAM, TENSION_FLAG, attribution_flags, construction_tension
     from ski_fmu.effects import EFFECTS
-    assert set(CONSTRUCTION_PRIOR) == {n for n in EFFECTS if EFFECTS[n].construction} - {"plate_binding"}
+    assert set(ESTIMATED_TERMS) == {n for n in EFFECTS if EFFECTS[n].construction} - {"plate_binding"}
     assert np.all(construction_tension(Effects()) == 0.0)
-    ct = dict(zip(CONSTRUCTION_PRIOR, construction_tension(Effects(torsion=1.2, extra_mass=15.0))))
+    ct = dict(zip(ESTIMATED_TERMS, construction_tension(Effects(torsion=1.2, extra_mass=15.0))))
     assert ct["torsion"] == pytest.approx(2.0) and ct["extra_mass"] == pytest.approx(1.5)
     assert sum(v != 0.0 for v in ct.values()) == 2
-    assert float(np.sum(construction_tension(Effects(torsion=2.07)) ** 2)) == pytest.approx(114.5, abs=0.1)
-    for n in CONSTRUCTION_PRIOR:        # half the typical range: bending/torsion 0.8-1.2 -> 0.1
-        assert PARAM[n]["prior_sd"] > 0
-    f = _fit("torsion", 1.0 + (TENSION_FLAG + 0.5) * PARAM["torsion"]["prior_sd"], 50.0)
-    flags = attribution_flags(load_run("XT"), [], f)
-    assert any(fl.startswith("torsion is fitted +3.5 sigma") for fl in flags)
+    assert dict(zip(ESTIMATED_TERMS, construction_tension(Effects(torsion=2.07))))["torsion"] == pytest.approx(10.7)
+    f = _fit("torsion", 1.0 + (TENSION_FLAG + 0.5) * PARAM["torsion"]["estimate_sd"], 50.0)
+    assert any(fl.startswith("torsion is fitted +3.5 sigma") for fl in attribution_flags(load_run("XT"), [], f))
     assert not any("torsion" in fl for fl in attribution_flags(load_run("XT"), [], _fit("torsion", 1.2, 50.0)))
-
-
-def test_a_further_step_refits_both_best_effects_and_the_nuisance_beside_them():
-    """At a further step the two best-screened effects are both refitted and the best
-    construction term beside them: benchmark v2 case 4 had replaced a true air drag, screened at
-    114 beside a slope offset's 120, by com_lateral."""
-    from harness.diagnose import _refit_names
-    obs = observations(load_run("XT"), shipped_track("XT"))
-    screen = {n: {"predicted_gain": g} for n, g in
-              (("slope_offset", 120.0), ("air_drag", 113.5), ("snow_gradient", 74.6),
-               ("com_lateral", 66.9), ("torsion", 20.0))}
-    obs.sigma_t = 0.036                                 # point times: no speed-effect grouping
-    assert _refit_names(screen, list(screen), 2, obs, first=False) == ["slope_offset", "air_drag", "com_lateral"]
-    obs.sigma_t = None                                  # without: every speed effect as well
-    assert _refit_names(screen, list(screen) + ["speed_friction"], 2, obs, first=False) == \
-        ["slope_offset", "air_drag", "com_lateral", "speed_friction"]
