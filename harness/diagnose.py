@@ -116,12 +116,19 @@ AT_LIMIT = 0.01          # share of a term's allowed range: a fitted value this 
 # dispersion (the needed gain is): scaled, it refused the true further terms of cases 19 and 23
 # (benchmark v2 at fb61bc4: 16/24, 8 of 15 above the floor; unscaled 17/24, 9 of 15).
 FURTHER_Z = 3.0
+# At a further step the current model is refitted beside the candidates, from its own point with
+# their budget (its continuation). Every fit stops at its budget, so a candidate's gain holds the
+# snow's and the earlier terms' further convergence as well as its own effect: in benchmark v2 a
+# bend_fore moving 2.1 of its sd gained 123 in score (case 4), a com_lateral at 0.1 sd 188
+# (case 23), where a linear model gives z^2 (4.5). Where the continuation scores better it
+# replaces the current model, and a further term must gain its NONE_GAIN against that.
+CONTINUED = "(continued)"
 # Construction terms are estimates: the library gives a typical range for each (ski_fmu.effects:
 # bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass +-3 cm high and +-2 cm sideways, up
 # to 20 kg of load), read as the estimate's 2-sigma interval (estimate_sd). A term fitted beyond
 # TENSION_FLAG of them is flagged: a torsion x2.07 stood in for a true 5 deg edge-angle offset in
 # benchmark v2 case 4. As a prior in the fits and scores (tried at 758c99d: benchmark v2 9 of 15
-# above the floor against 10, median shrink 3.5x against 6.9x) it kept the construction terms
+# above the floor against 10, median shrink 2.8x against 6.9x) it kept the construction terms
 # from absorbing the perturbed simulators' model-form gaps, which then went unexplained or to an
 # effect; so it only flags.
 ESTIMATED_TERMS = ("bend_fore", "bend_tail", "torsion", "camber", "com_height", "com_lateral", "extra_mass")
@@ -669,12 +676,18 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
     return names
 
 
-def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int) -> dict:
+def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int,
+                     continuation: bool = False) -> dict:
     """Each candidate refitted together with the terms of ``cur`` and the snow, from their fitted
     values and the screening's estimate, side by side in the pool (one refit per worker: a fit's
-    own Jacobian columns would keep only some of the cores busy). {name: Fit}."""
+    own Jacobian columns would keep only some of the cores busy). {name: Fit}; with
+    ``continuation`` also cur's own terms refitted from its point with the same budget, under the
+    key CONTINUED (the reference a further term's gain is taken against, see select_terms)."""
     run, obs = model.run, model.obs
     args = {}
+    if continuation:
+        args[CONTINUED] = (run, model.law, obs, model.config, cur.terms, cur.H, cur.p_star,
+                           dict(cur.values), max_sims, None)
     for n in names:
         H0, p0 = cur.H, cur.p_star
         theta0 = dict(cur.values)
@@ -689,7 +702,7 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
             fallback = dict(cur.values)
             fallback[n] = tuple(PARAM[n]["start"])
         args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims, fallback)
-    if model.pool is not None and len(names) > 1:
+    if model.pool is not None and len(args) > 1:
         futs = {n: model.pool.submit(_refit_job, *a) for n, a in args.items()}
         done = {n: f.result() for n, f in futs.items()}
     else:
@@ -839,9 +852,18 @@ def select_terms(model: Model, base: Fit, cands, screen0: dict, *, n_refit: int,
             break
         log(f"refits: {', '.join(names)} ...")
         fits = refit_candidates(model, cur, names, screen,
-                                max_sims=max_sims if first else min(max_sims, NEXT_SIMS))
+                                max_sims=max_sims if first else min(max_sims, NEXT_SIMS),
+                                continuation=not first)
         if final_config is not None:
             rescore_converged(model, list(fits.values()), config=final_config)
+        cont = fits.pop(CONTINUED, None)
+        if cont is not None and cont.score < cur.score:
+            # the current model itself was not converged: its continuation replaces it, and
+            # every candidate's gain is taken against that (see CONTINUED)
+            log(f"{' + '.join(cur.terms)} continued: score {cur.score:.1f} -> {cont.score:.1f}")
+            steps[-1]["fit"] = cont
+            steps[-1]["continued_from_score"] = cur.score
+            cur = cont
         if first:
             law = _law_first(base, fits, at_noise)
             if law is not None:
@@ -1048,6 +1070,7 @@ def _document(run, survey, baseline, model, base, steps, final, same_snow, confi
         m = _metrics(f, survey)
         waterfall.append({
             "terms": list(f.terms), "added": st["term"], "kept": not unexplained, "score": f.score,
+            "score_before_continuation": st.get("continued_from_score"),
             "max_deviation_m": m["max_deviation_m"], "rms_m": m["rms_m"],
             "heldout_rms_m": _heldout_rms(f, model), "run_time_error_s": m["run_time_error_s"],
             "time_rms_s": m["time_rms_s"],

@@ -465,3 +465,43 @@ def test_a_construction_term_far_from_its_estimate_is_flagged():
     f = _fit("torsion", 1.0 + (TENSION_FLAG + 0.5) * PARAM["torsion"]["estimate_sd"], 50.0)
     assert any(fl.startswith("torsion is fitted +3.5 sigma") for fl in attribution_flags(load_run("XT"), [], f))
     assert not any("torsion" in fl for fl in attribution_flags(load_run("XT"), [], _fit("torsion", 1.2, 50.0)))
+
+
+def test_a_further_terms_gain_is_taken_against_the_current_models_continuation(monkeypatch):
+    """Forward selection with stubbed refits: a further term scoring 195 beside a current model
+    at 300 gains 105, but when that model's own continuation (same budget, no new term) reaches
+    200 the gain is 5, short of NONE_GAIN: the term is refused and the continuation replaces the
+    current model in the waterfall. With a continuation at 290 the term gains 95 and is kept."""
+    from types import SimpleNamespace
+    import harness.diagnose as dg
+
+    def fit(terms, score):
+        return dg.Fit(terms=tuple(terms), values={t: tuple(dg.PARAM[t]["start"][:1]) if t != "air_drag" else (0.3,)
+                                                  for t in terms},
+                      H=1e8, p_star=1e5, chi2_fit=score, chi2_held=score, score=score, n_params=2 + len(terms), sims=0)
+
+    def run(cont_score):
+        def refits(model, cur, names, screen, *, max_sims, continuation=False):
+            if not cur.terms:
+                return {"air_drag": fit(["air_drag"], 300.0)}
+            out = {"slope_offset": fit(["air_drag", "slope_offset"], 195.0)}
+            if continuation:
+                out[dg.CONTINUED] = fit(["air_drag"], cont_score)
+            return out
+        monkeypatch.setattr(dg, "refit_candidates", refits)
+        monkeypatch.setattr(dg, "_screen", lambda model, cur, cands: {
+            "slope_offset": {"predicted_gain": 100.0, "theta": (0.5,)}})
+        model = SimpleNamespace(obs=SimpleNamespace(n_obs=40, sigma_t=0.036))
+        base = fit([], 1000.0)
+        screen0 = {"air_drag": {"predicted_gain": 500.0, "theta": (0.3,)}}
+        return dg.select_terms(model, base, ["air_drag", "slope_offset"], screen0, n_refit=2, max_sims=10,
+                               max_terms=2, final_config=None, at_noise=False, chi2_per=25.0, log=print)
+
+    steps = run(200.0)
+    assert steps[0]["term"] == "air_drag" and steps[0]["fit"].score == 200.0
+    assert steps[0]["continued_from_score"] == 300.0
+    assert steps[1]["term"] is None and "+5.0" in steps[1]["note"]
+    steps = run(290.0)
+    assert [st["term"] for st in steps] == ["air_drag", "slope_offset"] and steps[0]["fit"].score == 290.0
+    steps = run(350.0)                                   # a worse continuation changes nothing
+    assert steps[0]["fit"].score == 300.0 and "continued_from_score" not in steps[0]
