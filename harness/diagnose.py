@@ -38,8 +38,9 @@ Method
    friction and a slope offset apart); else the winning effect.
 6. *Forward selection*: with the first term in the model, steps 3-5 again for the others (each
    candidate refitted together with the terms found so far and the snow, from their fitted
-   values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty;
-   at most MAX_TERMS terms. The verdict is then the ordered list of the terms found, and the
+   values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty
+   against the current model or, where that scores better, its continuation (the current model
+   refitted beside the candidates with their budget: CONTINUED); at most MAX_TERMS terms. The verdict is then the ordered list of the terms found, and the
    ``waterfall`` the gap after each (baseline -> +A -> +A+B). Every fitted strength carries its
    standard deviation from the fit's Jacobian, (J^T J)^-1 of the whitened residual (a linear
    estimate: where the track responds non-linearly, as near a grip loss, take it as a scale).
