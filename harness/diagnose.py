@@ -40,10 +40,11 @@ Method
    candidate refitted together with the terms found so far and the snow, from their fitted
    values), and a further term is kept when it gains NONE_GAIN in score beyond its own penalty
    against the current model or, where that scores better, its continuation (the current model
-   refitted beside the candidates with their budget: CONTINUED); at most MAX_TERMS terms. The verdict is then the ordered list of the terms found, and the
-   ``waterfall`` the gap after each (baseline -> +A -> +A+B). Every fitted strength carries its
-   standard deviation from the fit's Jacobian, (J^T J)^-1 of the whitened residual (a linear
-   estimate: where the track responds non-linearly, as near a grip loss, take it as a scale).
+   refitted beside the candidates with their budget: CONTINUED); at most MAX_TERMS terms. The
+   verdict is then the ordered list of the terms found, and the ``waterfall`` the gap after
+   each (baseline -> +A -> +A+B). Every fitted strength carries its standard deviation from
+   the fit's Jacobian, (J^T J)^-1 of the whitened residual (a linear estimate: where the track
+   responds non-linearly, as near a grip loss, take it as a scale).
 
 The library holds physics effects, construction terms (the ski's bending and torsion scales,
 camber, the sledge's load and centre of mass: what our ski and sledge files only estimate) and a
@@ -124,15 +125,6 @@ FURTHER_Z = 3.0
 # (case 23), where a linear model gives z^2 (4.5). Where the continuation scores better it
 # replaces the current model, and a further term must gain its NONE_GAIN against that.
 CONTINUED = "(continued)"
-# Construction terms are estimates: the library gives a typical range for each (ski_fmu.effects:
-# bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass +-3 cm high and +-2 cm sideways, up
-# to 20 kg of load), read as the estimate's 2-sigma interval (estimate_sd). A term fitted beyond
-# TENSION_FLAG of them is flagged: a torsion x2.07 stood in for a true 5 deg edge-angle offset in
-# benchmark v2 case 4. As a prior in the fits and scores (tried at 758c99d: benchmark v2 9 of 15
-# above the floor against 10, median shrink 2.8x against 6.9x) it kept the construction terms
-# from absorbing the perturbed simulators' model-form gaps, which then went unexplained or to an
-# effect; so it only flags.
-ESTIMATED_TERMS = ("bend_fore", "bend_tail", "torsion", "camber", "com_height", "com_lateral", "extra_mass")
 FRAME_START_SHARE = 0.3
 FRAME_START_CHI2 = 12.0
 FRAME_START_MIN_POINTS = 4     # three coefficients and one degree of freedom
@@ -152,7 +144,7 @@ PARAM = {
                          from_measured=True),
     "survey_bias": dict(start=(0.0, 0.0, 0.0), scale=(0.1, 0.1, 0.3), span=(0.3, 0.3, 1.0), probe=None),
     # construction terms: factors on the files' estimates (start 1) and offsets (start 0), each
-    # with its estimate's sd (half the library's typical range, see ESTIMATED_TERMS)
+    # with its estimate's sd (half the library's typical range, see ESTIMATED_TERMS below)
     "bend_fore": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), estimate_sd=0.1),
     "bend_tail": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), estimate_sd=0.1),
     "torsion": dict(start=(1.0,), scale=(0.05,), span=(0.3,), probe=(1.2,), estimate_sd=0.1),
@@ -163,6 +155,15 @@ PARAM = {
     # a model-form switch (the ski bending under the boot): not fitted, counted as one parameter
     "plate_binding": dict(start=(1.0,), scale=(1.0,), span=(1.0,), probe=(1.0,), fixed=True),
 }
+# Construction terms are estimates: the library gives a typical range for each (ski_fmu.effects:
+# bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass +-3 cm high and +-2 cm sideways, up
+# to 20 kg of load), read as the estimate's 2-sigma interval (estimate_sd). A term fitted beyond
+# TENSION_FLAG of them is flagged: a torsion x2.07 stood in for a true 5 deg edge-angle offset in
+# benchmark v2 case 4. As a prior in the fits and scores (tried at 758c99d: benchmark v2 9 of 15
+# above the floor against 10, median shrink 2.8x against 6.9x) it kept the construction terms
+# from absorbing the perturbed simulators' model-form gaps, which then went unexplained or to an
+# effect; so it only flags.
+ESTIMATED_TERMS = tuple(n for n, info in PARAM.items() if "estimate_sd" in info)
 
 
 class DiagnosisError(ValueError):
