@@ -31,8 +31,10 @@ Method
    chi^2 of the run time + the snow's tension^2 + k ln(N) (a BIC-like penalty per parameter).
 5. *Verdict* of the first term: ``none`` when the baseline is at noise level (or no candidate
    gains NONE_GAIN and the residual is near it); ``unexplained`` when the best candidate removes
-   less than half of the excess chi^2; a group of candidates when their scores are within
-   GROUP_DELTA of each other (the data cannot separate them); without point times, a
+   less than half of the excess chi^2; the winner by rank_key (the score, plus EFFECT_BURDEN for
+   an effect, plus a construction term's squared distance from its estimate); a group of
+   candidates when their scores are within GROUP_DELTA of each other either way (the data
+   cannot separate them); without point times, a
    speed-effect winner is grouped with the other speed effects that remove SPEED_SHARE of its
    gain (all three are refitted then: positions and one running time cannot tell drag, speed
    friction and a slope offset apart); else the winning effect.
@@ -158,11 +160,11 @@ PARAM = {
 # Construction terms are estimates: the library gives a typical range for each (ski_fmu.effects:
 # bending and torsion 0.8-1.2, camber 0.7-1.3, centre of mass +-3 cm high and +-2 cm sideways, up
 # to 20 kg of load), read as the estimate's 2-sigma interval (estimate_sd). A term fitted beyond
-# TENSION_FLAG of them is flagged: a torsion x2.07 stood in for a true 5 deg edge-angle offset in
+# TENSION_FLAG of them is flagged: a torsion x2.07 stood in for a true 3 deg edge-angle offset in
 # benchmark v2 case 4. As a prior in the fits and scores (tried at 758c99d: benchmark v2 9 of 15
 # above the floor against 10, median shrink 2.8x against 6.9x) it kept the construction terms
 # from absorbing the perturbed simulators' model-form gaps, which then went unexplained or to an
-# effect; so it only flags.
+# effect; so it only flags, and orders the candidates (rank_key).
 ESTIMATED_TERMS = tuple(n for n, info in PARAM.items() if "estimate_sd" in info)
 
 
@@ -431,8 +433,8 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
                 c = cov[np.ix_(idx, idx)] * np.outer(scale[idx], scale[idx])
                 blocks[name] = tuple(tuple(float(v) for v in row) for row in c)
     n_params = 2 + sum(len(EFFECTS[n].params) for n in terms)
-    n_pos = int(fitmask.sum())          # the residual's first entries (Model.residual)
     chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
+    n_pos = int(fitmask.sum())          # the residual's first entries (Model.residual)
     return Fit(terms=terms, values=values, H=H, p_star=p, chi2_fit=res.cost, chi2_held=chi2_held,
                score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
                sd={n: tuple(v) for n, v in sd.items()}, cov=blocks,
@@ -743,9 +745,22 @@ def _ranked(fits: dict) -> list:
     gradient of 0.50 per 10 m, its range's end, on a survey holding none). An effect is ranked
     behind a construction term unless it scores EFFECT_BURDEN better: the ski and sledge files
     are estimates, so a construction term's value is expected to be off, while naming an effect
-    is a claim (scores are chi^2 + k ln N, so 10 is a likelihood ratio of e^5, about 150)."""
+    is a claim (scores are chi^2 + k ln N, so 10 is a likelihood ratio of e^5, about 150); by less
+    where the construction value is fitted far from its estimate (rank_key)."""
     ok = [f for f in fits.values() if not at_limit(f)]
-    return sorted(ok, key=lambda f: f.score + (0.0 if EFFECTS[f.effect].construction else EFFECT_BURDEN))
+    return sorted(ok, key=rank_key)
+
+
+def rank_key(fit: Fit) -> float:
+    """What the ranking of the refits at one step sorts by: the score, plus EFFECT_BURDEN if the
+    added term is an effect, plus the construction terms' squared distances from their estimates
+    (their prior's -2 ln density up to a constant, in the score's units). The fits themselves are
+    not held near the estimates (tried at 758c99d: the construction terms then no longer take up
+    the perturbed simulators' model-form gaps), but a construction value fitted several sd off is
+    as much a claim as an effect: benchmark v2 case 4 took a torsion x2.07 (10.7 sd, score 258)
+    over its true edge-angle offset (3.0 deg, fitted 5.0 at a score of 310)."""
+    burden = 0.0 if EFFECTS[fit.effect].construction else EFFECT_BURDEN
+    return fit.score + burden + float(np.sum(construction_tension(fit.effects) ** 2))
 
 
 def strength_z(fit: Fit) -> float:
@@ -822,7 +837,10 @@ def _term(best: Fit, ranked: list, cur_score: float, obs: Observations) -> tuple
     # refits' own error: those that remove nearly as much as the winner (SPEED_SHARE of its
     # gain) join its group
     speed = not obs.sigma_t and best.effect in SPEED_EFFECTS
-    group = [f.effect for f in ranked if f.score - best.score < GROUP_DELTA
+    # within GROUP_DELTA either way: a candidate ranked behind the winner (by the burden or its
+    # estimate's tension, rank_key) that fits better by more is separated by the data, and a
+    # flag reports it (attribution_flags)
+    group = [f.effect for f in ranked if abs(f.score - best.score) < GROUP_DELTA
              or (speed and f.effect in SPEED_EFFECTS and cur_score - f.score >= SPEED_SHARE * gain)][:limit]
     if len(group) > 1:
         return group, "the data cannot separate " + ", ".join(group) + "; " + separating_measurement(group)
@@ -933,7 +951,15 @@ def attribution_flags(run, steps: list, final: Fit | None) -> list:
         close = [(f.effect, f.score - win.score) for f in st["fits"].values()
                  if f.effect not in named and f.score - win.score < CLOSE_DELTA]
         for name, d in sorted(close, key=lambda x: x[1]):
-            flags.append(f"{win.effect}: {name} fits nearly as well (score +{d:.1f})")
+            if d < 0:
+                f = st["fits"][name]
+                why = ("it ends at its range's limit" if at_limit(f) else
+                       f"an effect must beat a construction term by {EFFECT_BURDEN:g}, and a construction "
+                       "value pays its squared distance from its estimate" if rank_key(f) > rank_key(win) else
+                       "the selection's rules (a law first, a further term's Wald test) did not keep it")
+                flags.append(f"{win.effect}: {name} fits better (score {d:+.1f}) but is not named: {why}")
+            else:
+                flags.append(f"{win.effect}: {name} fits nearly as well (score +{d:.1f})")
     if final is not None:
         tn = tension_sigma(run, final.H, final.p_star)
         worst = max(tn, key=lambda k: abs(tn[k]))

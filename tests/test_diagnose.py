@@ -354,6 +354,38 @@ def test_a_term_at_its_range_limit_cannot_win_and_an_effect_must_beat_constructi
     assert [f.effect for f in _ranked({"t": tors, "e": far})] == ["edge_angle_offset", "torsion"]
 
 
+def test_a_construction_value_far_from_its_estimate_loses_its_advantage_over_an_effect():
+    """The ranking adds a construction term's squared distance from its estimate (the Gaussian
+    prior's -2 ln density): benchmark v2 case 4's torsion x2.07 (10.7 sd, score 258) is ranked
+    behind the true edge-angle offset (score 310); the same score at x1.2 (2 sd) still wins, and
+    the key of an effect is its score plus EFFECT_BURDEN."""
+    from harness.diagnose import EFFECT_BURDEN, PARAM, _ranked, rank_key
+    z = (2.0713 - 1.0) / PARAM["torsion"]["estimate_sd"]
+    far_tors = _fit("torsion", 2.0713, 258.0)
+    assert rank_key(far_tors) == pytest.approx(258.0 + z * z)
+    edge = _fit("edge_angle_offset", 5.02, 310.4)
+    assert rank_key(edge) == pytest.approx(310.4 + EFFECT_BURDEN)
+    assert [f.effect for f in _ranked({"t": far_tors, "e": edge})] == ["edge_angle_offset", "torsion"]
+    near_tors = _fit("torsion", 1.2, 258.0)
+    assert [f.effect for f in _ranked({"t": near_tors, "e": edge})] == ["torsion", "edge_angle_offset"]
+    # the data separate them (torsion fits better by 52, beyond GROUP_DELTA either way): the
+    # winner is named alone, not grouped with the better-fitting term ranked behind it
+    from types import SimpleNamespace as NS
+    from harness.diagnose import _term
+    ranked = _ranked({"t": far_tors, "e": edge})
+    assert _term(ranked[0], ranked, 600.0, NS(sigma_t=0.03)) == ("edge_angle_offset", "")
+    close = _fit("torsion", 2.0713, 306.0)
+    ranked = _ranked({"t": close, "e": edge})
+    assert _term(ranked[0], ranked, 600.0, NS(sigma_t=0.03))[0] == ["edge_angle_offset", "torsion"]
+    # the report says why the better-fitting torsion is not named
+    from harness.diagnose import attribution_flags
+    flags = attribution_flags("XT", [dict(fit=edge, term="edge_angle_offset",
+                                          fits={"edge_angle_offset": edge, "torsion": far_tors})], None)
+    assert flags == ["edge_angle_offset: torsion fits better (score -52.4) but is not named: an effect "
+                     "must beat a construction term by 10, and a construction value pays its squared "
+                     "distance from its estimate"]
+
+
 def test_a_further_term_must_pay_for_the_misfit_it_leaves():
     """The further-term rule is an F-test's scaling: a fit that leaves chi^2 at the noise (per
     degree of freedom 0.8) needs NONE_GAIN; one that leaves a structured misfit of 2.5 times the
