@@ -433,8 +433,8 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
                 c = cov[np.ix_(idx, idx)] * np.outer(scale[idx], scale[idx])
                 blocks[name] = tuple(tuple(float(v) for v in row) for row in c)
     n_params = 2 + sum(len(EFFECTS[n].params) for n in terms)
-    chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
     n_pos = int(fitmask.sum())          # the residual's first entries (Model.residual)
+    chi2_held, total = score_of(model, H, p, eff, sim, n_params) if score else (math.nan, math.nan)
     return Fit(terms=terms, values=values, H=H, p_star=p, chi2_fit=res.cost, chi2_held=chi2_held,
                score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
                sd={n: tuple(v) for n, v in sd.items()}, cov=blocks,

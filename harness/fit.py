@@ -131,9 +131,6 @@ class SnowFit:
         return d
 
 
-BROYDEN_RESTARTS = 3     # least_squares_fit: restarts on differences after a stop on a secant Jacobian
-
-
 class Budget(Exception):
     """Raised by a fit's evaluation when its simulation budget is spent (the best point seen is
     returned)."""
@@ -148,9 +145,8 @@ class LsqResult:
     cost: float                  # r . r at x
     r: np.ndarray
     payload: object
-    J: np.ndarray | None         # d r / d x (forward differences, or their Broyden update) at x,
-                                 # or at the iterate nearest to x when none was taken at x; None
-                                 # if none was taken at all
+    J: np.ndarray | None         # d r / d x (forward differences) at x, or at the iterate nearest
+                                 # to x when none was taken at x; None if none was taken at all
     message: str
     budget_spent: bool
 
@@ -168,7 +164,7 @@ class LsqResult:
 
 
 def least_squares_fit(evaluate_many, x0, lo, hi, steps, *, ftol=1e-3, xtol=1e-3, gtol=1e-8,
-                      max_nfev=None, broyden: int = 0) -> LsqResult:
+                      max_nfev=None) -> LsqResult:
     """The one least-squares loop of the fits (the snow fits of reproduce and the diagnosis's
     fits of snow and effects): scipy's trust-region reflective method on a residual that is a
     simulated track, with forward differences of ``steps`` (towards the inside of the bounds:
@@ -176,27 +172,14 @@ def least_squares_fit(evaluate_many, x0, lo, hi, steps, *, ftol=1e-3, xtol=1e-3,
 
     ``evaluate_many(xs)`` returns ``[(r, payload), ...]`` for a list of points (a point and its
     Jacobian columns come together, so that a caller can simulate them side by side); it raises
-    :class:`Budget` when the simulation budget is spent. Returns the best point seen.
-
-    ``broyden`` > 0: at an accepted point the Jacobian is the previous one with Broyden's rank-1
-    update along the step just taken (the secant condition J s = r_new - r_old: no simulation)
-    instead of new differences, at most ``broyden`` times in a row, and never after a rejected
-    trial step (its model was poor: differences again). A forward-difference Jacobian costs one
-    simulation per parameter, a secant one none, so a fit on a budget takes several times as many
-    steps (a 10-simulation fit of H, p* and one term: 2 steps with differences, 5 with
-    updates)."""
+    :class:`Budget` when the simulation budget is spent. Returns the best point seen."""
     from scipy.optimize import least_squares
     lo, hi, steps = (np.asarray(a, float) for a in (lo, hi, steps))
     best: dict = {}
     jacobians: dict = {}
-    last: dict = {}                      # the previous Jacobian: x, r, J, updates in a row
-    n_eval = [0]
-    recent: dict = {}                    # the point evaluated last and its residual
 
     def many(xs):
         out = evaluate_many(xs)
-        n_eval[0] += len(xs)
-        recent.update(x=np.array(xs[-1], float), r=out[-1][0])
         for x, (r, payload) in zip(xs, out):
             cost = float(r @ r)
             if not best or cost < best["cost"]:
@@ -208,18 +191,6 @@ def least_squares_fit(evaluate_many, x0, lo, hi, steps, *, ftol=1e-3, xtol=1e-3,
 
     def jac(x):
         x = np.array(x, float)
-        # the previous Jacobian updated along the step (its residual is the last one simulated:
-        # scipy asks for the Jacobian at a point it has just evaluated and accepted); only when
-        # that step was the one trial since (no rejection) and the run of updates is short
-        if broyden and last and last["updates"] < broyden and n_eval[0] == last["n_eval"] + 1 \
-                and np.array_equal(recent["x"], x):
-            dx = x - last["x"]
-            dd = float(dx @ dx)
-            if dd > 0.0:
-                J = last["J"] + np.outer(recent["r"] - last["r"] - last["J"] @ dx, dx) / dd
-                last.update(x=x, r=recent["r"], J=J, updates=last["updates"] + 1, n_eval=n_eval[0])
-                jacobians[x.tobytes()] = J
-                return J
         xs = [x]
         h = np.where(x + steps <= hi, steps, -steps)
         for k in range(len(x)):
@@ -231,25 +202,13 @@ def least_squares_fit(evaluate_many, x0, lo, hi, steps, *, ftol=1e-3, xtol=1e-3,
         for k in range(len(x)):
             J[:, k] = (rs[k + 1] - rs[0]) / h[k]
         jacobians[x.tobytes()] = J
-        last.update(x=x, r=rs[0], J=J, updates=0, n_eval=n_eval[0])
         return J
 
     spent = False
-    start = np.asarray(x0, float)
     try:
-        for _ in range(BROYDEN_RESTARTS + 1):
-            sol = least_squares(fun, start, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0,
-                                ftol=ftol, xtol=xtol, gtol=gtol, max_nfev=max_nfev)
-            message = sol.message
-            # scipy shrinks its trust region on the Jacobian it has until a step succeeds, and
-            # stops when the region is below xtol: with a secant Jacobian that can be a poor
-            # model's end, not the optimum's (a Broyden fit stopped after 13 of 20 simulations
-            # at its start in benchmark v2 case 4). So it may stop only on differences: from its
-            # best point, with differences there, once more
-            if not (broyden and last and last["updates"] > 0):
-                break
-            start = np.clip(best["x"], lo, hi)
-            last.clear()
+        sol = least_squares(fun, np.asarray(x0, float), jac=jac, bounds=(lo, hi), method="trf",
+                            x_scale=1.0, ftol=ftol, xtol=xtol, gtol=gtol, max_nfev=max_nfev)
+        message = sol.message
     except Budget as exc:
         message, spent = str(exc) or "stopped at the simulation budget (best point returned)", True
     x = best["x"]

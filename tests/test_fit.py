@@ -140,37 +140,3 @@ def test_the_fits_one_least_squares_loop_on_a_linear_model():
         return out
     res = fitmod.least_squares_fit(short, np.zeros(3), [-10.0] * 3, [10.0] * 3, [1e-3] * 3)
     assert res.budget_spent and res.message == "five evaluations" and res.cost == min(costs)
-
-
-def test_broyden_updates_take_more_steps_on_the_same_budget():
-    """The diagnosis's fits take Broyden's secant updates between difference Jacobians
-    (``broyden``). On a linear residual the update leaves an exact Jacobian exact (J s = dr), so
-    the solution and (A^T A)^-1 are those of differences; on an exponential decay with a drift
-    (amplitude 2, rate 3 per s, drift 0.5 per s, 40 points whitened by 1 %, from 1, 1, 0) ten
-    evaluations bring the updated fit to chi^2 < 1 while differences alone are still above 1000
-    (two steps); with room both reach the truth."""
-    g = np.random.default_rng(1)
-    A, b = g.normal(size=(30, 3)), g.normal(size=30)
-    res = fitmod.least_squares_fit(lambda xs: [(A @ x - b, None) for x in xs], np.zeros(3), [-10.0] * 3,
-                                   [10.0] * 3, [1e-3] * 3, ftol=1e-12, xtol=1e-12, gtol=1e-12, broyden=4)
-    assert np.allclose(res.x, np.linalg.lstsq(A, b, rcond=None)[0], atol=1e-9)
-    assert np.allclose(res.covariance(), np.linalg.inv(A.T @ A), rtol=1e-6)
-    t = np.linspace(0, 2, 40)
-    truth = np.array([2.0, 3.0, 0.5])
-
-    def model(x):
-        return x[0] * np.exp(-x[1] * t) + x[2] * t
-
-    def fit(budget, broyden):
-        n = [0]
-
-        def evaluate(xs):
-            if n[0] + len(xs) > budget and n[0] > 0:
-                raise fitmod.Budget("budget")
-            n[0] += len(xs)
-            return [((model(x) - model(truth)) / 0.01, None) for x in xs]
-        return fitmod.least_squares_fit(evaluate, np.array([1.0, 1.0, 0.0]), [-10.0] * 3, [10.0] * 3,
-                                        [1e-4] * 3, broyden=broyden)
-    assert fit(10, 4).cost < 1.0 < 1000.0 < fit(10, 0).cost
-    for b in (0, 4):
-        assert np.allclose(fit(100, b).x, truth, atol=1e-5)
