@@ -653,6 +653,14 @@ def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
     return base
 
 
+def screened_tension2(name: str, entry: dict) -> float:
+    """The squared distance from its estimate (in sd, as in rank_key) of a construction term at
+    its screened value ``entry["theta"]``; 0 for any other term."""
+    if not EFFECTS[name].construction:
+        return 0.0
+    return float(np.sum(construction_tension(effects_of({name: tuple(entry["theta"])})) ** 2))
+
+
 def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool) -> list:
     """Which candidates to refit: the n_refit most promising (a law switch always at the first
     step; at a further step only those predicted to gain NEXT_MIN_GAIN, since a further term
@@ -664,14 +672,19 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
     names = (always + [n for n in order if screen[n]["predicted_gain"] > floor
                        and n not in always])[:max(n_refit, len(always))]
     # the nuisance alternative: an effect is named only if it beats the construction terms by
-    # EFFECT_BURDEN (_ranked), so the best-screened construction term is refitted beside the
-    # effects (added at the first step; at a further step in place of the last effect, which
-    # keeps its cost)
-    nuisance = [n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor]
-    if nuisance and names and not any(EFFECTS[n].construction for n in names):
+    # EFFECT_BURDEN in rank_key, which charges a construction value its squared distance from
+    # its estimate, so the construction term that screens best *by that key* (its predicted gain
+    # less its screened value's tension^2) is refitted beside the effects: at the first step
+    # added unless it is among them; at a further step in place of the last effect when none is
+    # (which keeps that step's cost). By gain alone, benchmark v2 case 22 (no effect) refitted a
+    # torsion x1.4 (screened gain 96, 4.5 sd from its estimate) as the only alternative to an
+    # edge-angle offset (104), while bend_tail screened 92 at 1.1 sd.
+    nuisance = sorted((n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor),
+                      key=lambda n: -(screen[n]["predicted_gain"] - screened_tension2(n, screen[n])))
+    if nuisance and names and nuisance[0] not in names:
         if first or len(names) < 2:
             names.append(nuisance[0])
-        else:
+        elif not any(EFFECTS[n].construction for n in names):
             names[-1] = nuisance[0]
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):

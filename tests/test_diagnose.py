@@ -386,6 +386,36 @@ def test_a_construction_value_far_from_its_estimate_loses_its_advantage_over_an_
                      "distance from its estimate"]
 
 
+def test_the_nuisance_refitted_beside_the_effects_is_the_best_by_the_ranking_key():
+    """The construction alternative an effect must beat is chosen as rank_key will judge it:
+    its screened gain less its screened value's squared distance from the estimate. Benchmark v2
+    case 22 (no effect) screened edge_angle_offset 104, torsion 96 at x1.45 (4.5 sd, 20.6) and
+    bend_tail 92 at x0.89 (1.1 sd): torsion alone was refitted beside the edge angle; now
+    bend_tail is refitted too. A construction term among the top screened that is also the best
+    by the key adds nothing; at a further step the nuisance takes the last effect's place only
+    when no construction term is refitted (the step keeps its cost)."""
+    from types import SimpleNamespace as NS
+    from harness.diagnose import _refit_names, screened_tension2
+    assert screened_tension2("torsion", {"theta": (1.45,)}) == pytest.approx(4.5 ** 2)
+    assert screened_tension2("edge_angle_offset", {"theta": (2.4,)}) == 0.0
+    screen = {"edge_angle_offset": dict(theta=(2.4,), predicted_gain=104.0),
+              "torsion": dict(theta=(1.45,), predicted_gain=96.5),
+              "bend_tail": dict(theta=(0.894,), predicted_gain=92.4),
+              "camber": dict(theta=(0.879,), predicted_gain=89.5),
+              "snow_gradient": dict(theta=(0.05,), predicted_gain=73.7)}
+    timed = NS(sigma_t=0.03)
+    assert _refit_names(screen, list(screen), 2, timed, True) == ["edge_angle_offset", "torsion", "bend_tail"]
+    near = dict(screen, torsion=dict(theta=(1.1,), predicted_gain=96.5))
+    assert _refit_names(near, list(near), 2, timed, True) == ["edge_angle_offset", "torsion"]
+    # two effects screened best: the best construction term by the key joins them
+    effects = dict(screen, slope_offset=dict(theta=(0.5,), predicted_gain=100.0))
+    assert _refit_names(effects, list(effects), 2, timed, True) == ["edge_angle_offset", "slope_offset",
+                                                                     "bend_tail"]
+    # a further step: in place of the second effect, and not beside a construction term
+    assert _refit_names(effects, list(effects), 2, timed, False) == ["edge_angle_offset", "bend_tail"]
+    assert _refit_names(screen, list(screen), 2, timed, False) == ["edge_angle_offset", "torsion"]
+
+
 def test_a_further_term_must_pay_for_the_misfit_it_leaves():
     """The further-term rule is an F-test's scaling: a fit that leaves chi^2 at the noise (per
     degree of freedom 0.8) needs NONE_GAIN; one that leaves a structured misfit of 2.5 times the
