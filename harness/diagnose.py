@@ -461,9 +461,12 @@ def best_start(model: Model, eff: Effects, points) -> tuple:
     return points[int(np.argmin(costs))]
 
 
-def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims, fallback=None):
-    """One candidate's refit in a worker process (its own Model and cache)."""
+def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims, fallback=None, seed=None):
+    """One candidate's refit in a worker process (its own Model and cache; ``seed``: a point
+    already simulated, (H, p*, Effects, SimResult), put in that cache)."""
     m = Model(run, law, obs, config=config, pool=None)
+    if seed is not None and seed[3] is not None:
+        m.cache[m._key(*seed[:3])] = seed[3]
     f = fit_model(m, terms, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims, fallback=fallback)
     return f, m.n_sims
 
@@ -676,15 +679,21 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
     # its estimate, so the construction term that screens best *by that key* (its predicted gain
     # less its screened value's tension^2) is refitted beside the effects: at the first step
     # added unless it is among them; at a further step in place of the last effect when none is
-    # (which keeps that step's cost). By gain alone, benchmark v2 case 22 (no effect) refitted a
-    # torsion x1.4 (screened gain 96, 4.5 sd from its estimate) as the only alternative to an
-    # edge-angle offset (104), while bend_tail screened 92 at 1.1 sd.
+    # (which keeps that step's cost) when the screening ranks it above that effect by the same
+    # key (the effect's predicted gain less EFFECT_BURDEN). By gain alone, benchmark v2 case 22
+    # (no effect) refitted a torsion x1.4 (screened gain 96, 4.5 sd from its estimate) as the
+    # only alternative to an edge-angle offset (104), while bend_tail screened 92 at 1.1 sd; and
+    # case 4's second step refitted com_lateral (screened 112) in place of its true air drag
+    # (162, beside a slope offset at 165).
+    def key(n):
+        return screen[n]["predicted_gain"] - (screened_tension2(n, screen[n]) if EFFECTS[n].construction
+                                              else EFFECT_BURDEN)
     nuisance = sorted((n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor),
-                      key=lambda n: -(screen[n]["predicted_gain"] - screened_tension2(n, screen[n])))
+                      key=lambda n: -key(n))
     if nuisance and names and nuisance[0] not in names:
         if first or len(names) < 2:
             names.append(nuisance[0])
-        elif not any(EFFECTS[n].construction for n in names):
+        elif not any(EFFECTS[n].construction for n in names) and key(nuisance[0]) > key(names[-1]):
             names[-1] = nuisance[0]
     if obs.sigma_t is None and any(n in SPEED_EFFECTS for n in names):
         # without point times the speed effects leave nearly the same signature (DESIGN 8):
@@ -701,10 +710,13 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
     ``continuation`` also cur's own terms refitted from its point with the same budget, under the
     key CONTINUED (the reference a further term's gain is taken against, see select_terms)."""
     run, obs = model.run, model.obs
+    # cur's own simulation goes with every refit: its point is the continuation's start and
+    # every candidate's nested point, so neither costs a simulation in the worker
+    seed = (cur.H, cur.p_star, cur.effects, cur.sim)
     args = {}
     if continuation:
         args[CONTINUED] = (run, model.law, obs, model.config, cur.terms, cur.H, cur.p_star,
-                           dict(cur.values), max_sims, None)
+                           dict(cur.values), max_sims, None, seed)
     for n in names:
         H0, p0 = cur.H, cur.p_star
         theta0 = dict(cur.values)
@@ -713,12 +725,17 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
         if PARAM[n].get("from_measured"):
             # a law switch: the best of the start grid and the current snow
             H0, p0 = best_start(model, effects_of(theta0), start_grid(run) + [(cur.H, cur.p_star)])
-        elif _far(n, theta0[n]):
-            # a linear extrapolation beyond a span: checked against the nested point (one
-            # simulation more; none for a frame error, whose track is the nested one's)
+        else:
+            # the screening's linear estimate is checked against the nested point (cur, with the
+            # term at its neutral value), and the fit starts from the better: a larger model
+            # must not end worse than the one it contains. Where the estimate was a bad guess,
+            # a 10-simulation fit from it did not get back: benchmark v2 case 17's com_lateral
+            # (screened to gain 23) ended at a score of 1339 against the baseline's 427, case 0's
+            # edge-angle offset 84 worse than the baseline (758c99d's second round)
             fallback = dict(cur.values)
             fallback[n] = tuple(PARAM[n]["start"])
-        args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims, fallback)
+        args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims,
+                   fallback, seed)
     if model.pool is not None and len(args) > 1:
         futs = {n: model.pool.submit(_refit_job, *a) for n, a in args.items()}
         done = {n: f.result() for n, f in futs.items()}
@@ -832,12 +849,6 @@ def _law_first(base: Fit, fits: dict, at_noise: bool):
     note = (f"the law first: {f.effect} gains {gain:.0f} in score"
             + (f" ({', '.join(better)} scored better alone; sought within the law next)" if better else ""))
     return (f.effect, note), f
-
-
-def _far(name: str, theta) -> bool:
-    """Whether a screened start lies more than one span from the term's neutral value."""
-    info = PARAM[name]
-    return any(abs(t - s) > sp for t, s, sp in zip(theta, info["start"], info["span"]))
 
 
 def _term(best: Fit, ranked: list, cur_score: float, obs: Observations) -> tuple:

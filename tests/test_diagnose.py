@@ -393,7 +393,8 @@ def test_the_nuisance_refitted_beside_the_effects_is_the_best_by_the_ranking_key
     bend_tail 92 at x0.89 (1.1 sd): torsion alone was refitted beside the edge angle; now
     bend_tail is refitted too. A construction term among the top screened that is also the best
     by the key adds nothing; at a further step the nuisance takes the last effect's place only
-    when no construction term is refitted (the step keeps its cost)."""
+    when no construction term is refitted (the step keeps its cost) and the key ranks it above
+    that effect."""
     from types import SimpleNamespace as NS
     from harness.diagnose import _refit_names, screened_tension2
     assert screened_tension2("torsion", {"theta": (1.45,)}) == pytest.approx(4.5 ** 2)
@@ -411,9 +412,61 @@ def test_the_nuisance_refitted_beside_the_effects_is_the_best_by_the_ranking_key
     effects = dict(screen, slope_offset=dict(theta=(0.5,), predicted_gain=100.0))
     assert _refit_names(effects, list(effects), 2, timed, True) == ["edge_angle_offset", "slope_offset",
                                                                      "bend_tail"]
-    # a further step: in place of the second effect, and not beside a construction term
+    # a further step: in place of the second effect when the screening ranks it above that
+    # effect by the key (bend_tail 92.4 - 1.1 against slope_offset 100 - 10), not beside a
+    # construction term
     assert _refit_names(effects, list(effects), 2, timed, False) == ["edge_angle_offset", "bend_tail"]
     assert _refit_names(screen, list(screen), 2, timed, False) == ["edge_angle_offset", "torsion"]
+    # case 4's second step: air drag (162) keeps its place beside the slope offset (165); the
+    # best construction term, com_lateral 112 at 1.9 sd, ranks behind it by the key
+    step2 = {"slope_offset": dict(theta=(-0.4,), predicted_gain=164.9),
+             "air_drag": dict(theta=(0.3,), predicted_gain=162.4),
+             "com_lateral": dict(theta=(0.019,), predicted_gain=111.5),
+             "com_height": dict(theta=(0.01,), predicted_gain=77.6)}
+    assert _refit_names(step2, list(step2), 2, timed, False) == ["slope_offset", "air_drag"]
+
+
+def test_a_refit_starts_from_the_nested_model_when_the_screenings_estimate_is_worse(monkeypatch):
+    """A refit is checked against its nested point (the current model, the term neutral) and
+    starts from the better, so a larger model cannot end worse than the one it holds; the
+    current model's simulation goes with the refit, so that check costs none. Stubbed track:
+    the misfit grows as exp(u^2) - 1 with u = (torsion - 1.02) / 0.05, a valley a linear
+    screening misjudges; from its estimate x1.25 (u = 4.6, within one span, where the old rule
+    did not check) a 6-simulation fit ends at a chi^2 of ~1e20, from the nested point (u = -0.4)
+    it ends below the nested chi^2, and the nested point is never simulated."""
+    from types import SimpleNamespace as NS
+    import harness.diagnose as dg
+    from ski_fmu.runs import load_run
+    run = load_run("XT")
+    H0, p0 = run.H_measured, run.p_star_measured
+    calls = []
+
+    def fake_sim(case):
+        calls.append((getattr(case, "H", None), getattr(case, "p_star", None), case.effects))
+        return NS(torsion=(case.effects or {}).get("torsion", 1.0))
+
+    def residual(self, sim, eff, H, p, mask=None, prior=True):
+        u = (sim.torsion - 1.02) / 0.05
+        n = 12 if mask is None else int(np.sum(mask))
+        r = np.full(n, math.expm1(min(u * u, 600.0))) * np.linspace(0.5, 1.5, n)
+        snow = [math.log(H / H0) / 0.1, math.log(p / p0) / 0.1] if prior else []
+        return np.concatenate([r, snow])
+
+    monkeypatch.setattr(dg, "_safe_sim", fake_sim)
+    monkeypatch.setattr(dg.Model, "residual", residual)
+    held = np.arange(12) % 3 == 2
+    obs = NS(held=held, survey=[None] * 12, sigma_T=None, sigma_t=None, n_obs=12)
+    nested = dg.Model(run, "hypoplastic", obs).residual(NS(torsion=1.0), None, H0, p0, mask=~held)
+    nested_chi2 = float(nested @ nested)
+    seed = (H0, p0, dg.Effects(), fake_sim(NS(effects=None)))
+    calls.clear()
+    args = (run, "hypoplastic", obs, dg.FIT_CONFIG, ("torsion",), H0, p0, {"torsion": (1.25,)}, 6)
+    blind, _ = dg._refit_job(*args)
+    assert blind.chi2_fit > 1e15
+    calls.clear()
+    f, n = dg._refit_job(*args, {"torsion": (1.0,)}, seed)
+    assert f.chi2_fit <= nested_chi2 and n <= 6
+    assert calls and (H0, p0, None) not in calls        # the nested point came with the refit
 
 
 def test_a_further_term_must_pay_for_the_misfit_it_leaves():
