@@ -26,7 +26,8 @@ Method
    Jacobian predicts the chi^2 each could remove. Only the promising ones are refitted
    (plastic_snow, a law switch that no probe at the compensating baseline snow predicts, always).
 4. *Refit*: effect parameters and the baseline's H, p* together on 2 of every 3 survey points
-   (the refits side by side in the pool), then each fitted point simulated at the converged
+   (the refits side by side in the pool; each from the better of the screening's estimate and
+   the nested point, the term neutral), then each fitted point simulated at the converged
    settings and scored on the held-out third: score = chi^2_heldout (scaled to all points) +
    chi^2 of the run time + the snow's tension^2 + k ln(N) (a BIC-like penalty per parameter).
 5. *Verdict* of the first term: ``none`` when the baseline is at noise level (or no candidate
