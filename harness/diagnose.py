@@ -728,11 +728,13 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
             H0, p0 = best_start(model, effects_of(theta0), start_grid(run) + [(cur.H, cur.p_star)])
         else:
             # the screening's linear estimate is checked against the nested point (cur, with the
-            # term at its neutral value), and the fit starts from the better: a larger model
-            # must not end worse than the one it contains. Where the estimate was a bad guess,
-            # a 10-simulation fit from it did not get back: benchmark v2 case 17's com_lateral
-            # (screened to gain 23) ended at a score of 1339 against the baseline's 427, case 0's
-            # edge-angle offset 84 worse than the baseline (758c99d's second round)
+            # term at its neutral value; its simulation comes with the refit), and the fit
+            # starts from the better on the fit points, so that a larger model does not start
+            # worse than the one it contains. Before, only an estimate beyond one span was
+            # checked. Measured on benchmark v2 (with the nuisance rules of _refit_names): the
+            # same 18 of 24 right, four verdicts changed in form, 3 % fewer simulations; it can also
+            # cost: case 4's bend_tail, started from the nested point, ended at a score of 464
+            # where its estimate's start had reached 314
             fallback = dict(cur.values)
             fallback[n] = tuple(PARAM[n]["start"])
         args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims,
