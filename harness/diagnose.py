@@ -283,6 +283,12 @@ def construction_tension(eff: Effects) -> np.ndarray:
                      for n in ESTIMATED_TERMS])
 
 
+def tension2(eff: Effects) -> float:
+    """The sum of the construction terms' squared distances from their estimates, in sd: their
+    Gaussian priors' -2 ln density up to a constant, in the score's units (rank_key)."""
+    return float(np.sum(construction_tension(eff) ** 2))
+
+
 def _safe_sim(case):
     try:
         return simulate_case(case)
@@ -659,10 +665,8 @@ def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
 
 def screened_tension2(name: str, entry: dict) -> float:
     """The squared distance from its estimate (in sd, as in rank_key) of a construction term at
-    its screened value ``entry["theta"]``; 0 for any other term."""
-    if not EFFECTS[name].construction:
-        return 0.0
-    return float(np.sum(construction_tension(effects_of({name: tuple(entry["theta"])})) ** 2))
+    its screened value ``entry["theta"]``; 0 for any other term (construction_tension is 0 there)."""
+    return tension2(effects_of({name: tuple(entry["theta"])}))
 
 
 def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bool) -> list:
@@ -678,17 +682,16 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
     # the nuisance alternative: an effect is named only if it beats the construction terms by
     # EFFECT_BURDEN in rank_key, which charges a construction value its squared distance from
     # its estimate, so the construction term that screens best *by that key* (its predicted gain
-    # less its screened value's tension^2) is refitted beside the effects: at the first step
-    # added unless it is among them; at a further step in place of the last effect when none is
-    # (which keeps that step's cost) when the screening ranks it above that effect by the same
-    # key (the effect's predicted gain less EFFECT_BURDEN). By gain alone, benchmark v2 case 22
-    # (no effect) refitted a torsion x1.4 (screened gain 96, 4.5 sd from its estimate) as the
-    # only alternative to an edge-angle offset (104), while bend_tail screened 92 at 1.1 sd; and
-    # case 4's second step refitted com_lateral (screened 112) in place of its true air drag
-    # (162, beside a slope offset at 165).
-    def key(n):
-        return screen[n]["predicted_gain"] - (screened_tension2(n, screen[n]) if EFFECTS[n].construction
-                                              else EFFECT_BURDEN)
+    # less its screened value's tension^2) is refitted beside the effects. At the first step it
+    # is added unless it is among them. At a further step (which keeps its cost) it takes the
+    # last effect's place, if no construction term is among them and the screening ranks it
+    # above that effect by the same key (the effect's predicted gain less EFFECT_BURDEN). By
+    # gain alone, benchmark v2 case 22 (no effect) refitted a torsion x1.4 (screened gain 96,
+    # 4.5 sd from its estimate) as the only alternative to an edge-angle offset (104), while
+    # bend_tail screened 92 at 1.1 sd; and case 4's second step refitted com_lateral (screened
+    # 112) in place of its true air drag (162, beside a slope offset at 165).
+    def key(n):                  # rank_key's charges at the screened value, against the gain
+        return screen[n]["predicted_gain"] - burden(n) - screened_tension2(n, screen[n])
     nuisance = sorted((n for n in order if EFFECTS[n].construction and screen[n]["predicted_gain"] > floor),
                       key=lambda n: -key(n))
     if nuisance and names and nuisance[0] not in names:
@@ -792,8 +795,12 @@ def rank_key(fit: Fit) -> float:
     the perturbed simulators' model-form gaps), but a construction value fitted several sd off is
     as much a claim as an effect: benchmark v2 case 4 took a torsion x2.07 (10.7 sd, score 258)
     over its true edge-angle offset (3.0 deg, fitted 5.0 at a score of 310)."""
-    burden = 0.0 if EFFECTS[fit.effect].construction else EFFECT_BURDEN
-    return fit.score + burden + float(np.sum(construction_tension(fit.effects) ** 2))
+    return fit.score + burden(fit.effect) + tension2(fit.effects)
+
+
+def burden(name: str) -> float:
+    """EFFECT_BURDEN for an effect, 0 for a construction term (see _ranked)."""
+    return 0.0 if EFFECTS[name].construction else EFFECT_BURDEN
 
 
 def strength_z(fit: Fit) -> float:
