@@ -128,6 +128,12 @@ FURTHER_Z = 3.0
 # (case 23), where a linear model gives z^2 (4.5). Where the continuation scores better it
 # replaces the current model, and a further term must gain its NONE_GAIN against that.
 CONTINUED = "(continued)"
+# The baseline's snow fit is continued from its best point while a continuation (a fresh trust
+# region, a candidate's budget) stopped at its budget still gains BASELINE_TOL in chi^2, at most
+# BASELINE_ROUNDS times: in benchmark v2 case 21 (WC) the fit had not left the H-p* valley after
+# one continuation (447 in score; 137.5 converged, H 0.154 -> 0.059 N/mm^3).
+BASELINE_ROUNDS = 4
+BASELINE_TOL = NEXT_MIN_GAIN
 FRAME_START_SHARE = 0.3
 FRAME_START_CHI2 = 12.0
 FRAME_START_MIN_POINTS = 4     # three coefficients and one degree of freedom
@@ -330,6 +336,7 @@ class Fit:
     n_fit: int = 0                             # whitened values of the fit (points, times, priors)
     chi2_pos: float = math.nan                 # of the fit points' cross-track offsets alone
     n_pos: int = 0                             # fit points
+    budget_spent: bool = False                 # the fit stopped at its budget, not its tolerance
 
     @property
     def dispersion(self) -> float:
@@ -446,7 +453,8 @@ def fit_model(model: Model, terms, *, H0, p0, theta0=None, max_sims=14, score: b
                score=total, n_params=n_params, sims=model.n_sims - start_sims, sim=sim,
                sd={n: tuple(v) for n, v in sd.items()}, cov=blocks,
                snow_sd=(float(sd_x[0]), float(sd_x[1])),
-               n_fit=len(res.r), chi2_pos=float(res.r[:n_pos] @ res.r[:n_pos]), n_pos=n_pos)
+               n_fit=len(res.r), chi2_pos=float(res.r[:n_pos] @ res.r[:n_pos]), n_pos=n_pos,
+               budget_spent=res.budget_spent)
 
 
 START_GRID = ((0.6, 1.0, 1.6), (0.75, 1.0, 1.33))   # x measured H, x measured p*
@@ -646,16 +654,22 @@ def check_candidates(baseline: str, candidates) -> list:
     return cands
 
 
-def fit_baseline(model: Model, *, max_sims, max_sims_continue) -> Fit:
-    """Step 1: H and p* of the baseline law, from the best of the start grid, continued once from
-    its best point with a candidate's budget (every candidate's refit also continues the snow
-    fit, so without this an unconverged baseline would make any extra parameter look useful)."""
+def fit_baseline(model: Model, *, max_sims, max_sims_continue, rounds: int = BASELINE_ROUNDS) -> Fit:
+    """Step 1: H and p* of the baseline law, from the best of the start grid, then continued from
+    its best point with a candidate's budget, again while a continuation stopped at its budget
+    still gained BASELINE_TOL, at most ``rounds`` times (every candidate's refit also continues
+    the snow fit, so an unconverged baseline would make any extra parameter look useful, and the
+    floor's evidence is measured against this baseline too)."""
     run, obs, survey = model.run, model.obs, model.obs.survey
     H0, p0 = best_start(model, Effects(), start_grid(run))
     base = fit_model(model, None, H0=H0, p0=p0, max_sims=max_sims)
-    cont = fit_model(model, None, H0=base.H, p0=base.p_star, max_sims=max_sims_continue)
-    if cont.chi2_fit < base.chi2_fit:
-        base = cont
+    for _ in range(max(rounds, 1)):
+        cont = fit_model(model, None, H0=base.H, p0=base.p_star, max_sims=max_sims_continue)
+        gain = base.chi2_fit - cont.chi2_fit
+        if gain > 0:
+            base = cont
+        if gain < BASELINE_TOL or not cont.budget_spent:
+            break
     if obs.noise_source.startswith("default") and base.sim is not None:
         est = _rough_noise(compare(base.sim.ref, survey.xy).offset)
         obs.set_noise(noise_pos=max(est, 0.01))
