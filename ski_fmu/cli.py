@@ -287,11 +287,17 @@ def _cmd_build(args) -> int:
     return 0
 
 
+# Set once ``check`` has loaded an FMU binary into this process (see console_main).
+_LOADED_FMU_BINARIES = False
+
+
 def _cmd_check(args) -> int:
+    global _LOADED_FMU_BINARIES
     from fmu_src.check import check
     failed = 0
     for f in args.fmu:
         print(f"{f}:")
+        _LOADED_FMU_BINARIES = True
         problems = check(f)
         for p in problems:
             print(f"    {p}")
@@ -563,5 +569,21 @@ def main(argv=None) -> int:
         return 130
 
 
+def console_main() -> None:
+    """The ``ski-fmu`` command: :func:`main`, then exit with its status. After ``check`` has
+    loaded FMU binaries into this process (the pythonfmu ones embed this interpreter and run
+    numba kernels in it), the exit skips the interpreter's teardown: every instance has been
+    terminated and freed by then, and the results printed, but the teardown of pythonfmu 0.7's
+    embedded state aborted the process with "corrupted double-linked list" in 1 of 4 clean-clone
+    CI runs before fmu_src.pythonfmu_fix.warm_up and again in 1 of 5 after it (2026-12-21, after
+    "6 of 6 FMUs passed"), which would turn a passed check into a failure."""
+    rc = main()
+    if _LOADED_FMU_BINARIES:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()
