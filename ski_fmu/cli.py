@@ -294,10 +294,10 @@ _LOADED_FMU_BINARIES = False
 def _cmd_check(args) -> int:
     global _LOADED_FMU_BINARIES
     from fmu_src.check import check
+    _LOADED_FMU_BINARIES = True
     failed = 0
     for f in args.fmu:
         print(f"{f}:")
-        _LOADED_FMU_BINARIES = True
         problems = check(f)
         for p in problems:
             print(f"    {p}")
