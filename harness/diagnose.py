@@ -70,7 +70,7 @@ from ski_fmu.engine import RIGHT, SimulationError
 from ski_fmu.runs import load_run
 
 from .fit import FINAL_CONFIG, FIT_CONFIG, Budget, Case, least_squares_fit, simulate_case, tension_sigma
-from .jobs import make_pool
+from .jobs import make_pool, pool_size
 from .metrics import compare, track_length
 from .tracks import Track
 
@@ -221,10 +221,19 @@ def _rough_noise(offsets) -> float:
 class Model:
     """Simulations of one run (cached, in a process pool) and the whitened residuals."""
 
-    def __init__(self, run, law: str, obs: Observations, config=FIT_CONFIG, pool=None):
+    def __init__(self, run, law: str, obs: Observations, config=FIT_CONFIG, pool=None,
+                 pool_single: bool = False):
         self.run, self.law, self.obs, self.config, self.pool = run, law, obs, config, pool
+        # pool_single: a lone simulation goes to the pool too (a refit running in a thread of
+        # this process beside others: simulating here would put a third busy process on the
+        # workers' cores)
+        self.pool_single = pool_single
+        # spare: points known to be needed later, simulated on workers a smaller batch leaves
+        # idle (a fit's lone trial steps); see sims
+        self.spare: list = []
         self.cache: dict = {}
-        self.n_sims = 0
+        self.n_sims = 0                  # simulations asked for (the fits' budgets count these)
+        self.n_spare = 0                 # spare ones run (asked for later, they are in the cache)
         self.report = None
 
     # ---- simulations
@@ -242,15 +251,29 @@ class Model:
                                           if not EFFECTS[n].measurement})
                 todo[k] = Case(self.run, self.law, H, p, effects=phys.to_json() or None,
                                config=self.config, on_divergence="stop")
+        spare = set()
+        if todo and self.pool is not None and self.spare:
+            free = pool_size(self.pool) - len(todo)
+            while free > 0 and self.spare:
+                H, p, eff = self.spare.pop(0)
+                k = self._key(H, p, eff)
+                if k not in self.cache and k not in todo:
+                    todo[k] = Case(self.run, self.law, H, p, effects=eff.to_json() or None,
+                                   config=self.config, on_divergence="stop")
+                    spare.add(k)
+                    free -= 1
         if todo:
             cases = list(todo.values())
-            if self.pool is not None and len(cases) > 1:
+            if self.pool is not None and (len(cases) > 1 or self.pool_single):
                 results = list(self.pool.map(_safe_sim, cases))
             else:
                 results = [_safe_sim(c) for c in cases]
             for k, res in zip(todo, results):
                 self.cache[k] = res
-                self.n_sims += 1
+                if k in spare:
+                    self.n_spare += 1
+                else:
+                    self.n_sims += 1
                 if self.report:
                     self.report()
         return [self.cache[k] for k in keys]
@@ -476,10 +499,14 @@ def best_start(model: Model, eff: Effects, points) -> tuple:
     return points[int(np.argmin(costs))]
 
 
-def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims, fallback=None, seed=None):
-    """One candidate's refit in a worker process (its own Model and cache; ``seed``: a point
-    already simulated, (H, p*, Effects, SimResult), put in that cache)."""
-    m = Model(run, law, obs, config=config, pool=None)
+def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims, fallback=None, seed=None,
+               pool=None, report=None):
+    """One candidate's refit: its own Model and cache (``seed``: a point already simulated,
+    (H, p*, Effects, SimResult), put in that cache), its simulations in ``pool`` (None: in this
+    process; the refit then runs in a worker of the pool, see refit_candidates). ``report``:
+    called after each simulation. Returns (Fit, simulations)."""
+    m = Model(run, law, obs, config=config, pool=pool, pool_single=pool is not None)
+    m.report = report
     if seed is not None and seed[3] is not None:
         m.cache[m._key(*seed[:3])] = seed[3]
     f = fit_model(m, terms, H0=H0, p0=p0, theta0=theta0, max_sims=max_sims, fallback=fallback)
@@ -723,8 +750,8 @@ def _refit_names(screen: dict, cands, n_refit: int, obs: Observations, first: bo
 def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: int,
                      continuation: bool = False) -> dict:
     """Each candidate refitted together with the terms of ``cur`` and the snow, from their fitted
-    values and the screening's estimate, side by side in the pool (one refit per worker: a fit's
-    own Jacobian columns would keep only some of the cores busy). {name: Fit}; with
+    values and the screening's estimate, side by side (threads here, their simulations in the
+    pool). {name: Fit}; with
     ``continuation`` also cur's own terms refitted from its point with the same budget, under the
     key CONTINUED (the reference a further term's gain is taken against, see select_terms)."""
     run, obs = model.run, model.obs
@@ -756,17 +783,26 @@ def refit_candidates(model: Model, cur: Fit, names, screen: dict, *, max_sims: i
             fallback[n] = tuple(PARAM[n]["start"])
         args[n] = (run, model.law, obs, model.config, cur.terms + (n,), H0, p0, theta0, max_sims,
                    fallback, seed)
-    if model.pool is not None and len(args) > 1:
-        futs = {n: model.pool.submit(_refit_job, *a) for n, a in args.items()}
-        done = {n: f.result() for n, f in futs.items()}
+    live = model.pool is not None and len(args) > 1
+    if live:
+        # the refits run side by side in threads of this process and send every simulation to
+        # the shared pool, so that their Jacobian columns and trial steps fill all the cores
+        # (one refit per worker process left a core idle once fewer refits than workers were
+        # left, and ran a refit's own columns one after another). The numbers are the same:
+        # each refit has its own cache, and a simulation does not depend on where it ran
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=len(args)) as threads:
+            futs = {n: threads.submit(_refit_job, *a, pool=model.pool, report=model.report)
+                    for n, a in args.items()}
+            done = {n: f.result() for n, f in futs.items()}
     else:
         done = {n: _refit_job(*a) for n, a in args.items()}
     fits = {}
     for n, (f, k) in done.items():
         fits[n] = f
         model.n_sims += k
-        for _ in range(k):
-            if model.report:
+        if not live and model.report:
+            for _ in range(k):
                 model.report()
     return fits
 
@@ -1049,6 +1085,11 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
                     bar.total += 10
                 bar.update(1)
             model.report = tick
+        # a law switch's refit starts from the best of the start grid with the switch on, which
+        # does not depend on the baseline: those simulations fill the cores the baseline fit's
+        # lone trial steps leave idle (9 of its 11 lone steps on the paper's WC case)
+        model.spare = [(h, q, effects_of({n: PARAM[n]["probe"]})) for n in cands
+                       if PARAM[n].get("from_measured") for h, q in start_grid(run)]
         log(f"baseline {baseline}: fitting H and p* ...")
         base = fit_baseline(model, max_sims=max_sims_baseline, max_sims_continue=max_sims_refit)
         chi2_per, at_noise = _noise_test(model, base)
@@ -1189,7 +1230,7 @@ def _document(run, survey, baseline, model, base, steps, final, same_snow, confi
                   "fit_settings_error_source": obs.disc_source},
         "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
                    "has_point_times": survey.t is not None, "run_time_s": survey.run_time},
-        "simulations": model.n_sims + (0 if final_config is None or final is None else 1),
+        "simulations": model.n_sims + model.n_spare + (0 if final_config is None or final is None else 1),
         "settings": {"dt_s": config.dt, "n_sub": config.n_sub,
                      "scored_at": None if final_config is None else {"dt_s": final_config.dt, "n_sub": final_config.n_sub}},
         "wall_time_s": wall,

@@ -126,6 +126,17 @@ def make_pool(workers: int | None = None, scheduler: str | None = None):
     return worker_pool(workers) if workers > 1 else None
 
 
+def pool_size(pool) -> int:
+    """How many simulations ``pool`` runs at once: a DaskPool's threads, a process pool's
+    workers; 1 for None (this process)."""
+    if pool is None:
+        return 1
+    n = getattr(pool, "workers", None)
+    if n is None:
+        n = getattr(pool, "_max_workers", 1)     # concurrent.futures executors
+    return max(1, int(n))
+
+
 def default_workers() -> int:
     """One worker per core (this machine has 2), at most 4."""
     return max(1, min(4, os.cpu_count() or 1))

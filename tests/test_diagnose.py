@@ -671,3 +671,64 @@ def test_a_further_terms_gain_is_taken_against_the_current_models_continuation(m
     assert [st["term"] for st in steps] == ["air_drag", "slope_offset"] and steps[0]["fit"].score == 290.0
     steps = run(350.0)                                   # a worse continuation changes nothing
     assert steps[0]["fit"].score == 300.0 and "continued_from_score" not in steps[0]
+
+
+def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(monkeypatch):
+    """The refits of a step run in threads of the diagnosing process, every simulation sent to the
+    shared pool (so that their Jacobian columns fill the cores): stubbed tracks whose misfit is a
+    quadratic valley in two construction factors give, refitted with a pool, exactly the serial
+    refits (values, chi^2, simulations counted) -- the pool changes where a simulation runs, never
+    a number -- every simulation of the threaded refits goes through the pool, and the progress
+    display is told each one once."""
+    from concurrent.futures import ThreadPoolExecutor
+    from types import SimpleNamespace as NS
+    import harness.diagnose as dg
+    from ski_fmu.runs import load_run
+    run = load_run("XT")
+    H0, p0 = run.H_measured, run.p_star_measured
+
+    def fake_sim(case):
+        e = case.effects or {}
+        return NS(torsion=e.get("torsion", 1.0), bend_tail=e.get("bend_tail", 1.0),
+                  H=getattr(case, "H", H0))
+
+    def residual(self, sim, eff, H, p, mask=None, prior=True):
+        n = 12 if mask is None else int(np.sum(mask))
+        w = np.linspace(-1.0, 1.0, n)
+        r = 40 * (sim.torsion - 1.1) * (1 + w) + 30 * (sim.bend_tail - 0.9) * (1 - w) \
+            + 5 * math.log(sim.H / H0 / 1.2) * w ** 2
+        snow = [math.log(H / H0) / 0.1, math.log(p / p0) / 0.1] if prior else []
+        return np.concatenate([r, snow])
+
+    monkeypatch.setattr(dg, "_safe_sim", fake_sim)
+    monkeypatch.setattr(dg.Model, "residual", residual)
+    held = np.arange(12) % 3 == 2
+    obs = NS(held=held, survey=[None] * 12, sigma_T=None, sigma_t=None, n_obs=12)
+    cur = dg.Fit(terms=(), values={}, H=H0, p_star=p0, chi2_fit=1e3, chi2_held=1e3, score=1e3,
+                 n_params=2, sims=0, sim=fake_sim(NS(effects=None)))
+    screen = {"torsion": {"theta": (1.05,)}, "bend_tail": {"theta": (0.95,)}}
+
+    class CountingPool(ThreadPoolExecutor):
+        sent = 0
+
+        def map(self, fn, *its, **kw):
+            items = list(its[0])
+            CountingPool.sent += len(items)
+            return super().map(fn, items, **kw)
+
+    def refits(pool):
+        model = dg.Model(run, "hypoplastic", obs, pool=pool)
+        ticks = []
+        model.report = lambda: ticks.append(1)
+        fits = dg.refit_candidates(model, cur, ["torsion", "bend_tail"], screen, max_sims=8)
+        return fits, model.n_sims, len(ticks)
+
+    serial, n_serial, ticks_serial = refits(None)
+    with CountingPool(max_workers=2) as pool:
+        threaded, n_threaded, ticks_threaded = refits(pool)
+    assert n_serial == n_threaded == ticks_serial == ticks_threaded == CountingPool.sent > 0
+    for name in ("torsion", "bend_tail"):
+        a, b = serial[name], threaded[name]
+        assert a.values == b.values and a.chi2_fit == b.chi2_fit and a.sims == b.sims
+    # the fits moved: the factors head for their valley (torsion 1.1, bend_tail 0.9)
+    assert serial["torsion"].values["torsion"][0] > 1.05 and serial["bend_tail"].values["bend_tail"][0] < 0.95
