@@ -503,8 +503,8 @@ def _refit_job(run, law, obs, config, terms, H0, p0, theta0, max_sims, fallback=
                pool=None, report=None):
     """One candidate's refit: its own Model and cache (``seed``: a point already simulated,
     (H, p*, Effects, SimResult), put in that cache), its simulations in ``pool`` (None: in this
-    process; the refit then runs in a worker of the pool, see refit_candidates). ``report``:
-    called after each simulation. Returns (Fit, simulations)."""
+    process, one after another; see refit_candidates). ``report``: called after each
+    simulation. Returns (Fit, simulations)."""
     m = Model(run, law, obs, config=config, pool=pool, pool_single=pool is not None)
     m.report = report
     if seed is not None and seed[3] is not None:
@@ -1087,7 +1087,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
             model.report = tick
         # a law switch's refit starts from the best of the start grid with the switch on, which
         # does not depend on the baseline: those simulations fill the cores the baseline fit's
-        # lone trial steps leave idle (9 of its 11 lone steps on the paper's WC case)
+        # lone trial steps leave idle (it has 10 on the paper's WC case)
         model.spare = [(h, q, effects_of({n: PARAM[n]["probe"]})) for n in cands
                        if PARAM[n].get("from_measured") for h, q in start_grid(run)]
         log(f"baseline {baseline}: fitting H and p* ...")
