@@ -241,25 +241,29 @@ class Model:
         phys = {k: v for k, v in eff.to_json().items() if not EFFECTS[k].measurement}
         return (round(H, 3), round(p, 5), json.dumps(phys, sort_keys=True))
 
+    def _case(self, H, p, eff: Effects) -> Case:
+        """The simulation of a point: its physical effects only (a survey-frame term acts on
+        the points, not on the run)."""
+        phys = Effects.from_json({n: v for n, v in eff.to_json().items()
+                                  if not EFFECTS[n].measurement})
+        return Case(self.run, self.law, H, p, effects=phys.to_json() or None,
+                    config=self.config, on_divergence="stop")
+
     def sims(self, points):
         """points: list of (H, p*, Effects) -> list of SimResult (or None if it diverged)."""
         keys = [self._key(*pt) for pt in points]
         todo = {}
-        for k, (H, p, eff) in zip(keys, points):
+        for k, pt in zip(keys, points):
             if k not in self.cache and k not in todo:
-                phys = Effects.from_json({n: v for n, v in eff.to_json().items()
-                                          if not EFFECTS[n].measurement})
-                todo[k] = Case(self.run, self.law, H, p, effects=phys.to_json() or None,
-                               config=self.config, on_divergence="stop")
+                todo[k] = self._case(*pt)
         spare = set()
         if todo and self.pool is not None and self.spare:
             free = pool_size(self.pool) - len(todo)
             while free > 0 and self.spare:
-                H, p, eff = self.spare.pop(0)
-                k = self._key(H, p, eff)
+                pt = self.spare.pop(0)
+                k = self._key(*pt)
                 if k not in self.cache and k not in todo:
-                    todo[k] = Case(self.run, self.law, H, p, effects=eff.to_json() or None,
-                                   config=self.config, on_divergence="stop")
+                    todo[k] = self._case(*pt)
                     spare.add(k)
                     free -= 1
         if todo:

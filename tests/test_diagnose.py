@@ -433,6 +433,24 @@ def test_the_nuisance_refitted_beside_the_effects_is_the_best_by_the_ranking_key
     assert _refit_names(step2, list(step2), 2, timed, False) == ["slope_offset", "air_drag"]
 
 
+def _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0):
+    """Stubbed simulations and residuals for the fit-loop tests: ``fake_sim(case)`` stands in for
+    a simulation, ``misfit(sim, n)`` gives its n whitened track residuals, and the snow's priors
+    are ln(H / H0), ln(p* / p0) in sd of 0.1. Returns the observations: 12 points, every third
+    held out, no times."""
+    import harness.diagnose as dg
+    from types import SimpleNamespace as NS
+
+    def residual(self, sim, eff, H, p, mask=None, prior=True):
+        r = misfit(sim, 12 if mask is None else int(np.sum(mask)))
+        snow = [math.log(H / H0) / 0.1, math.log(p / p0) / 0.1] if prior else []
+        return np.concatenate([r, snow])
+
+    monkeypatch.setattr(dg, "_safe_sim", fake_sim)
+    monkeypatch.setattr(dg.Model, "residual", residual)
+    return NS(held=np.arange(12) % 3 == 2, survey=[None] * 12, sigma_T=None, sigma_t=None, n_obs=12)
+
+
 def test_a_refit_starts_from_the_nested_model_when_the_screenings_estimate_is_worse(monkeypatch):
     """A refit is checked against its nested point (the current model, the term neutral) and
     starts from the better, so a larger model cannot end worse than the one it holds; the
@@ -452,18 +470,12 @@ def test_a_refit_starts_from_the_nested_model_when_the_screenings_estimate_is_wo
         calls.append((getattr(case, "H", None), getattr(case, "p_star", None), case.effects))
         return NS(torsion=(case.effects or {}).get("torsion", 1.0))
 
-    def residual(self, sim, eff, H, p, mask=None, prior=True):
+    def misfit(sim, n):
         u = (sim.torsion - 1.02) / 0.05
-        n = 12 if mask is None else int(np.sum(mask))
-        r = np.full(n, math.expm1(min(u * u, 600.0))) * np.linspace(0.5, 1.5, n)
-        snow = [math.log(H / H0) / 0.1, math.log(p / p0) / 0.1] if prior else []
-        return np.concatenate([r, snow])
+        return np.full(n, math.expm1(min(u * u, 600.0))) * np.linspace(0.5, 1.5, n)
 
-    monkeypatch.setattr(dg, "_safe_sim", fake_sim)
-    monkeypatch.setattr(dg.Model, "residual", residual)
-    held = np.arange(12) % 3 == 2
-    obs = NS(held=held, survey=[None] * 12, sigma_T=None, sigma_t=None, n_obs=12)
-    nested = dg.Model(run, "hypoplastic", obs).residual(NS(torsion=1.0), None, H0, p0, mask=~held)
+    obs = _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0)
+    nested = dg.Model(run, "hypoplastic", obs).residual(NS(torsion=1.0), None, H0, p0, mask=~obs.held)
     nested_chi2 = float(nested @ nested)
     seed = (H0, p0, dg.Effects(), fake_sim(NS(effects=None)))
     calls.clear()
@@ -692,18 +704,12 @@ def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(
         return NS(torsion=e.get("torsion", 1.0), bend_tail=e.get("bend_tail", 1.0),
                   H=getattr(case, "H", H0))
 
-    def residual(self, sim, eff, H, p, mask=None, prior=True):
-        n = 12 if mask is None else int(np.sum(mask))
+    def misfit(sim, n):
         w = np.linspace(-1.0, 1.0, n)
-        r = 40 * (sim.torsion - 1.1) * (1 + w) + 30 * (sim.bend_tail - 0.9) * (1 - w) \
+        return 40 * (sim.torsion - 1.1) * (1 + w) + 30 * (sim.bend_tail - 0.9) * (1 - w) \
             + 5 * math.log(sim.H / H0 / 1.2) * w ** 2
-        snow = [math.log(H / H0) / 0.1, math.log(p / p0) / 0.1] if prior else []
-        return np.concatenate([r, snow])
 
-    monkeypatch.setattr(dg, "_safe_sim", fake_sim)
-    monkeypatch.setattr(dg.Model, "residual", residual)
-    held = np.arange(12) % 3 == 2
-    obs = NS(held=held, survey=[None] * 12, sigma_T=None, sigma_t=None, n_obs=12)
+    obs = _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0)
     cur = dg.Fit(terms=(), values={}, H=H0, p_star=p0, chi2_fit=1e3, chi2_held=1e3, score=1e3,
                  n_params=2, sims=0, sim=fake_sim(NS(effects=None)))
     screen = {"torsion": {"theta": (1.05,)}, "bend_tail": {"theta": (0.95,)}}
