@@ -63,14 +63,13 @@ from ski_fmu.engine import EngineConfig, simulate
 from ski_fmu.runs import load_run
 
 from .diagnosis_report import verdict_text
-from .diagnose import PARAM, Model, diagnose, fit_model, observations, shrink_ratio
-from .fit import FIT_CONFIG
+from .diagnose import DIAGNOSIS_CONFIG, PARAM, Model, diagnose, fit_model, observations, shrink_ratio
 from .jobs import make_pool
 from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
 from .tracks import Track
 
-TRUTH_CONFIG = EngineConfig()          # converged: FIT_CONFIG's step, recorded every 0.01 s
+TRUTH_CONFIG = EngineConfig()          # converged: the default step, recorded every 0.01 s
 OUTSIDE = ("hardness_step", "extra_mass")   # the own population's outside effects (extra_mass
                                             # is a construction term of the library since v2)
 # the own population's library: the physics and measurement effects of the first benchmark
@@ -173,7 +172,7 @@ def snow_absorbed_change(run, law: str, res, eff: Effects, case, *, max_sims=SNO
                    path=f"case {case.get('case', '')} (noise-free)")
     obs = observations(run, survey)
     obs.held = np.zeros(len(survey), bool)          # the absorption fit sees every point
-    model = Model(run, law, obs, config=FIT_CONFIG, pool=pool)
+    model = Model(run, law, obs, config=DIAGNOSIS_CONFIG, pool=pool)
     snow = run.paper_snow()
     fit = fit_model(model, None, H0=snow.H, p0=snow.p_star, max_sims=max_sims, score=False)
     if fit.sim is None:
@@ -215,7 +214,7 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, pool=None):
             # physics: its truth at the fit settings is the plain run, the same every attempt)
             if res_fit is None or kind != "survey_bias":
                 phys = Effects() if kind == "survey_bias" else eff
-                res_fit = simulate(run, law=law, effects=phys, config=FIT_CONFIG, progress=False)
+                res_fit = simulate(run, law=law, effects=phys, config=DIAGNOSIS_CONFIG, progress=False)
             net, absorbed_snow = snow_absorbed_change(run, law, res_fit, eff, case, pool=pool)
             if net >= VISIBLE:
                 break
@@ -260,7 +259,7 @@ def _evidence(case: dict, survey: Track, doc: dict, truth: dict, pool, max_sims:
     nz = doc["noise"]
     obs.set_noise(noise_pos=nz["survey_noise_m"], disc_pos=nz["fit_settings_error_m"],
                   disc_T=nz["fit_settings_time_error_s"])
-    model = Model(run, case["baseline"], obs, config=FIT_CONFIG, pool=pool)
+    model = Model(run, case["baseline"], obs, config=DIAGNOSIS_CONFIG, pool=pool)
     H, p = doc["baseline_fit"]["H_N_mm3"] * 1e9, doc["baseline_fit"]["p_star_kPa"] * 1e3
     (sim0,) = model.sims([(H, p, Effects())])
     r0 = model.residual(sim0, Effects(), H, p, mask=~obs.held)

@@ -60,7 +60,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +75,18 @@ from .metrics import compare, track_length
 from .tracks import Track
 
 SIGMA_DISC = 0.02        # m: track error of the fit settings (the default step: 1.0-1.8 cm Eq. 8)
+# The diagnosis's fit settings: FIT_CONFIG with the step's pose block (its contact tangent in p_z
+# and the three rotations, about 3/4 of the tangent's cost) renewed every second step. Against
+# the default step on the 24 truths of benchmark v2 (perturbed simulators with their effects, at
+# the fits' recording): largest track difference 1.70 cm, median 0.02 cm, under SIGMA_DISC; 0.76x
+# the wall time side by side. Benchmark v2 side by side with the same code at FIT_CONFIG: the
+# same 18 of 24 verdicts right (the same six wrong), 33.5 min instead of 49 (2553 simulations);
+# the paper's WC case the same verdict and figures (plastic_snow, 129x at the same snow, 98
+# simulations) in 75 s instead of 95. Its track is rougher at the 1 % difference step, which the
+# diagnosis's continued fits absorb but reproduce's single fit does not (fit.FIT_CONFIG). Not the
+# engine's default: on 100x hard XT snow the turn widens to 11.8 m from Howe's 10.2 m (README,
+# the step), beyond the fits' H bounds.
+DIAGNOSIS_CONFIG = replace(FIT_CONFIG, pose_every=2)
 SIGMA_T_DISC = 0.03      # s: their running-time error (XT 7.96 vs 7.93 s)
 DEFAULT_NOISE = 0.03     # m, a theodolite survey, when the header does not say
 DEFAULT_T_SD = 0.04      # s, video timing of the total running time
@@ -221,7 +233,7 @@ def _rough_noise(offsets) -> float:
 class Model:
     """Simulations of one run (cached, in a process pool) and the whitened residuals."""
 
-    def __init__(self, run, law: str, obs: Observations, config=FIT_CONFIG, pool=None,
+    def __init__(self, run, law: str, obs: Observations, config=DIAGNOSIS_CONFIG, pool=None,
                  pool_single: bool = False):
         self.run, self.law, self.obs, self.config, self.pool = run, law, obs, config, pool
         # pool_single: a lone simulation goes to the pool too (a refit running in a thread of
@@ -532,12 +544,17 @@ def score_of(model: Model, H, p, eff: Effects, sim, n_params: int):
     return chi2_held, score
 
 
-def same_dynamics(a, b) -> bool:
-    """Two EngineConfigs that simulate the same track (they differ at most in what is recorded
-    and checked: the record interval, the energy check); then a fit's simulation need not be
-    repeated at the other (measured: the same run time and track to the bit)."""
-    from dataclasses import replace
-    return replace(a, record_interval=b.record_interval, energy_check=b.energy_check) == b
+def scores_stand(a, b) -> bool:
+    """Whether fits made at EngineConfig ``a`` need no second simulation at ``b`` to be scored:
+    they differ at most in what is recorded and checked (the record interval, the energy check:
+    the same track to the bit, measured) and in how often the step renews its pose block
+    (``pose_every`` 1 or 2: DIAGNOSIS_CONFIG's 2 lies within 1.70 cm of the default step on the
+    24 truths of benchmark v2, median 0.02 cm, under the fit settings' own error SIGMA_DISC that
+    the weights already hold)."""
+    if max(a.pose_every, b.pose_every) > 2:
+        return False
+    return replace(a, record_interval=b.record_interval, energy_check=b.energy_check,
+                   pose_every=b.pose_every) == b
 
 
 def rescore_converged(model: Model, fits: list, config=FINAL_CONFIG) -> None:
@@ -1062,7 +1079,7 @@ def attribution_flags(run, steps: list, final: Fit | None) -> list:
 
 
 def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=None, workers=None,
-             config=FIT_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
+             config=DIAGNOSIS_CONFIG, progress=None, log=None, max_sims_baseline=12, max_sims_refit=10,
              n_refit: int = 2, final_config=FINAL_CONFIG, max_terms: int = MAX_TERMS,
              scheduler: str | None = None) -> dict:
     """The diagnosis (see the module docstring); returns the JSON document of DESIGN 9.
@@ -1099,9 +1116,9 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         chi2_per, at_noise = _noise_test(model, base)
         log(f"baseline: chi2/obs {chi2_per:.1f} (fit settings)")
         screen0 = _screen(model, base, cands)
-        # the fits' own settings may be the converged ones (since the fast engine they are, but
-        # for the record interval): then their scores stand and nothing is simulated again
-        rescore = None if final_config is None or same_dynamics(config, final_config) else final_config
+        # the fits' own settings may be the converged ones but for what is recorded and the pose
+        # block's renewal (DIAGNOSIS_CONFIG): then their scores stand and nothing is simulated again
+        rescore = None if final_config is None or scores_stand(config, final_config) else final_config
         if rescore is not None:
             rescore_converged(model, [base], config=rescore)
         chi2_per, at_noise = _noise_test(model, base)

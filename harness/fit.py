@@ -53,6 +53,11 @@ from .tracks import Track
 # elastic WC 0.151, XT 0.219; 0.3 %: WC 0.047, XT 0.053 (better here, but within 3x of the
 # roughness where grip is nearly lost).
 FIT_CONFIG = EngineConfig(record_interval=0.02, energy_check=False)
+# Not pose_every=2 (the diagnosis's DIAGNOSIS_CONFIG, 0.76x the cost): its track is rougher at the
+# 1 % difference step near WC's valley (Eq. 8 along H at p* 148.7 kPa, x0.98-x1.02: 0.047, 0.047,
+# 0.056, 0.073, 0.054 m against 0.047, 0.047, 0.047, 0.050, 0.056), and reproduce's one 16-
+# simulation WC fit from the measured snow then stalls at cost 26.2 (0.29 m) instead of 7.0
+# (0.047 m).
 FINAL_CONFIG = EngineConfig()
 SIGMA_POINT = 0.05           # m, expected model-to-survey scatter (see module docstring)
 H_BOUNDS = (0.02e9, 3.0e9)   # N/m^3

@@ -738,3 +738,30 @@ def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(
         assert a.values == b.values and a.chi2_fit == b.chi2_fit and a.sims == b.sims
     # the fits moved: the factors head for their valley (torsion 1.1, bend_tail 0.9)
     assert serial["torsion"].values["torsion"][0] > 1.05 and serial["bend_tail"].values["bend_tail"][0] < 0.95
+
+
+def test_the_diagnosis_fit_settings_lie_within_their_error_of_the_default_step():
+    """DIAGNOSIS_CONFIG renews the step's pose block every second step (pose_every=2, 0.76x the
+    cost). Its track must stay within the fit settings' own error (SIGMA_DISC, 2 cm, in every
+    weight of the diagnosis) of the default step, which makes the benchmark's surveys and every
+    reported figure: measured 0.84 cm on WC and 0.01 cm on XT (hypoplastic, paper snow); on the
+    24 benchmark truths at most 1.70 cm. Then the diagnosis scores its fits without simulating
+    them again; it does simulate again for a step that renews its pose block less often or has
+    fewer sub-segments."""
+    from dataclasses import replace
+    from harness.diagnose import DIAGNOSIS_CONFIG, SIGMA_DISC, scores_stand
+    from harness.fit import FINAL_CONFIG, FIT_CONFIG
+    assert DIAGNOSIS_CONFIG == replace(FIT_CONFIG, pose_every=2)
+    assert scores_stand(DIAGNOSIS_CONFIG, FINAL_CONFIG) and scores_stand(FIT_CONFIG, FINAL_CONFIG)
+    assert not scores_stand(replace(DIAGNOSIS_CONFIG, pose_every=3), FINAL_CONFIG)
+    assert not scores_stand(replace(DIAGNOSIS_CONFIG, n_sub=8), FINAL_CONFIG)
+    for run in ("WC", "XT"):
+        a = simulate(run, config=DIAGNOSIS_CONFIG, progress=False)
+        b = simulate(run, config=FINAL_CONFIG, progress=False)
+        assert a.reached_length and b.reached_length
+        # recorded every 0.02 s against every 0.01 s: every second sample
+        n = min(len(a.t), len(b.t[::2]))
+        assert np.array_equal(a.t[:n], b.t[::2][:n])
+        d = np.hypot(*(a.ref[:n] - b.ref[::2][:n]).T).max()
+        assert d < 0.5 * SIGMA_DISC, (run, d)
+        assert abs(a.run_time - b.run_time) < 0.005
