@@ -528,10 +528,9 @@ def run_benchmark(n: int, seed: int, json_path=None, out=None, quick: bool = Fal
     evidence_fit = (perturbed or not quick) if evidence_fit is None else (evidence_fit or perturbed)
     refs = {name: simulate(name, config=TRUTH_CONFIG, progress=False)
             for name in sorted({c["run"] for c in cases})}
-    # budgets: the CI-sized version XT only with small fit budgets; the full one a little
-    # leaner than a single diagnosis's defaults (12 / 10)
-    kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick \
-        else dict(max_sims_baseline=10, max_sims_refit=10)
+    # budgets: the CI-sized version XT only with small fit budgets; the full one a single
+    # diagnosis's defaults (12 / 10), so that it measures what `ski-fmu diagnose` does
+    kw = dict(max_sims_baseline=8, max_sims_refit=6, n_refit=2) if quick else {}
     # the CI-sized own population: the first benchmark's library (its surveys hold nothing of
     # the construction terms), which keeps it at its old size
     own_quick = quick and not perturbed
