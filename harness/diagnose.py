@@ -74,19 +74,20 @@ from .jobs import make_pool, pool_size
 from .metrics import compare, track_length
 from .tracks import Track
 
-SIGMA_DISC = 0.02        # m: track error of the fit settings (the default step: 1.0-1.8 cm Eq. 8)
 # The diagnosis's fit settings: FIT_CONFIG with the step's pose block (its contact tangent in p_z
 # and the three rotations, about 3/4 of the tangent's cost) renewed every second step. Against
 # the default step on the 24 truths of benchmark v2 (perturbed simulators with their effects, at
 # the fits' recording): largest track difference 1.70 cm, median 0.02 cm, under SIGMA_DISC; 0.76x
-# the wall time side by side. Benchmark v2 side by side with the same code at FIT_CONFIG: the
-# same 18 of 24 verdicts right (the same six wrong), 33.5 min instead of 49 (2553 simulations);
-# the paper's WC case the same verdict and figures (plastic_snow, 129x at the same snow, 98
-# simulations) in 75 s instead of 95. Its track is rougher at the 1 % difference step, which the
-# diagnosis's continued fits absorb but reproduce's single fit does not (fit.FIT_CONFIG). Not the
-# engine's default: on 100x hard XT snow the turn widens to 11.8 m from Howe's 10.2 m (README,
-# the step), beyond the fits' H bounds.
+# the wall time, side by side. The paper's WC case, side by side: the same verdict and figures
+# (plastic_snow, 129x at the same snow, 98 simulations) in 75 s instead of 95. Benchmark v2 at
+# these settings: the same 18 of 24 right as before them (the same six wrong), 33.5 min alone
+# (49 min on another day, not side by side). Its track is rougher at the 1 % difference step,
+# which the diagnosis's continued fits absorb but reproduce's single fit does not
+# (fit.FIT_CONFIG). Not the engine's default: on 100x hard XT snow the turn widens to 11.8 m from
+# Howe's 10.2 m (README, the step), beyond the fits' H bounds.
 DIAGNOSIS_CONFIG = replace(FIT_CONFIG, pose_every=2)
+
+SIGMA_DISC = 0.02        # m: track error of the fit settings (the default step: 1.0-1.8 cm Eq. 8)
 SIGMA_T_DISC = 0.03      # s: their running-time error (XT 7.96 vs 7.93 s)
 DEFAULT_NOISE = 0.03     # m, a theodolite survey, when the header does not say
 DEFAULT_T_SD = 0.04      # s, video timing of the total running time
@@ -548,9 +549,8 @@ def scores_stand(a, b) -> bool:
     """Whether fits made at EngineConfig ``a`` need no second simulation at ``b`` to be scored:
     they differ at most in what is recorded and checked (the record interval, the energy check:
     the same track to the bit, measured) and in how often the step renews its pose block
-    (``pose_every`` 1 or 2: DIAGNOSIS_CONFIG's 2 lies within 1.70 cm of the default step on the
-    24 truths of benchmark v2, median 0.02 cm, under the fit settings' own error SIGMA_DISC that
-    the weights already hold)."""
+    (``pose_every`` 1 or 2: within the fit settings' own error SIGMA_DISC, which the weights
+    already hold; measured at DIAGNOSIS_CONFIG)."""
     if max(a.pose_every, b.pose_every) > 2:
         return False
     return replace(a, record_interval=b.record_interval, energy_check=b.energy_check,
