@@ -21,6 +21,13 @@ attribution (a close alternative, a mixed group, the snow's tension beyond 3 sig
 confident single name. Shrink against the noise-free truth (the sim-to-real gap), and against
 the survey beside it.
 
+A wrong case above the floor is told apart further: the truth's refit (the evidence fit) is
+scored as the diagnosis scores its candidates and compared with the best score among every model
+the diagnosis fitted. ``search``: the truth scores better, so a better search (screening, starts,
+budgets) could have found it; ``form``: it scores no better, so the survey, seen through our
+model, is explained at least as well by something else, and no rule that picks by the score
+names the truth (the perturbed simulator's form gap is taken up by other terms).
+
 ``own`` (the first benchmark, kept for comparison): surveys of our own model.
 Each case: a run (WC or XT), a truth (one library effect at a random strength, no effect, or an
 effect outside the library: a step change of hardness or a heavier sledge), random survey noise
@@ -237,23 +244,29 @@ def build_case(case: dict, refs: dict, config=TRUTH_CONFIG, pool=None):
     return case, survey, truth
 
 
-def truth_evidence(case: dict, survey: Track, doc: dict, pool=None, max_sims: int = EVIDENCE_SIMS):
+def truth_evidence(case: dict, survey: Track, doc: dict, pool=None, max_sims: int = EVIDENCE_SIMS,
+                   with_score: bool = False):
     """The survey's own evidence for the truth, to tell a miss of the diagnosis from a survey that
     cannot show the effect: the chi^2 (on the diagnosis's fit points, with its noise, fit-settings
     error and priors, at its fit settings) that the true effect removes when it is fitted, with the
     snow, from its true strength (and, for the law switch plastic_snow, from the truth's snow),
     against the diagnosis's own baseline at its fitted snow. A library effect only (else None).
-    The diagnosis needs a score gain of NONE_GAIN beyond the k ln N penalty of its parameters."""
+    The diagnosis needs a score gain of NONE_GAIN beyond the k ln N penalty of its parameters.
+    ``with_score``: (evidence, the truth refit's score), see _evidence."""
     kind = case["truth"]
     if kind not in LIBRARY or not case.get("params"):
-        return None
-    return _evidence(case, survey, doc, {kind: tuple(case["params"])}, pool, max_sims)
+        return (None, None) if with_score else None
+    ev = _evidence(case, survey, doc, {kind: tuple(case["params"])}, pool, max_sims)
+    return ev if with_score else ev[0]
 
 
-def _evidence(case: dict, survey: Track, doc: dict, truth: dict, pool, max_sims: int) -> float:
-    """The chi^2 that the terms ``truth`` ({name: values}) remove when they are fitted with the
-    snow from those values (a law switch from the truth's snow), on the diagnosis's fit points
-    with its noise, fit-settings error and priors, against its baseline at its fitted snow."""
+def _evidence(case: dict, survey: Track, doc: dict, truth: dict, pool, max_sims: int) -> tuple:
+    """(evidence, score): the chi^2 that the terms ``truth`` ({name: values}) remove when they are
+    fitted with the snow from those values (a law switch from the truth's snow), on the
+    diagnosis's fit points with its noise, fit-settings error and priors, against its baseline at
+    its fitted snow; and that refit's score as the diagnosis scores its candidates (held-out
+    points, run time, the snow's tension, k ln N: diagnose.score_of, from the same simulation),
+    to compare with the best model the diagnosis tried (best_score_tried)."""
     run = load_run(case["run"])
     obs = observations(run, survey)
     nz = doc["noise"]
@@ -266,8 +279,20 @@ def _evidence(case: dict, survey: Track, doc: dict, truth: dict, pool, max_sims:
     if "plastic_snow" in truth:
         snow = run.paper_snow()
         H, p = snow.H, snow.p_star
-    fit = fit_model(model, tuple(truth), H0=H, p0=p, theta0=dict(truth), max_sims=max_sims, score=False)
-    return float(r0 @ r0 - fit.chi2_fit)
+    fit = fit_model(model, tuple(truth), H0=H, p0=p, theta0=dict(truth), max_sims=max_sims)
+    return float(r0 @ r0 - fit.chi2_fit), float(fit.score)
+
+
+def best_score_tried(doc: dict) -> float:
+    """The best score among every model the diagnosis fitted (its baseline, each refit of the
+    first step, each further step's refits and the terms it kept): if the truth's refit scores
+    no better, no rule that picks by the score could have named it; the survey, through our
+    model, is explained at least as well by something else (the form gap)."""
+    scores = [w["score"] for w in doc.get("waterfall", [])]
+    scores += [r["score"] for r in doc.get("ranking", []) if r.get("score") is not None]
+    scores += [f["score"] for st in doc.get("further_steps", []) for f in st.get("refitted", {}).values()]
+    scores = [x for x in scores if x is not None and math.isfinite(x)]
+    return min(scores) if scores else math.inf
 
 
 def gap_to_truth(sim, eff: Effects, truth: dict, times: bool) -> dict:
@@ -421,16 +446,19 @@ def build_perturbed_case(case: dict, refs: dict, config=TRUTH_CONFIG):
     return case, survey, truth
 
 
-def evidence_perturbed(case: dict, survey: Track, doc: dict, pool=None, max_sims: int = EVIDENCE_SIMS):
+def evidence_perturbed(case: dict, survey: Track, doc: dict, pool=None, max_sims: int = EVIDENCE_SIMS,
+                       with_score: bool = False):
     """The survey's evidence for its truth in the perturbed population: the chi^2 (on the
     diagnosis's fit points, noise and priors) that the true library effects remove, refitted
     from their true strengths together with the snow, against the diagnosis's baseline at its
-    fitted snow. None without a library effect."""
+    fitted snow. None without a library effect. ``with_score``: (evidence, the truth refit's
+    score), see _evidence."""
     lib = {n: tuple(case["effects"][n] if n in case["effects"] else PARAM[n]["start"])
            for n in case.get("truth_terms", [])}
     if not lib:
-        return None
-    return _evidence(case, survey, doc, lib, pool, max_sims)
+        return (None, None) if with_score else None
+    ev = _evidence(case, survey, doc, lib, pool, max_sims)
+    return ev if with_score else ev[0]
 
 
 def _verdict_terms(doc: dict) -> list:
@@ -480,13 +508,18 @@ def _case_job(case: dict, spec: dict, pool, scheduler) -> tuple:
         gap_to_truth(sims["after"], sims["winner_effects"], truth, case["times"])
     doc["shrink_to_truth"] = _shrinks(gap_before, gap_after)
     t_ev = time.perf_counter()
-    evidence = None
+    evidence = truth_score = None
     if spec["evidence_fit"]:
-        evidence = (evidence_perturbed if perturbed else truth_evidence)(case, survey, doc, pool=pool)
+        evidence, truth_score = (evidence_perturbed if perturbed else truth_evidence)(
+            case, survey, doc, pool=pool, with_score=True)
     case["truth_evidence_chi2"] = evidence
     t_ev = time.perf_counter() - t_ev
     ok = correct(case, doc)
+    best = best_score_tried(doc)
     row = dict(case, verdict=doc["verdict"], verdict_terms=doc.get("verdict_terms"),
+               truth_score=truth_score, best_score_tried=best if math.isfinite(best) else None,
+               miss=None if ok or truth_score is None or not math.isfinite(best)
+               else ("search" if truth_score < best else "form"),
                attribution_flags=doc.get("attribution_flags"), correct=ok,
                above_floor=None if not perturbed else (evidence is not None and evidence >= FLOOR_CHI2),
                shrink=case_shrink(case, doc), shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
@@ -503,7 +536,8 @@ def _case_job(case: dict, spec: dict, pool, scheduler) -> tuple:
         else (f"{case['observed_change_noise']:.0f}x noise, {case['observed_change_net_noise']:.0f}x beyond the snow")
     line = (f"case {case['case']:2d} {case['run']} truth {case['truth']:<28} "
             f"({'times' if case['times'] else 'no times'}, {seen}) -> "
-            f"{verdict_text(doc):<34} {'ok' if ok else 'WRONG'} "
+            f"{verdict_text(doc):<34} {'ok' if ok else 'WRONG'}"
+            f"{'' if row['miss'] is None else ' (' + row['miss'] + ')'} "
             f"[{row['wall_time_s']:.0f} s, truth {case['build_time_s']:.0f} s, evidence {t_ev:.0f} s]")
     return row, doc, line
 
@@ -624,7 +658,11 @@ def summarise_perturbed(results) -> dict:
         bands.append({"evidence_from": lo, "evidence_to": hi if math.isfinite(hi) else None,
                       "cases": len(rows), "correct": sum(r["correct"] for r in rows)})
     kinds = sorted({r["kind"] for r in results})
+    wrong = [r for r in above if not r["correct"]]
+    misses = {k: sum(r.get("miss") == k for r in wrong) for k in ("search", "form")}
     return {"population": "perturbed", "cases": len(results),
+            "wrong_above_floor": len(wrong), "wrong_above_floor_search": misses["search"],
+            "wrong_above_floor_form": misses["form"],
             "correct": sum(r["correct"] for r in results), "accuracy": share(results),
             "above_floor": len(above), "accuracy_above_floor": share(above),
             "none_cases": len(none), "none_right": share(none),
@@ -681,6 +719,11 @@ def format_summary_perturbed(s: dict) -> str:
                  f"{b['evidence_from']:g}-{b['evidence_to']:g}: {b['correct']}/{b['cases']}" if b["evidence_to"]
                  else f">= {b['evidence_from']:g}: {b['correct']}/{b['cases']}" for b in s["by_evidence"]),
              "  by kind: " + "; ".join(f"{k} {v['correct']}/{v['cases']}" for k, v in s["by_kind"].items())]
+    if s.get("wrong_above_floor"):
+        lines.append(f"  wrong above the floor: {s['wrong_above_floor']}; the truth refitted scores better than "
+                     f"every model the diagnosis tried in {s['wrong_above_floor_search']} (the search missed "
+                     f"it), no better in {s['wrong_above_floor_form']} (the form gap: something else explains "
+                     "the survey at least as well through our model)")
     return "\n".join(lines)
 
 

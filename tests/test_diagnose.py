@@ -131,6 +131,13 @@ def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
     pos2, prior2 = float(r0[:n_pos] @ r0[:n_pos]), float(r0[-2:] @ r0[-2:])
     assert pos2 > 50.0                                  # the shift is plain to see (0.14 m over 5 cm)
     assert 0.95 * pos2 <= ev <= pos2 + float(r0[n_pos] ** 2) + prior2 + 1e-6
+    # the same refit scored as the diagnosis scores a candidate: the shift leaves no held-out
+    # offset, so the score is the 5 parameters' 5 ln N plus what the snow's priors and the run
+    # time keep (at most their start's share; the held-out points may take up to 1 more)
+    ev2, score = truth_evidence(case, survey, doc, max_sims=6, with_score=True)
+    assert ev2 == ev
+    k_ln_n = 5 * math.log(obs.n_obs)
+    assert k_ln_n <= score <= k_ln_n + float(r0[n_pos] ** 2) + prior2 + 1.0
     assert truth_evidence(dict(case, truth="none", params=None), survey, doc) is None
 
 
@@ -260,6 +267,24 @@ def test_perturbed_benchmark_cases_and_rules():
                                        "attribution_flags": []})
     assert correct_perturbed(out, {"verdict": "snow_gradient", "verdict_terms": ["snow_gradient"],
                                    "attribution_flags": ["the fitted snow's H is +3.5 sigma ..."]})
+
+
+def test_a_wrong_case_is_a_search_miss_only_when_the_truth_outscores_every_model_tried():
+    """A wrong verdict above the floor is a miss of the search when the truth's refit scores
+    better than every model the diagnosis fitted (baseline, first-step refits, further steps),
+    else of the model form; the summary counts both."""
+    from harness.benchmark import best_score_tried, summarise_perturbed
+    doc = {"waterfall": [{"score": 90.0}, {"score": 80.0}],
+           "ranking": [{"score": 97.0}, {"score": None}, {"score": 60.0}],
+           "further_steps": [{"refitted": {"air_drag": {"score": 75.0}}}]}
+    assert best_score_tried(doc) == 60.0         # a first-step refit that was not kept counts too
+    assert best_score_tried({"waterfall": [], "ranking": []}) == math.inf
+    rows = [dict(kind="one", above_floor=True, correct=False, miss="form", shrink_to_truth=1.0, shrink=1.0),
+            dict(kind="one", above_floor=True, correct=False, miss="search", shrink_to_truth=1.0, shrink=1.0),
+            dict(kind="two", above_floor=True, correct=True, miss=None, shrink_to_truth=5.0, shrink=4.0),
+            dict(kind="one", above_floor=False, correct=False, miss="form", shrink_to_truth=1.0, shrink=1.0)]
+    s = summarise_perturbed(rows)
+    assert (s["wrong_above_floor"], s["wrong_above_floor_search"], s["wrong_above_floor_form"]) == (2, 1, 1)
 
 
 def test_forward_selection_names_two_effects_with_their_waterfall():
