@@ -23,10 +23,12 @@ the survey beside it.
 
 A wrong case above the floor is told apart further: the truth's refit (the evidence fit) is
 scored as the diagnosis scores its candidates and compared with the best score among every model
-the diagnosis fitted. ``search``: the truth scores better, so a better search (screening, starts,
-budgets) could have found it; ``form``: it scores no better, so the survey, seen through our
-model, is explained at least as well by something else, and no rule that picks by the score
-names the truth (the perturbed simulator's form gap is taken up by other terms).
+the diagnosis fitted. ``search``: the truth scores better and removes at least half the
+baseline's excess chi^2, so a better search (screening, starts, budgets) could have named it;
+``weak``: it scores better but removes less than half (the rules would call it `unexplained`:
+the form gap dominates the residual); ``form``: it scores no better, so the survey, seen
+through our model, is explained at least as well by something else, and no rule that picks by
+the score names the truth (the perturbed simulator's form gap is taken up by other terms).
 
 ``own`` (the first benchmark, kept for comparison): surveys of our own model.
 Each case: a run (WC or XT), a truth (one library effect at a random strength, no effect, or an
@@ -70,7 +72,8 @@ from ski_fmu.engine import EngineConfig, simulate
 from ski_fmu.runs import load_run
 
 from .diagnosis_report import verdict_text
-from .diagnose import DIAGNOSIS_CONFIG, PARAM, Model, diagnose, fit_model, observations, shrink_ratio
+from .diagnose import (DIAGNOSIS_CONFIG, EXPLAINED_MIN, PARAM, Model, diagnose, fit_model, observations,
+                       shrink_ratio)
 from .jobs import make_pool
 from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
@@ -293,6 +296,24 @@ def best_score_tried(doc: dict) -> float:
     scores += [f["score"] for st in doc.get("further_steps", []) for f in st.get("refitted", {}).values()]
     scores = [x for x in scores if x is not None and math.isfinite(x)]
     return min(scores) if scores else math.inf
+
+
+def miss_kind(doc: dict, truth_score) -> str | None:
+    """Why a wrong verdict is wrong (module docstring): ``form`` when the truth's refit scores no
+    better than the best model the diagnosis tried; ``weak`` when it scores better but removes
+    less than EXPLAINED_MIN of the baseline's excess chi^2 (what the rules call `unexplained`:
+    the form gap dominates the residual); ``search`` when it scores better and would explain
+    enough (a better search could have named it). None when unknown."""
+    best = best_score_tried(doc)
+    if truth_score is None or not math.isfinite(best):
+        return None
+    if truth_score >= best:
+        return "form"
+    sv = doc["survey"]
+    n_obs = sv["points"] * (2 if sv.get("has_point_times") else 1) + (1 if sv.get("run_time_s") is not None else 0)
+    base = doc["baseline_fit"]["score"]
+    excess = base - n_obs
+    return "search" if excess > 0 and base - truth_score >= EXPLAINED_MIN * excess else "weak"
 
 
 def gap_to_truth(sim, eff: Effects, truth: dict, times: bool) -> dict:
@@ -518,8 +539,7 @@ def _case_job(case: dict, spec: dict, pool, scheduler) -> tuple:
     best = best_score_tried(doc)
     row = dict(case, verdict=doc["verdict"], verdict_terms=doc.get("verdict_terms"),
                truth_score=truth_score, best_score_tried=best if math.isfinite(best) else None,
-               miss=None if ok or truth_score is None or not math.isfinite(best)
-               else ("search" if truth_score < best else "form"),
+               miss=None if ok else miss_kind(doc, truth_score),
                attribution_flags=doc.get("attribution_flags"), correct=ok,
                above_floor=None if not perturbed else (evidence is not None and evidence >= FLOOR_CHI2),
                shrink=case_shrink(case, doc), shrink_to_truth=case_shrink(case, doc, "shrink_to_truth"),
@@ -659,10 +679,10 @@ def summarise_perturbed(results) -> dict:
                       "cases": len(rows), "correct": sum(r["correct"] for r in rows)})
     kinds = sorted({r["kind"] for r in results})
     wrong = [r for r in above if not r["correct"]]
-    misses = {k: sum(r.get("miss") == k for r in wrong) for k in ("search", "form")}
+    misses = {k: sum(r.get("miss") == k for r in wrong) for k in ("search", "weak", "form")}
     return {"population": "perturbed", "cases": len(results),
             "wrong_above_floor": len(wrong), "wrong_above_floor_search": misses["search"],
-            "wrong_above_floor_form": misses["form"],
+            "wrong_above_floor_weak": misses["weak"], "wrong_above_floor_form": misses["form"],
             "correct": sum(r["correct"] for r in results), "accuracy": share(results),
             "above_floor": len(above), "accuracy_above_floor": share(above),
             "none_cases": len(none), "none_right": share(none),
@@ -721,9 +741,10 @@ def format_summary_perturbed(s: dict) -> str:
              "  by kind: " + "; ".join(f"{k} {v['correct']}/{v['cases']}" for k, v in s["by_kind"].items())]
     if s.get("wrong_above_floor"):
         lines.append(f"  wrong above the floor: {s['wrong_above_floor']}; the truth refitted scores better than "
-                     f"every model the diagnosis tried in {s['wrong_above_floor_search']} (the search missed "
-                     f"it), no better in {s['wrong_above_floor_form']} (the form gap: something else explains "
-                     "the survey at least as well through our model)")
+                     f"every model the diagnosis tried and explains half the excess in "
+                     f"{s['wrong_above_floor_search']} (the search missed it), better but less than half in "
+                     f"{s.get('wrong_above_floor_weak', 0)}, no better in {s['wrong_above_floor_form']} (the "
+                     "form gap: something else explains the survey at least as well through our model)")
     return "\n".join(lines)
 
 

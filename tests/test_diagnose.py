@@ -271,20 +271,30 @@ def test_perturbed_benchmark_cases_and_rules():
 
 def test_a_wrong_case_is_a_search_miss_only_when_the_truth_outscores_every_model_tried():
     """A wrong verdict above the floor is a miss of the search when the truth's refit scores
-    better than every model the diagnosis fitted (baseline, first-step refits, further steps),
-    else of the model form; the summary counts both."""
-    from harness.benchmark import best_score_tried, summarise_perturbed
+    better than every model the diagnosis fitted (baseline, first-step refits, further steps) and
+    would explain half the baseline's excess; weak when it scores better but explains less; else
+    of the model form. The summary counts all three."""
+    from harness.benchmark import best_score_tried, miss_kind, summarise_perturbed
     doc = {"waterfall": [{"score": 90.0}, {"score": 80.0}],
            "ranking": [{"score": 97.0}, {"score": None}, {"score": 60.0}],
            "further_steps": [{"refitted": {"air_drag": {"score": 75.0}}}]}
     assert best_score_tried(doc) == 60.0         # a first-step refit that was not kept counts too
     assert best_score_tried({"waterfall": [], "ranking": []}) == math.inf
+    # 10 points with point times and a run time: 21 observations, so the baseline's excess is 69
+    doc.update(survey={"points": 10, "has_point_times": True, "run_time_s": 8.0},
+               baseline_fit={"score": 90.0})
+    assert miss_kind(doc, 60.0) == "form" and miss_kind(doc, 75.0) == "form"
+    assert miss_kind(doc, 59.0) == "weak"          # removes 31 of the 69: less than half
+    assert miss_kind(doc, 55.0) == "search"        # removes 35: half or more
+    assert miss_kind(doc, None) is None
     rows = [dict(kind="one", above_floor=True, correct=False, miss="form", shrink_to_truth=1.0, shrink=1.0),
             dict(kind="one", above_floor=True, correct=False, miss="search", shrink_to_truth=1.0, shrink=1.0),
+            dict(kind="one", above_floor=True, correct=False, miss="weak", shrink_to_truth=1.0, shrink=1.0),
             dict(kind="two", above_floor=True, correct=True, miss=None, shrink_to_truth=5.0, shrink=4.0),
             dict(kind="one", above_floor=False, correct=False, miss="form", shrink_to_truth=1.0, shrink=1.0)]
     s = summarise_perturbed(rows)
-    assert (s["wrong_above_floor"], s["wrong_above_floor_search"], s["wrong_above_floor_form"]) == (2, 1, 1)
+    assert (s["wrong_above_floor"], s["wrong_above_floor_search"], s["wrong_above_floor_weak"],
+            s["wrong_above_floor_form"]) == (3, 1, 1, 1)
 
 
 def test_forward_selection_names_two_effects_with_their_waterfall():
