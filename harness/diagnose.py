@@ -97,6 +97,11 @@ GROUP_DELTA = 6.0        # score difference below which two candidates are not s
 EXPLAINED_MIN = 0.5      # share of the excess chi^2 a winner must remove
 NONE_CHI2 = 1.6          # baseline chi^2 per observation below which the residual is noise ...
 NONE_MAX = 4.0           # ... if also no whitened residual exceeds this
+# ... and the fitted snow lies within this many sd of its measurement: a residual at the noise
+# with the snow far off is the snow standing in for the effect (first benchmark, seed 1, case 9:
+# a WC edge-angle offset of -3.1 deg fitted to the noise by H at -8.0 sd and p* at -4.8 sd, called
+# none; the surveys without an effect reached 3.3 sd at most, in both benchmarks)
+NONE_TENSION = 5.0
 NONE_GAIN = 10.0         # a candidate must gain this much score (strong evidence, as a BIC) ...
 NONE_CHI2_WEAK = 3.0     # ... else a residual below this chi^2 per observation is called none
 SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
@@ -1404,10 +1409,13 @@ def _bounded_step(J, r0, lo, hi) -> np.ndarray:
 
 
 def _noise_test(model: Model, base: Fit) -> tuple:
-    """(chi^2 per observation of the baseline without priors, whether it is at noise level)."""
+    """(chi^2 per observation of the baseline without priors, whether it is at noise level: that,
+    no whitened residual beyond NONE_MAX and the snow within NONE_TENSION sd of its measurement)."""
     r = model.residual(base.sim, Effects(), base.H, base.p_star, prior=False)
     chi2_per = float(r @ r) / model.obs.n_obs
-    return chi2_per, chi2_per < NONE_CHI2 and float(np.max(np.abs(r))) < NONE_MAX
+    tn = tension_sigma(model.run, base.H, base.p_star)
+    calm = max(abs(tn["H"]), abs(tn["p_star"])) < NONE_TENSION
+    return chi2_per, chi2_per < NONE_CHI2 and float(np.max(np.abs(r))) < NONE_MAX and calm
 
 
 def _verdict(base: Fit, fits: dict, at_noise: bool, obs: Observations, chi2_per: float = math.inf,

@@ -297,6 +297,33 @@ def test_a_wrong_case_is_a_search_miss_only_when_the_truth_outscores_every_model
             s["wrong_above_floor_form"]) == (3, 1, 1, 1)
 
 
+def test_a_residual_at_the_noise_is_none_only_with_the_snow_near_its_measurement():
+    """The noise test behind `none`: chi^2 per observation below NONE_CHI2, no whitened residual
+    beyond NONE_MAX, and the fitted snow within NONE_TENSION sd of its measurement. The first
+    benchmark's seed-1 case 9 (a WC edge-angle offset of -3.1 deg) fitted the noise with H at
+    -8.0 sd and p* at -4.8 sd (0.0284 N/mm^3, 33.9 kPa) and was called none."""
+    from harness.diagnose import NONE_TENSION, Fit, _noise_test
+    from harness.fit import tension_sigma
+    run = load_run("WC")
+    r = np.full(20, 0.9)                               # chi^2 per observation 0.81, max 0.9
+
+    class Stub:
+        def __init__(self):
+            self.run = run
+            self.obs = type("Obs", (), {"n_obs": 20})()
+
+        def residual(self, sim, eff, H, p, mask=None, prior=True):
+            return r
+
+    def fit(H, p):
+        return Fit(terms=(), values={}, H=H, p_star=p, chi2_fit=0.0, chi2_held=0.0, score=0.0, n_params=2, sims=0)
+    chi2_per, calm = _noise_test(Stub(), fit(run.H_measured, run.p_star_measured))
+    assert chi2_per == pytest.approx(0.81) and calm
+    far = tension_sigma(run, 0.0284e9, 33.9e3)
+    assert max(abs(far["H"]), abs(far["p_star"])) > NONE_TENSION
+    assert not _noise_test(Stub(), fit(0.0284e9, 33.9e3))[1]
+
+
 def test_forward_selection_names_two_effects_with_their_waterfall():
     """Several effects at once: an XT survey of our own model with a survey-frame error (0.3 m,
     -0.2 m, 1 deg) and air drag CdA 0.5 (point times, 3 cm noise) is diagnosed (a short
