@@ -309,10 +309,8 @@ def miss_kind(doc: dict, truth_score) -> str | None:
         return None
     if truth_score >= best:
         return "form"
-    sv = doc["survey"]
-    n_obs = sv["points"] * (2 if sv.get("has_point_times") else 1) + (1 if sv.get("run_time_s") is not None else 0)
     base = doc["baseline_fit"]["score"]
-    excess = base - n_obs
+    excess = base - doc["survey"]["observations"]      # as the diagnosis's own excess (select_terms)
     return "search" if excess > 0 and base - truth_score >= EXPLAINED_MIN * excess else "weak"
 
 

@@ -1255,6 +1255,7 @@ def _document(run, survey, baseline, model, base, steps, final, same_snow, confi
                   "fit_settings_error_m": obs.disc_pos, "fit_settings_time_error_s": obs.disc_T,
                   "fit_settings_error_source": obs.disc_source},
         "survey": {"path": survey.path, "points": len(survey), "held_out_points": int(obs.held.sum()),
+                   "observations": obs.n_obs,
                    "has_point_times": survey.t is not None, "run_time_s": survey.run_time},
         "simulations": model.n_sims + model.n_spare + (0 if final_config is None or final is None else 1),
         "settings": {"dt_s": config.dt, "n_sub": config.n_sub,

@@ -281,7 +281,7 @@ def test_a_wrong_case_is_a_search_miss_only_when_the_truth_outscores_every_model
     assert best_score_tried(doc) == 60.0         # a first-step refit that was not kept counts too
     assert best_score_tried({"waterfall": [], "ranking": []}) == math.inf
     # 10 points with point times and a run time: 21 observations, so the baseline's excess is 69
-    doc.update(survey={"points": 10, "has_point_times": True, "run_time_s": 8.0},
+    doc.update(survey={"points": 10, "has_point_times": True, "run_time_s": 8.0, "observations": 21},
                baseline_fit={"score": 90.0})
     assert miss_kind(doc, 60.0) == "form" and miss_kind(doc, 75.0) == "form"
     assert miss_kind(doc, 59.0) == "weak"          # removes 31 of the 69: less than half
@@ -340,6 +340,7 @@ def test_forward_selection_names_two_effects_with_their_waterfall():
                    progress=False, max_sims_baseline=6, max_sims_refit=7, n_refit=2, log=print)
     print(doc["verdict"], [(w["added"], w["max_deviation_m"], w["params"], w["params_sd"]) for w in doc["waterfall"]])
     assert doc["verdict_kind"] == "terms" and set(doc["verdict"]) == {"survey_bias", "air_drag"}
+    assert doc["survey"]["observations"] == 2 * len(survey) + 1    # positions, point times, run time
     wf = doc["waterfall"]
     assert [w["added"] for w in wf] == [None, *doc["verdict"]]
     assert wf[0]["score"] > wf[1]["score"] > wf[2]["score"]
