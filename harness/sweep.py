@@ -378,20 +378,20 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
            "simulation_time_s": sum(results[k]["wall_time_s"] for k in todo),
            "outputs": {k: OUTPUT_HELP[k] for k in OUTPUTS}, "rows": rows}
     _write_csv(out / "sweep.csv", names, rows)
-    (out / "sweep.json").write_text(json.dumps(_strict(doc), indent=1, default=float))
+    (out / "sweep.json").write_text(json.dumps(strict_json(doc), indent=1, default=float))
     if figures and any(n_ > 1 or hi > lo for _, lo, hi, n_ in ranges):
         doc["figures"] = [str(p) for p in plot_sweep(doc, out)]
     return doc
 
 
-def _strict(o):
+def strict_json(o):
     """The document with nan as null (strict JSON: sweep.json is read by other tools)."""
     if isinstance(o, float) and not math.isfinite(o):
         return None
     if isinstance(o, dict):
-        return {k: _strict(v) for k, v in o.items()}
+        return {k: strict_json(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [_strict(v) for v in o]
+        return [strict_json(v) for v in o]
     return o
 
 

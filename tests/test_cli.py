@@ -7,7 +7,7 @@ import numpy as np
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "ski_fmu.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True, text=True)
 
 
 def test_demo_writes_forces_and_plot(tmp_path):

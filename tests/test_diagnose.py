@@ -17,7 +17,7 @@ from ski_fmu.runs import load_run
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "ski_fmu.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True, text=True)
 
 
 def test_a_track_of_another_run_is_refused():

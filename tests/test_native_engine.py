@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from harness.metrics import max_deviation
-from ski_fmu.bench import legacy_python_run
+from harness.bench import legacy_python_run
 from ski_fmu.contact import Snow
 from ski_fmu.effects import Effects
 from ski_fmu.engine import EngineConfig, SimulationError, build_models, simulate

@@ -668,7 +668,7 @@ def test_two_instances_reset_and_a_thousand_instantiate_free_cycles(native):
 def test_bench_host_runs(built):
     """ski-fmu bench fmu's C host (fmu_src/native/bench.c) builds and runs (tiny counts here): the
     FMU's forces are the kernel's, no memory is kept by instantiate/free cycles."""
-    from ski_fmu.bench import bench_native
+    from fmu_src.bench import bench_native
     r = bench_native(built["SkiSnowContact"], repeat=20, cycles=50)
     assert r["same_forces"] is True and r["n_inputs"] == 494 and r["rss_growth_kb"] <= 64
     assert r["kernel_us"] > 0 and r["fmu_cs_us"] > 0

@@ -16,7 +16,7 @@ import pytest
 def reproduced(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("reproduce")
     env = dict(os.environ)
-    proc = subprocess.run([sys.executable, "-m", "ski_fmu.cli", "reproduce", "--quiet", "--json",
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "reproduce", "--quiet", "--json",
                            str(cwd / "r.json"), "--uncertainty", "6"], cwd=cwd, capture_output=True, text=True, env=env,
                           timeout=1200)
     print(proc.stdout[-4000:], proc.stderr[-2000:])

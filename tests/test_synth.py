@@ -102,7 +102,7 @@ def test_csv_round_trip_keeps_eq8(coarse_wc, tmp_path):
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "ski_fmu.cli", "synth", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "harness.cli", "synth", *args], capture_output=True,
                           text=True)
 
 

@@ -54,7 +54,7 @@ def test_a_band_without_spread_has_no_width_and_with_table1s_it_opens_from_the_s
     pts = b["nominal_ref"][::40]
     u = summary(b, Track(xy=pts), measured_run_time=run.run_time)
     assert u["survey_share_within"] == 1.0 and u["survey_within_band"]
-    r = subprocess.run([sys.executable, "-m", "ski_fmu.cli", "simulate", "XT", "--uncertainty", "5",
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "simulate", "XT", "--uncertainty", "5",
                         "--quiet", "--out", "", "--json", "/dev/stdout"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout[r.stdout.index("{"):r.stdout.rindex("}") + 1])
@@ -67,6 +67,6 @@ def test_a_band_without_spread_has_no_width_and_with_table1s_it_opens_from_the_s
 
 
 def test_too_few_runs_is_one_clear_error():
-    r = subprocess.run([sys.executable, "-m", "ski_fmu.cli", "simulate", "XT", "--uncertainty", "2"],
+    r = subprocess.run([sys.executable, "-m", "harness.cli", "simulate", "XT", "--uncertainty", "2"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "at least 5" in r.stderr

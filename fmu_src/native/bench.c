@@ -4,7 +4,7 @@
  *
  *   bench FMU_DIR POSE_FILE REPEAT CYCLES
  *
- * FMU_DIR: an extracted SkiSnowContact.fmu; POSE_FILE (written by ski_fmu/bench.py): "TOKEN t",
+ * FMU_DIR: an extracted SkiSnowContact.fmu; POSE_FILE (written by fmu_src/bench.py): "TOKEN t",
  * "PARAMS" and the value references of H .. c_n, law, n_sub, then "IN vr value" of the 494 pose
  * inputs (the FMU's order, 13 per segment) and "OUT vr" of the outputs read back (the forces and
  * torques, then the totals Fn, Fs, Ff of each ski). Compiled by the bench with the FMU's own

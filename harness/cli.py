@@ -18,7 +18,7 @@ class UserError(Exception):
 def _cmd_demo(args) -> int:
     import numpy as np
 
-    from .demo import carving_pose, demo_model
+    from ski_fmu.demo import carving_pose, demo_model
 
     results = {}
     for law in ("elastic", "hypoplastic"):
@@ -42,7 +42,7 @@ def _cmd_demo(args) -> int:
                   "force_N": out.force.tolist(), "torque_Nm": out.torque.tolist(),
                   "depth_m": out.depth.tolist()} for law, out in results.items()}, indent=1))
     if args.out:
-        from .plots import plot_contact_detail
+        from ski_fmu.plots import plot_contact_detail
         path = plot_contact_detail(results, Path(args.out) / "demo_contact.png", ski_index=1)
         print(f"plot: {path}")
     return 0 if np.isfinite(hy.Fn).all() else 1
@@ -69,9 +69,9 @@ def _check_uncertainty(n: int) -> None:
 
 
 def _cmd_simulate(args) -> int:
-    from .engine import EngineConfig, simulate
-    from .plots import plot_track
-    from .runs import load_run
+    from ski_fmu.engine import EngineConfig, simulate
+    from ski_fmu.plots import plot_track
+    from ski_fmu.runs import load_run
 
     run = load_run(args.run)
     if args.v0 is not None and not args.v0 >= 0:
@@ -98,7 +98,7 @@ def _cmd_simulate(args) -> int:
                                stop_time=args.stop_time, schedule=args.schedule)
     else:
         if args.schedule:
-            from .schedule import load_schedule
+            from ski_fmu.schedule import load_schedule
             schedule = load_schedule(args.schedule)
         res = simulate(run, law=args.law, snow=snow, v0=args.v0, config=cfg, stop_time=args.stop_time,
                        progress=not args.quiet and None, schedule=schedule)
@@ -144,14 +144,14 @@ def _cmd_simulate(args) -> int:
               f"up to {u['max_half_width_m']:.2f} m (at {u['max_half_width_at_s_m']:.0f} m); "
               f"{u['reached_track_length']} of {u['n']} runs reached s")
     if args.json:
-        from harness.sweep import _strict
-        Path(args.json).write_text(json.dumps(_strict(out)))
+        from harness.sweep import strict_json
+        Path(args.json).write_text(json.dumps(strict_json(out)))
     if args.out:
         png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
                          title=f"{run.name}, {args.law} (slope frame)")
         print(f"  track plot: {png}")
         if args.schedule and args.via == "engine":
-            from .plots import plot_actions
+            from ski_fmu.plots import plot_actions
             png = plot_actions(res, schedule, Path(args.out) / f"actions_{run.name}_{args.law}.png",
                                title=f"{run.name}, {args.law}, schedule {Path(args.schedule).name}")
             changes = schedule.edge_changes
@@ -216,7 +216,7 @@ def _cmd_diagnose(args) -> int:
     from harness.diagnose import diagnose
     from harness.diagnosis_report import _f, verdict_text, write
     from harness.tracks import load_track
-    from .runs import load_run
+    from ski_fmu.runs import load_run
 
     run = load_run(args.run)
     survey = load_track(args.track)
@@ -307,11 +307,14 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    from fmu_src import bench as fmu_bench
+    from ski_fmu import bench as contact_bench
+
     from . import bench
     if args.runs and args.what != "model-form":
         raise UserError(f"bench {args.what} takes --run, not positional runs ({' '.join(args.runs)})")
     if args.what == "contact":
-        bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
+        contact_bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
     elif args.what == "run":
         bench.bench_run(args.run, json_path=args.json, rounds=args.rounds)
     elif args.what == "convergence":
@@ -319,15 +322,15 @@ def _cmd_bench(args) -> int:
     elif args.what == "robustness":
         bench.bench_robustness(json_path=args.json)
     elif args.what == "fmu":
-        bench.bench_fmu(args.run, args.fmu, json_path=args.json)
+        fmu_bench.bench_fmu(args.run, args.fmu, json_path=args.json)
     elif args.what == "s-turn":
         try:
-            bench.bench_s_turn(str(Path(args.fmu).parent), json_path=args.json)
+            fmu_bench.bench_s_turn(str(Path(args.fmu).parent), json_path=args.json)
         except FileNotFoundError as exc:
             raise UserError(str(exc)) from None
     elif args.what == "model-form":
         from harness.modelform import DEFAULT_OUT, RUNS, study
-        from .runs import load_run
+        from ski_fmu.runs import load_run
         runs = args.runs or list(RUNS)
         for r in runs:
             load_run(r)                      # a bad name or file: one clear line before any work
@@ -339,8 +342,8 @@ def _cmd_bench(args) -> int:
 def _cmd_synth(args) -> int:
     from harness.synth import SYNTH_CONFIG, check_writable, synthesize, write_survey
 
-    from .effects import parse_effects
-    from .runs import load_run
+    from ski_fmu.effects import parse_effects
+    from ski_fmu.runs import load_run
 
     run = load_run(args.run)
     effects = parse_effects(args.effect or [])
@@ -527,7 +530,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
     b.set_defaults(func=_cmd_bench)
-    from .effects import effects_help
+    from ski_fmu.effects import effects_help
     sy = sub.add_parser("synth", help="virtual survey: simulate a run (higher fidelity, effects), "
                                       "sample theodolite-like noisy points, write a survey CSV",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
