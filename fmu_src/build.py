@@ -25,7 +25,7 @@ DEFAULT_SCHEDULE = HERE.parent / "examples" / "s-turn.csv"
 
 # The pythonfmu entry script of each FMU, written at build time. pythonfmu 0.7 runs it again at
 # every fmi2Instantiate and takes the deepest Fmi2Slave subclass it defines or imports, so it stays
-# thin. It prefers the installed ski-fmu (its numba cache works) over the copy in the resources.
+# thin. It prefers the installed ski-fmu over the copy in the resources.
 SCRIPT = """\
 # pythonfmu entry script of {name}.fmu, written by fmu_src/build.py.
 import os
@@ -41,7 +41,7 @@ except ImportError:
     import fmu_src.pythonfmu_fix
 fmu_src.pythonfmu_fix.pin(globals())     # pythonfmu 0.7 drops a reference to this dict per instance
 try:
-    fmu_src.pythonfmu_fix.warm_up("{kind}")   # numba kernels loaded outside the pythonfmu call
+    fmu_src.pythonfmu_fix.warm_up("{kind}")   # the physics loaded outside the pythonfmu call
     from fmu_src.{module} import {name}  # noqa: F401
 finally:
     sys.path[:] = _saved

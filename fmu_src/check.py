@@ -133,7 +133,7 @@ def check(fmu, checks=tuple(CHECKS), progress=print) -> list[str]:
         tool = ""
     if not tool.endswith("(fmu_src/native)"):
         from .pythonfmu_fix import warm_up
-        warm_up("sledge")         # a pythonfmu FMU inside: the host loads the numba kernels first
+        warm_up("sledge")         # a pythonfmu FMU inside: the host loads the physics first
     problems = []
     for name in checks:
         found = CHECKS[name](fmu)

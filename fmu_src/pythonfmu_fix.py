@@ -6,7 +6,7 @@ it: one reference lost per instance. Once the dict is freed the interpreter's he
 Seen here: a second instance crashed inside findClass; ``fmpy simulate`` of the container FMU
 crashed in a later garbage collection (12 of 12 runs) or aborted at exit ("corrupted
 double-linked list"). With :func:`pin` called on every execution of the script, 16 of 16 runs
-of the same cases were clean. :func:`warm_up` loads the numba kernels on a plain thread first.
+of the same cases were clean. :func:`warm_up` loads the physics on a plain thread first.
 """
 from __future__ import annotations
 
@@ -43,11 +43,11 @@ _warm = set()
 
 
 def warm_up(kind: str) -> None:
-    """Load (or compile) the numba kernels the ``kind`` FMU ('contact', 'sledge'; 'schedule' has
-    none) uses, once per process, on an ordinary thread. Seen here after the dict fix: a process
-    whose first use of the kernels happened inside a pythonfmu call (cold numba cache) sometimes
-    aborted at exit with 'corrupted double-linked list' (1 of 4 fresh-clone CI runs of
-    ``ski-fmu check``)."""
+    """Load the physics the ``kind`` FMU ('contact', 'sledge'; 'schedule' has none) uses (the C
+    kernels, MuJoCo), once per process, on an ordinary thread. Seen here after the dict fix, when
+    the sledge model still had numba kernels: a process whose first use of the kernels happened
+    inside a pythonfmu call (cold numba cache) sometimes aborted at exit with 'corrupted
+    double-linked list' (1 of 4 fresh-clone CI runs of ``ski-fmu check``)."""
     if kind in _warm:
         return
     import threading

@@ -54,7 +54,7 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
     from .pythonfmu_fix import warm_up
     from .system import schedule_start
     from .variables import snow_values
-    warm_up("sledge")                 # the host loads the numba kernels itself, before any FMU
+    warm_up("sledge")                 # the host loads the physics itself, before any FMU
 
     from ski_fmu.runs import load_run
     fmu = Path(fmu or (DEFAULT_FMU if schedule is None else DEFAULT_SCHEDULE_FMU))

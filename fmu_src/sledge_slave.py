@@ -92,8 +92,7 @@ class Sledge(SkiFmuSlave):
         self._cosim.export()
         if self._block is not None:
             # the guard calls the C step itself: no Python in fmi2DoStep
-            from ski_fmu._cengine import COSIM_STEP_ADDRESS
-            self._block.set_step(COSIM_STEP_ADDRESS, self._cosim.address)
+            self._block.set_step(self._cosim.step_address, self._cosim.address)
 
     def step(self, t, h):
         # without the guard (pythonfmu's library loaded directly): the same C step, from Python

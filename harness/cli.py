@@ -575,7 +575,7 @@ def main(argv=None) -> int:
 def console_main() -> None:
     """The ``ski-fmu`` command: :func:`main`, then exit with its status. After ``check`` has
     loaded FMU binaries into this process (the pythonfmu ones embed this interpreter and run
-    numba kernels in it), the exit skips the interpreter's teardown: every instance has been
+    the physics in it), the exit skips the interpreter's teardown: every instance has been
     terminated and freed by then, and the results printed, but the teardown of pythonfmu 0.7's
     embedded state aborted the process with "corrupted double-linked list" in 1 of 4 clean-clone
     CI runs before fmu_src.pythonfmu_fix.warm_up and again in 1 of 5 after it (2026-12-21, after

@@ -181,7 +181,7 @@ class NativeStepper:
                                     len(msg))
         if not self._eng:
             raise ValueError(msg.value.decode())
-        self._par = ctypes.addressof(contact._cpar)
+        self._par = ctypes.addressof(contact.c_params)
         self._rep = Report()
         self._err = ck.Error()
         self._rep_p, self._err_p = ctypes.addressof(self._rep), ctypes.addressof(self._err)
@@ -239,6 +239,9 @@ class CoSimStep:
     """ske_cosim of a NativeStepper: ``step(t, h)`` (also callable from C at ``address`` through
     ``COSIM_STEP_ADDRESS``), ``export()``, and the run's path (``length``, ``last_xy``, ``steps``)
     as the FMU state saves it."""
+
+    #: the C step a host calls directly, with ``address`` as its first argument
+    step_address = COSIM_STEP_ADDRESS
 
     def __init__(self, stepper: NativeStepper, loads, state, outputs, depth_limit, check_every):
         import mujoco

@@ -16,7 +16,15 @@ N_SEG_OUT = 7                   # SKC_N_SEG_OUT
 N_TOTALS = 3                    # SKC_N_TOTALS
 MAX_SUB = 4096                  # SKC_MAX_SUB
 LAW_ELASTIC, LAW_HYPOPLASTIC = 1, 2      # SKC_LAW_*
-ERR_PARAM = 6                   # SKC_ERR_PARAM (codes 1-5 are ski_fmu.surface's ERR_*)
+# status codes (skc_status; tests/test_ckernel.py checks them against the header): 1-5 the input
+# checks', then the parameters', the set-up's and the memory's
+(ERR_POS, ERR_QUAT, ERR_QUAT_NORM, ERR_VEL, ERR_OMEGA, ERR_PARAM, ERR_N_SUB, ERR_N_SKIS, ERR_SKI,
+ ERR_ARGUMENT, ERR_MODEL, ERR_MEMORY) = range(1, 13)
+# the quantity an input check's code names (the messages of ContactModel and running_surface)
+ERR_QUANTITY = {ERR_POS: "position (pos)", ERR_QUAT: "quaternion (quat)",
+                ERR_QUAT_NORM: "quaternion (quat)", ERR_VEL: "velocity (vel)",
+                ERR_OMEGA: "angular velocity (omega)"}
+QUAT_NORM_TOL = 1e-2            # ski_contact.c: |q| may differ from 1 by this much and is normalised
 
 LIB_STEM = "_ski_contact"
 CSRC = Path(__file__).resolve().parent / "csrc"

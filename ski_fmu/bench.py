@@ -23,6 +23,28 @@ print(t1 - t0, t2 - t1)
 """
 
 
+# the numba oracle ``bench contact`` times the C kernel beside (it lives with the tests: see its
+# module docstring)
+ORACLES = Path(__file__).resolve().parent.parent / "tests" / "oracles"
+
+
+def numba_oracle():
+    """tests/oracles/numba_contact.py of the source tree, imported; a RuntimeError of one line if
+    it cannot be (an installed copy without the tests, or numba missing)."""
+    if not (ORACLES / "numba_contact.py").is_file():
+        raise RuntimeError(f"bench contact times the C kernel beside the numba oracle of the tests, "
+                           f"not found in {ORACLES}: run it from a source checkout")
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        raise RuntimeError("bench contact times the C kernel beside the numba oracle, which needs "
+                           "numba: pip install -e '.[test]'") from None
+    if str(ORACLES.parent) not in sys.path:
+        sys.path.append(str(ORACLES.parent))             # as pytest imports it: package 'oracles'
+    from oracles import numba_contact
+    return numba_contact
+
+
 def _batches(call, repeat: int) -> list[float]:
     """µs per call in 10 batches of repeat / 10 calls."""
     return _interleaved({"call": call}, repeat)["call"]
@@ -47,9 +69,10 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
     kernel through ContactModel (evaluate, which allocates; evaluate_into with and without the
     sub-segment detail), the C kernel's own time (the bare ctypes call with prebuilt arguments,
     less that of a call that returns at once) and so the binding's overhead, beside the numba
-    oracle's kernel (ski_fmu._numba_oracle, called directly, detail included) in the same run."""
-    from ._numba_oracle import Oracle, _contact_kernel, oracle_par
+    oracle's kernel (tests/oracles/numba_contact.py, called directly, detail included) in the
+    same run."""
     from .demo import carving_pose, demo_model
+    numba_contact = numba_oracle()
 
     res = subprocess.run([sys.executable, "-c", COLD.format(n_sub=n_sub)], capture_output=True,
                          text=True, check=True)
@@ -63,7 +86,6 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
         in_snow = int((out.edge_depth > 0).sum())
         f = {"sub_segments": out.edge_depth.size, "in_snow": in_snow}
         full, lean = model.new_result(), model.new_result(detail=False)
-        call, args, err = model._call, model._args, model._err_arg
         times = {
             "evaluate": lambda: model.evaluate(*pose),
             "into": lambda: model.evaluate_into(*pose, full),
@@ -71,14 +93,14 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
         }
         for name in ("into", "into_lean"):                   # binds the result's pointers
             times[name]()
-        out_full, out_lean = full._c_out, lean._c_out
-        times["call"] = lambda: call(*args, out_full, err)
-        times["call_lean"] = lambda: call(*args, out_lean, err)
-        times["call_null"] = lambda: call(None, args[1], args[2], out_full, err)   # returns at once
-        oracle = Oracle(model)
-        par = oracle_par(model._cpar)
+        times["call"], call_null = model.bare_calls(full)
+        times["call_lean"], _ = model.bare_calls(lean)
+        times["call_null"] = call_null                       # returns at once
+        oracle = numba_contact.Oracle(model)
+        par = numba_contact.oracle_par(model.c_params)
         o_out = (np.empty((2, 19, 7)), np.empty((2, 3)), np.empty((2, 19, n_sub, 18)))
-        times["numba"] = lambda: _contact_kernel(*pose, oracle.geo, oracle.runs, par, *o_out)
+        kernel = numba_contact.contact_kernel
+        times["numba"] = lambda: kernel(*pose, oracle.geo, oracle.runs, par, *o_out)
         # the oracle's numbers to round-off (the kernel computes some values in other forms):
         # within 1e-12 of each field's scale (its largest |value| over the ski's rows)
         got, ref = model.evaluate(*pose)._sub, oracle.evaluate(*pose)[1]._sub

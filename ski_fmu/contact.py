@@ -19,7 +19,7 @@ ctypes (ski_fmu/_ckernel.py); the same code builds the native FMU. It works ski 
 check and the running surface; pass 1 finds the lower edge, edging angle and edge tangent of
 every sub-segment, independently of each other; pass 2 runs front to tail (the frontal maximum of
 Eq. 4 needs the sub-segments in front): edge depth, pressure law, forces and the sums per segment.
-The numba kernel it was ported from is kept as a test oracle (ski_fmu/_numba_oracle.py).
+The numba kernel it was ported from is kept as a test oracle (tests/oracles/numba_contact.py).
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _ckernel as ck
 from .ski import N_SEGMENTS, load_ski
-from .surface import ERR_QUANTITY, ERR_QUAT_NORM, QUAT_NORM_TOL
+from ._ckernel import ERR_QUANTITY, ERR_QUAT_NORM, QUAT_NORM_TOL
 
 LAWS = {"elastic": ck.LAW_ELASTIC, "hypoplastic": ck.LAW_HYPOPLASTIC}
 
@@ -265,10 +265,10 @@ class ContactModel:
         self._cpar.mu = mu
 
     @property
-    def _par(self) -> np.ndarray:
-        """The parameters as the numba oracle's vector (ski_fmu._numba_oracle, P_*): a copy."""
-        from ._numba_oracle import oracle_par
-        return oracle_par(self._cpar)
+    def c_params(self) -> ck.Params:
+        """The C kernel's parameters (skc_params, ski_fmu._ckernel.Params) every evaluation reads:
+        the struct itself, not a copy (the native engine passes its address to C)."""
+        return self._cpar
 
     def snow_factor(self, y) -> np.ndarray:
         """The factor on H and p* at points y (m, in S) of the snow varying along the slope."""
@@ -312,6 +312,17 @@ class ContactModel:
         if self._call(*self._args, out, self._err_arg):
             self._raise(self._err, self._in_arrays[1])
         return result
+
+    def bare_calls(self, result: ContactResult):
+        """For timing the binding (``ski-fmu bench contact``): two functions of no arguments, the
+        bare C call ``evaluate_into`` makes for ``result`` (prebuilt ctypes arguments, the inputs
+        of the last evaluation; no checks, no error handling) and the same call with a NULL
+        model, which returns at once (the cost of a ctypes call)."""
+        call, (mem, par, inputs), err = self._call, self._args, self._err_arg
+        out = result._c_out
+        if out is None or result._c_owner is not self:
+            out = self._bind_result(result)
+        return lambda: call(mem, par, inputs, out, err), lambda: call(None, par, inputs, out, err)
 
     def tangents(self, pos, quat, vel, omega, directions):
         """Forward-mode directional derivatives of the outputs (C kernel, exact derivative of

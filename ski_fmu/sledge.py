@@ -104,7 +104,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
-import numba
 import numpy as np
 
 from .datafile import read_data_json, shipped_names
@@ -427,48 +426,12 @@ def _model_xml(body_xml: str, gravity, dt: float, integrator: str, title: str) -
             f'<flag contact="disable" constraint="disable"/></option><worldbody>{body_xml}</worldbody></mujoco>')
 
 
-# ----------------------------------------------------------------------------- fast kernels
-
-@numba.njit(cache=True)
-def _export_kernel(xpos, xquat, cvel, subtree_com, body, root, pos, quat, vel, omega):
-    """Segment poses and velocities in S: cvel is (angular, linear) at the root's subtree CoM."""
-    for k in range(body.shape[0]):
-        b = body[k]
-        r = root[k]
-        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        rx = xpos[b, 0] - subtree_com[r, 0]
-        ry = xpos[b, 1] - subtree_com[r, 1]
-        rz = xpos[b, 2] - subtree_com[r, 2]
-        for c in range(3):
-            pos[k, c] = xpos[b, c]
-        for c in range(4):
-            quat[k, c] = xquat[b, c]
-        vel[k, 0] = cvel[b, 3] + wy * rz - wz * ry
-        vel[k, 1] = cvel[b, 4] + wz * rx - wx * rz
-        vel[k, 2] = cvel[b, 5] + wx * ry - wy * rx
-        omega[k, 0] = wx
-        omega[k, 1] = wy
-        omega[k, 2] = wz
-
-
-@numba.njit(cache=True)
-def _apply_kernel(force, torque, body, xpos, xipos, xfrc):
-    """xfrc_applied acts at the body CoM: tau_com = tau_o + (o - com) x F."""
-    for k in range(body.shape[0]):
-        b = body[k]
-        fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
-        dx = xpos[b, 0] - xipos[b, 0]
-        dy = xpos[b, 1] - xipos[b, 1]
-        dz = xpos[b, 2] - xipos[b, 2]
-        xfrc[b, 0] = fx
-        xfrc[b, 1] = fy
-        xfrc[b, 2] = fz
-        xfrc[b, 3] = torque[k, 0] + dy * fz - dz * fy
-        xfrc[b, 4] = torque[k, 1] + dz * fx - dx * fz
-        xfrc[b, 5] = torque[k, 2] + dx * fy - dy * fx
-
-
 # ----------------------------------------------------------------------------- models
+
+# columns of a 3-vector written twice, a2 = (a, a), that give the components of a cross product
+# (views, no copies): a x b = a2[:, _YZX] b2[:, _ZXY] - a2[:, _ZXY] b2[:, _YZX]
+_YZX, _ZXY = slice(1, 4), slice(2, 5)
+
 
 class _SegmentedModel:
     """MuJoCo model + data of one or more segmented skis; fast segment I/O in S."""
@@ -511,23 +474,40 @@ class _SegmentedModel:
         self._omega = np.zeros((n, N_SEGMENTS, 3))
         self._flat_out = tuple(a.reshape(n * N_SEGMENTS, -1) for a in
                                (self._pos, self._quat, self._vel, self._omega))
+        # work rows of the segment I/O: two vectors written twice each (see _YZX), the loads
+        self._a2, self._b2 = np.zeros((2, n * N_SEGMENTS, 6))
+        self._loads = np.zeros((n * N_SEGMENTS, 6))
 
     # -- state I/O ------------------------------------------------------------------------
     def segment_state(self):
         """pos (n, 19, 3) base centres, quat (n, 19, 4) w,x,y,z segment-to-S, vel (n, 19, 3) of the
         segment origins, omega (n, 19, 3), all in S, for the kinematics last computed (``step1``,
         ``forward``, ``reset``). Returns internal buffers, overwritten by the next call."""
-        _export_kernel(self._xpos, self._xquat, self._cvel, self._subtree_com, self._body, self._root,
-                       *self._flat_out)
+        # cvel is (angular w, linear) at the root's subtree CoM: vel = linear + w x (pos - com)
+        pos, quat, vel, omega = self._flat_out
+        b, w2, r2 = self._body, self._a2, self._b2
+        np.take(self._xpos, b, axis=0, out=pos)
+        np.take(self._xquat, b, axis=0, out=quat)
+        cv = self._cvel[b]
+        omega[:] = w2[:, 0:3] = w2[:, 3:6] = cv[:, 0:3]
+        np.subtract(pos, self._subtree_com[self._root], out=r2[:, 0:3])
+        r2[:, 3:6] = r2[:, 0:3]
+        vel[:] = cv[:, 3:6] + w2[:, _YZX] * r2[:, _ZXY] - w2[:, _ZXY] * r2[:, _YZX]
         return self._pos, self._quat, self._vel, self._omega
 
     def apply_forces(self, force, torque):
         """Set the snow forces (n, 19, 3) N and torques (n, 19, 3) N m about the segment origins,
         in S, as xfrc_applied (converted to the CoM) for the next ``step2``/``step``. Uses the
         kinematics last computed."""
-        n = len(self.skis) * N_SEGMENTS
-        _apply_kernel(np.ascontiguousarray(force).reshape(n, 3), np.ascontiguousarray(torque).reshape(n, 3),
-                      self._body, self._xpos, self._xipos, self._xfrc)
+        # xfrc_applied acts at the body CoM: tau_com = tau_o + (o - com) x F
+        b, d2, f2, out = self._body, self._a2, self._b2, self._loads
+        n = len(b)
+        f2[:, 0:3] = f2[:, 3:6] = np.reshape(force, (n, 3))
+        np.subtract(self._xpos[b], self._xipos[b], out=d2[:, 0:3])
+        d2[:, 3:6] = d2[:, 0:3]
+        out[:, 0:3] = f2[:, 0:3]
+        out[:, 3:6] = np.reshape(torque, (n, 3)) + d2[:, _YZX] * f2[:, _ZXY] - d2[:, _ZXY] * f2[:, _YZX]
+        self._xfrc[b] = out
 
     def clear_forces(self):
         self._xfrc[:] = 0.0
@@ -839,7 +819,7 @@ def bench(ski="WC", integrator: str = DEFAULT_INTEGRATOR, dt: float = DEFAULT_DT
     sm = SledgeModel(ski, ski, integrator=integrator, dt=dt, visual=visual)
     F = np.zeros((2, N_SEGMENTS, 3))
     sm.segment_state()
-    sm.apply_forces(F, F)                         # compile the kernels
+    sm.apply_forces(F, F)                         # warm-up
 
     def best(fn) -> float:
         times = []

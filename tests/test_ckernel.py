@@ -1,9 +1,10 @@
-"""The C contact kernel (ski_fmu/csrc) against its numba oracle (ski_fmu/_numba_oracle.py), its
-error statuses and messages, its memory model, the ctypes binding, and the build (libc/libm
+"""The C contact kernel (ski_fmu/csrc) against its numba oracle (tests/oracles/numba_contact.py),
+its error statuses and messages, its memory model, the ctypes binding, and the build (libc/libm
 only, no Python symbols, clean C99)."""
 import ctypes
 import math
 import pickle
+import re
 import shutil
 import subprocess
 
@@ -13,9 +14,10 @@ import pytest
 from ski_fmu import ContactModel, Snow, load_ski
 from ski_fmu import _ckernel as ck
 from ski_fmu import contact
-from ski_fmu._numba_oracle import Oracle, _snow_factor
 from ski_fmu.demo import carving_pose
 from ski_fmu.geometry import edged_frame, matrix_to_quat, quat_to_matrix
+
+from oracles.numba_contact import Oracle, oracle_par, snow_factor
 
 SNOW = Snow.paper_units(0.40, 140.0)
 N_POSES = 1000                      # per law
@@ -195,9 +197,9 @@ def test_detail_off_gives_the_same_forces():
 def test_snow_factor_is_the_oracles():
     model = ContactModel(["WC"], SNOW, snow_gradient=0.7, snow_y0=3.0, hardness_step=(0.4, 12.0))
     y = np.linspace(-20.0, 40.0, 301)
-    p = model._par
-    from ski_fmu._numba_oracle import P_GRAD, P_STEP_INV_W, P_STEP_REL, P_STEP_Y, P_Y0
-    ref = [_snow_factor.py_func(v, p[P_GRAD], p[P_Y0], p[P_STEP_REL], p[P_STEP_Y], p[P_STEP_INV_W])
+    p = oracle_par(model.c_params)
+    from oracles.numba_contact import P_GRAD, P_STEP_INV_W, P_STEP_REL, P_STEP_Y, P_Y0
+    ref = [snow_factor.py_func(v, p[P_GRAD], p[P_Y0], p[P_STEP_REL], p[P_STEP_Y], p[P_STEP_INV_W])
            for v in y]
     np.testing.assert_array_equal(model.snow_factor(y), ref)
     np.testing.assert_array_equal(ContactModel(["WC"], SNOW).snow_factor(y), 1.0)
@@ -435,6 +437,22 @@ def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path, defines):
             assert_round_off(res._sub, ref._sub)
             assert_round_off(res._seg, ref._seg)
             assert_round_off(res._tot, ref._tot)
+
+
+def test_status_codes_are_the_headers():
+    """ski_contact.h defines the status codes; _ckernel.py mirrors every one of them (ERR_* for
+    SKC_ERR_*, read from the header's skc_status enum here, no compiler needed), and the input
+    check's tolerance QUAT_NORM_TOL of ski_contact.c."""
+    header = (CSRC / "ski_contact.h").read_text()
+    enum = header[header.index("typedef enum {"):header.index("} skc_status;")]
+    codes = {name: int(v) for name, v in re.findall(r"\bSKC_(\w+)\s*=\s*(\d+)", enum)}
+    assert codes.pop("OK") == 0 and len(codes) == 12
+    assert {name: getattr(ck, name) for name in codes} == codes
+    assert {n for n in dir(ck) if n.startswith("ERR_") and n != "ERR_QUANTITY"} == set(codes)
+    assert set(ck.ERR_QUANTITY) == {ck.ERR_POS, ck.ERR_QUAT, ck.ERR_QUAT_NORM, ck.ERR_VEL,
+                                    ck.ERR_OMEGA}
+    tol = re.search(r"#define QUAT_NORM_TOL (\S+)", (CSRC / "ski_contact.c").read_text())
+    assert float(tol.group(1)) == ck.QUAT_NORM_TOL
 
 
 @NEEDS_GCC

@@ -203,6 +203,7 @@ def test_snow_variation_off_is_bit_identical():
     """With the gradient and the step off the kernel gives exactly the old results: against
     results saved before the extension (demo carving pose, rtol 1e-12 to allow another CPU), and
     bit for bit against a model whose variation path is on but whose factor is exactly 1."""
+    from oracles.numba_contact import oracle_par
     ref = np.load(DATA / "contact_demo_reference.npz")
     for law in ("hypoplastic", "elastic"):
         model, skis = demo_model(law=law)
@@ -211,7 +212,7 @@ def test_snow_variation_off_is_bit_identical():
         np.testing.assert_allclose(out._seg, ref[f"{law}_seg"], rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(out._tot, ref[f"{law}_tot"], rtol=1e-12)
         on = ContactModel(model.skis, model.snow, law=law, hardness_step=(0.5, 1000.0))
-        assert on._par[9] != 0.0                           # the variation path is taken
+        assert oracle_par(on.c_params)[9] != 0.0           # the variation path is taken
         other = on.evaluate(*pose)
         np.testing.assert_array_equal(other._seg, out._seg)
         np.testing.assert_array_equal(other._sub, out._sub)

@@ -162,6 +162,43 @@ def test_applied_forces_act_at_the_segment_origins(sledge_wc):
     m.data.qfrc_applied[:] = 0.0
 
 
+def test_segment_io_is_the_numba_helpers_to_the_bit():
+    """segment_state and apply_forces (numpy, vectorised over the bodies) give the numbers of the
+    numba helpers they replaced (tests/oracles/numba_sledge.py) to the bit, on the engine's
+    states of the WC run: after the start and every 0.5 s for 2.5 s, with the contact's loads
+    of each state applied."""
+    from oracles.numba_sledge import apply_kernel, export_kernel
+
+    from ski_fmu.engine import EngineConfig, build_models, start_state
+    from ski_fmu.runs import load_run
+    run, cfg = load_run("WC"), EngineConfig()
+    _, _, mbs, contact, _ = build_models(run, "hypoplastic", run.paper_snow(), run.phi_deg, run.v0,
+                                         cfg)
+    start_state(mbs, contact, run.phi_deg, run.v0, cfg.settle_time, config=cfg)
+    stepper = cfg.stepper(mbs, contact)
+    mbs.step1()
+    d, n = mbs.data, 2 * N_SEGMENTS
+    body = np.ascontiguousarray(mbs.seg_body.reshape(-1))
+    root = np.ascontiguousarray(mbs.model.body_rootid[body].astype(np.int64))
+    same = lambda a, b: np.array_equal(a, b) and a.tobytes() == b.tobytes()     # noqa: E731
+    for k in range(6):
+        if k:
+            assert stepper.step(500)[0] == 0
+        ref = [np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))]
+        export_kernel(d.xpos, d.xquat, d.cvel, d.subtree_com, body, root, *ref)
+        state = mbs.segment_state()
+        assert all(same(np.ascontiguousarray(a.reshape(n, -1)), r) for a, r in zip(state, ref))
+        out = contact.evaluate(*state)
+        assert np.abs(out.force).max() > 10.0                # loaded: the skis are in the snow
+        saved = d.xfrc_applied.copy()
+        xfrc = saved.copy()
+        apply_kernel(out.force.reshape(n, 3), out.torque.reshape(n, 3), body, d.xpos, d.xipos, xfrc)
+        mbs.apply_forces(out.force, out.torque)
+        assert same(d.xfrc_applied.copy(), xfrc)
+        d.xfrc_applied[:] = saved
+    assert d.time > 2.4
+
+
 def test_rest_shape_has_the_camber_and_shovel_rise_of_the_ski_file():
     """Unloaded, the MuJoCo ski's base line rises camber_m above the chord through the contact
     ends and the shovel tip shovel_rise_m above it, with no spring torque (1 um)."""

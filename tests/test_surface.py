@@ -1,5 +1,6 @@
 """Running surface (DESIGN 4.1): G1 continuity, straight lines, circular arcs."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -74,3 +75,29 @@ def test_arc_segments_give_points_on_the_arc(wc, radius):
     # tangents are perpendicular to the radius
     radial = np.column_stack([C[:, 0] + radius, C[:, 1]]) / r[:, None]
     assert np.max(np.abs(np.sum(radial * T[:, :2], axis=1))) < 1e-4
+
+
+def test_running_surface_is_the_numba_oracles_to_the_bit(wc):
+    """The numpy running surface gives the numbers of the numba surface kernels it replaced
+    (tests/oracles/numba_surface.py, the contact oracle's) to the bit, and the same errors."""
+    from oracles import numba_surface
+    pos, quat = bent_pose(wc, seed=3)
+    quat[4] *= 1.004                                         # slightly off unit length: normalised
+    segs = np.repeat(np.arange(19), 9)
+    x = np.tile(np.linspace(-0.6, 0.6, 9), 19) * np.repeat(wc.length, 9)
+    for got, ref in zip(running_surface(wc, pos, quat, segs, x),
+                        numba_surface.running_surface(wc, pos, quat, segs, x)):
+        assert np.array_equal(got, ref) and got.tobytes() == ref.tobytes()
+    for bad in ("pos", "quat", "norm"):
+        p, q = pos.copy(), quat.copy()
+        if bad == "pos":
+            p[7, 1] = np.nan
+            q[9, 0] = np.inf                                 # the first bad segment is named
+        elif bad == "quat":
+            q[5, 2] = np.inf
+        else:
+            q[11] *= 1.02
+        with pytest.raises(ValueError) as ref:
+            numba_surface.running_surface(wc, p, q, segs, x)
+        with pytest.raises(ValueError, match=f"^{re.escape(str(ref.value))}$"):
+            running_surface(wc, p, q, segs, x)

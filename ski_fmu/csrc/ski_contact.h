@@ -140,7 +140,7 @@ enum {
                                     the penetrated width instead of the lower edge point */
 };
 
-/* status codes; 1-5 are the codes of ski_fmu.surface (ERR_POS .. ERR_OMEGA) */
+/* status codes (the source of truth: ski_fmu/_ckernel.py mirrors them, checked by a test) */
 typedef enum {
     SKC_OK = 0,
     SKC_ERR_POS = 1,             /* a position is NaN or Inf (err: ski, segment) */

@@ -297,7 +297,7 @@ ske_engine *ske_create(const ske_mujoco *mj, const ske_arrays *arr, const ske_co
 
 /* ------------------------------------------------------------------ state and forces */
 
-/* segment poses and velocities in S from the kinematics (ski_fmu.sledge._export_kernel: the
+/* segment poses and velocities in S from the kinematics (ski_fmu.sledge's segment_state: the
  * same operations in the same order) */
 static void export_state(ske_engine *e)
 {
@@ -372,7 +372,7 @@ static skc_status evaluate(ske_engine *e, const skc_params *p, const double *pos
 
 /* segment loads w (force, torque about the segment origin; `stride` values per segment) as
  * xfrc_applied, which acts at the body's centre of mass: tau_com = tau_o + (o - com) x F
- * (ski_fmu.sledge._apply_kernel), and the air drag; then mj_step2, mj_step1 */
+ * (ski_fmu.sledge's apply_forces), and the air drag; then mj_step2, mj_step1 */
 static void apply_and_step(ske_engine *e, const double *loads, int stride)
 {
     double *xfrc = e->a.xfrc_applied;

@@ -20,8 +20,8 @@
  * quat) only: its velocity part is the velocity Jacobian's (loads() writes its coefficients,
  * the JR_* rows; see skc_evaluate_tangents), unless SKC_TANGENT_VELOCITY (TVEL).
  *
- * It is a port of the numba kernel (ski_fmu/_numba_oracle.py: frames, surface_point, _edges,
- * _contact_kernel) computing every number with the same floating-point operations in the same
+ * It is a port of the numba kernel (tests/oracles: frames, surface_point, _edges, contact_kernel)
+ * computing every number with the same floating-point operations in the same
  * order, so that the two agree to the last bit (no FMA contraction: -ffp-contract=off where the
  * target has FMA), except the sums of sums(), taken in blocks of LANES (the same to round-off).
  * The control flow differs too: branches the oracle takes per sub-segment are selects here

@@ -1,10 +1,15 @@
 """The numba contact kernel: the independent test oracle of the C kernel (ski_fmu/csrc).
 
 This is the kernel ``ContactModel`` ran before the C port; the C code (ski_kernel.inc) is a
-line-by-line port of it. The product path (``ski_fmu.contact.ContactModel``) does not use it;
-tests/test_ckernel.py compares the two on random poses, and ``Oracle`` evaluates a
-ContactModel's set-up with it. The running surface (``frames``, ``surface_point``) is
-ski_fmu.surface's. Same physics, names and units as the module docstring of ski_fmu.contact.
+line-by-line port of it. tests/test_ckernel.py compares the two on random poses, and ``Oracle``
+evaluates a ContactModel's set-up with it. The running surface (``frames``, ``surface_point``)
+is numba_surface's. Same physics, names and units as the module docstring of ski_fmu.contact.
+
+Why here, under tests/: it is a second implementation of the physics, so it lives with the tests
+and nothing on the product path imports it (numba is a test dependency, the ``test`` extra).
+The one user outside the tests is ``ski-fmu bench contact``, which times the C kernel beside it:
+ski_fmu/bench.py loads it from the source tree and says in one line what is missing (numba, or
+these files in an installed copy) instead of failing on import.
 """
 from __future__ import annotations
 
@@ -13,11 +18,13 @@ import math
 import numba
 import numpy as np
 
-from .contact import (F_E_MAX, F_EDGE_DEPTH, F_EDGE_POINT, F_FRICTION, F_NORMAL, F_POINT,
-                      F_SHEAR, F_SIN_BETA, F_UNLOADING, F_V_LAT, FORM_CENTROID, FORM_SHEAR_MID,
-                      N_FIELDS, ContactResult)
-from .ski import N_SEGMENTS, Ski
-from .surface import N_CURVE, curve_piece, frames, point_layout, surface_point
+from ski_fmu.contact import (F_E_MAX, F_EDGE_DEPTH, F_EDGE_POINT, F_FRICTION, F_NORMAL, F_POINT,
+                             F_SHEAR, F_SIN_BETA, F_UNLOADING, F_V_LAT, FORM_CENTROID,
+                             FORM_SHEAR_MID, N_FIELDS, ContactResult)
+from ski_fmu.ski import N_SEGMENTS, Ski
+from ski_fmu.surface import N_CURVE, point_layout
+
+from .numba_surface import curve_piece, frames, surface_point
 
 THIRD = 1.0 / 3.0
 SIN_BETA_FLAT = 1e-9     # below this the base is treated as flat (no division by sin(beta))
@@ -67,7 +74,7 @@ def _M(u, u1, u2, k, r1, D):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _snow_factor(y, grad, y0, step_rel, step_y, inv_step_w):
+def snow_factor(y, grad, y0, step_rel, step_y, inv_step_w):
     """Factor on H and p* at a point y (m, down the fall line in S): the linear gradient
     max(0.1, 1 + grad (y - y0)) (grad per metre) times the smooth hardness step
     1 + step_rel S((y - step_y) / width + 1/2), S the C1 smoothstep 3 s^2 - 2 s^3 on [0, 1]
@@ -141,7 +148,7 @@ def _edges(curve, runs, geo, work):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_out):
+def contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_out):
     """All skis, segments and sub-segments; writes seg_out (n, 19, 7: force, torque, depth),
     totals (n, 3: Fn, |sum Fs|, |sum Ff|) and sub_out (n, 19, n_sub, N_FIELDS). Returns the input
     check's (error code, ski, segment), code 0 if the inputs are valid."""
@@ -157,7 +164,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
     err = np.zeros(3, dtype=np.int64)
     n_skis, n_seg, n_sub = sub_out.shape[0], sub_out.shape[1], sub_out.shape[2]
     R = np.empty((n_seg, 3, 3))             # columns: x_s, y_s, z_s of each segment in S
-    curve = np.empty((n_seg + 1, N_CURVE))   # running-surface rows of one ski (surface.py)
+    curve = np.empty((n_seg + 1, N_CURVE))   # running-surface rows of one ski (numba_surface)
     work = np.empty((N_WORK, n_seg * n_sub))
     k_ramp = r2 / (r2 - r1)
     u1_per_D = r1 / (1.0 - r1)               # Eq. 4: u1 = r1 D / (1 - r1), u2 = r2 D / (1 - r2)
@@ -219,7 +226,7 @@ def _contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_
                 Hl = H                               # local H and p* (snow varying along y)
                 pl = p_star
                 if vary:
-                    f = _snow_factor(ey, grad, y0, step_rel, step_y, inv_step_w)
+                    f = snow_factor(ey, grad, y0, step_rel, step_y, inv_step_w)
                     Hl = H * f
                     pl = p_star * f
                 # ---- pressure law integrated across the width (Eq. 1-5)
@@ -350,7 +357,7 @@ def _sub_segment_layout(ski: Ski, n_sub: int):
 
 def oracle_par(p) -> np.ndarray:
     """The kernel's parameter vector (P_*) from the C kernel's parameters ``p``
-    (ski_fmu._ckernel.Params, ContactModel._cpar)."""
+    (ski_fmu._ckernel.Params, ContactModel.c_params)."""
     par = np.zeros(N_PAR)
     par[:P_VARY] = [p.H, p.p_star, p.mu, p.v_star, p.v_mu, p.e1_ratio, p.e2_ratio, p.c_n,
                     1.0 if p.law == 2 else 0.0]
@@ -378,7 +385,7 @@ class Oracle:
         res = ContactResult(np.empty((n, N_SEGMENTS, 7)), np.empty((n, 3)),
                             np.empty((n, N_SEGMENTS, m.n_sub, N_FIELDS)))
         asc = np.ascontiguousarray
-        code, s, i = _contact_kernel(asc(pos, dtype=float), asc(quat, dtype=float),
+        code, s, i = contact_kernel(asc(pos, dtype=float), asc(quat, dtype=float),
                                      asc(vel, dtype=float), asc(omega, dtype=float), self.geo,
-                                     self.runs, oracle_par(m._cpar), res._seg, res._tot, res._sub)
+                                     self.runs, oracle_par(m.c_params), res._seg, res._tot, res._sub)
         return (int(code), int(s), int(i)), res

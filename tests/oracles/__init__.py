@@ -1,0 +1,7 @@
+"""Test oracles: second implementations of the physics, kept only to check the product's.
+
+numba_surface and numba_contact: the numba contact kernel the C kernel was ported from (the C
+kernel is tested against it); numba_sledge: the numba helpers the sledge model moved segment
+states and forces with before they were numpy. They need numba (the ``test`` extra); nothing in
+ski_fmu, fmu_src or harness imports them, except ``ski-fmu bench contact`` (see numba_contact).
+"""
