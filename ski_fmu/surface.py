@@ -62,6 +62,14 @@ def point_layout(lengths, seg, x):
     return row, t
 
 
+def point_rows(ski, seg, x):
+    """``point_layout`` of the points at segment-local x (m) of segments ``seg`` of ``ski``
+    (broadcast against each other, flattened): their rows of ``curve`` and parameters t."""
+    seg, x = np.broadcast_arrays(np.atleast_1d(np.asarray(seg, dtype=np.int64)),
+                                 np.atleast_1d(np.asarray(x, dtype=float)))
+    return point_layout(ski.length, seg.ravel().copy(), x.ravel().copy())
+
+
 def _frames(pos, quat):
     """Rotation matrices R (n, 3, 3; columns x_s, y_s, z_s in S) of one ski's segments and its
     running-surface rows ``curve`` (n + 1, N_CURVE; fields K_*, see the module docstring), or
@@ -139,11 +147,7 @@ def running_surface(ski, pos, quat, seg, x):
 
     Returns (C, T, Y), each (n, 3): centre-line points, unit forward tangents and unit cross
     directions (towards the ski's left) in S."""
-    seg = np.atleast_1d(np.asarray(seg, dtype=np.int64))
-    x = np.atleast_1d(np.asarray(x, dtype=float))
-    seg, x = np.broadcast_arrays(seg, x)
-    seg, x = seg.ravel().copy(), x.ravel().copy()
-    row, t = point_layout(ski.length, seg, x)
+    row, t = point_rows(ski, seg, x)
     p = np.asarray(pos, dtype=float).reshape(N_SEGMENTS, 3)
     q = np.asarray(quat, dtype=float).reshape(N_SEGMENTS, 4)
     curve, code, i = _frames(p, q)

@@ -17,7 +17,7 @@ from ski_fmu._ckernel import (ERR_OMEGA, ERR_POS, ERR_QUANTITY, ERR_QUAT, ERR_QU
                               QUAT_NORM_TOL)
 from ski_fmu.ski import N_SEGMENTS
 from ski_fmu.surface import (K_C0, K_C1, K_C2, K_C3, K_D1, K_D2, K_D3, K_DY, K_Y0, N_CURVE,
-                             point_layout)
+                             point_rows)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -156,17 +156,9 @@ def _surface_kernel(pos, quat, row, t, out, err):
 
 
 def running_surface(ski, pos, quat, seg, x):
-    """Evaluate the running surface of one ski (pose ``pos`` (19, 3), ``quat`` (19, 4)) at
-    segment-local positions ``x`` (m) of segments ``seg``.
-
-    Returns (C, T, Y), each (n, 3): centre-line points, unit forward tangents and unit cross
-    directions (towards the ski's left) in S."""
-    seg = np.atleast_1d(np.asarray(seg, dtype=np.int64))
-    x = np.atleast_1d(np.asarray(x, dtype=float))
-    seg, x = np.broadcast_arrays(seg, x)
-    seg, x = seg.ravel().copy(), x.ravel().copy()
-    row, t = point_layout(ski.length, seg, x)
-    out = np.empty((len(seg), 9))
+    """ski_fmu.surface.running_surface (the same arguments and results) through the kernels."""
+    row, t = point_rows(ski, seg, x)
+    out = np.empty((len(row), 9))
     err = np.zeros(3, dtype=np.int64)
     p = np.ascontiguousarray(np.asarray(pos, dtype=float).reshape(1, N_SEGMENTS, 3))
     q = np.ascontiguousarray(np.asarray(quat, dtype=float).reshape(1, N_SEGMENTS, 4))
