@@ -59,6 +59,8 @@ dt < 2/omega = 1.17e-4 s / 1.02e-4 s.
 Default: ``Euler``, dt = 5e-5 s. Cost: a whole mj_step of the 66-DOF model 15-17 us, pose export
 (``segment_state``) 1.0 us, force application 1.0 us (``visual=True`` box geoms add ~10 us a
 step); with the contact model (n_sub = 16) a coupled step was 65-85 us on this (shared) machine.
+(Pose export and force application were numba kernels then; in numpy now, about 20 us each. The
+native step does both in C; the engine exports the poses in Python only at its records.)
 Convergence, 2 s from the WC / XT starts (Howe-bent, paper's fitted snow, explicit coupling),
 against Euler 2.5e-5: Euler 5e-5 moves the reference track < 0.05 mm, mean normal force equal
 (597.9 / 586.1 N); Euler 1e-4 WC < 0.1 mm but XT 2.0 mm and +3.9 % normal force (omega dt = 1.96,
