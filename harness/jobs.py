@@ -2,9 +2,13 @@
 
 A fit or a simulation is a *job*: a picklable function and its arguments, run in a pool: the
 local process pool (``workers`` >= 2), this process (``workers`` = 1), or a **Dask distributed**
-cluster when a scheduler address is given (``--scheduler tcp://HOST:PORT`` on the command line,
+cluster when a scheduler address is given (``--scheduler tls://HOST:PORT`` on the command line,
 which sets the environment variable ``SKI_FMU_SCHEDULER``; workers are started with the ordinary
 ``dask scheduler`` / ``dask worker`` commands on machines that have this package installed).
+A Dask scheduler runs whatever code its clients send, so :func:`check_scheduler` judges the
+address before any connection: ``tls://`` (Dask's TLS, configured in Dask's own configuration),
+or a plain ``tcp://`` one on a loopback or private address, else refused unless ``--insecure``
+(docs/cluster.md).
 Every pool has the ``concurrent.futures`` interface (``submit``, ``map``, ``shutdown``):
 :func:`make_pool` is the one place that chooses it. Simulations are deterministic, so the pool
 changes where a job runs, never its numbers. A Dask worker that dies takes its running jobs with
@@ -17,6 +21,7 @@ the count on stderr with tqdm while the jobs run.
 """
 from __future__ import annotations
 
+import ipaddress
 import os
 import sys
 import threading
@@ -62,19 +67,133 @@ def scheduler_address(scheduler: str | None = None) -> str | None:
     return addr.strip() or None
 
 
+INSECURE_VARIABLE = "SKI_FMU_SCHEDULER_INSECURE"      # "1": the command line's --insecure
+
+# Where a plain (unencrypted, unauthenticated) scheduler may be: loopback, the private ranges
+# (RFC 1918; IPv6 unique local fc00::/7) and link-local (169.254/16, fe80::/10: never forwarded
+# by a router, so reachable from the same link only, as a private LAN is). Not ipaddress's
+# is_private, which also counts the documentation ranges (192.0.2.0/24, 2001:db8::/32, ...).
+PRIVATE_NETWORKS = tuple(ipaddress.ip_network(n) for n in (
+    "127.0.0.0/8", "10.0.0.0/8", "172.16.0.0/12", "192.168.0.0/16", "169.254.0.0/16",
+    "::1/128", "fc00::/7", "fe80::/10"))
+PLAIN_SCHEMES = ("tcp", "ws", "ucx")       # Dask's unencrypted transports: judged by the host
+TLS_SCHEMES = ("tls", "wss")               # Dask's TLS transports: mutual authentication
+
+
+class SchedulerRefused(ValueError):
+    """A scheduler address refused before any connection (see :func:`check_scheduler`)."""
+
+
+def split_address(address: str) -> tuple[str, str]:
+    """``(scheme, host)`` of a Dask address, read as distributed.comm.addressing reads it
+    (``parse_address``, ``parse_host_port``) but from the string alone: no import of distributed,
+    no lookup. A bare ``HOST:PORT`` is ``tcp`` (Dask's default scheme); an IPv6 host is in
+    brackets (``tcp://[::1]:8786``); the host is "" when none can be read."""
+    scheme, sep, loc = address.rpartition("://")
+    scheme = scheme.lower() if sep else "tcp"
+    if loc.startswith("["):
+        host, sep, tail = loc[1:].partition("]")
+        return scheme, host if sep and (not tail or tail.startswith(":")) else ""
+    host, sep, _ = loc.rpartition(":")
+    if not sep:
+        return scheme, loc
+    return scheme, "" if ":" in host else host
+
+
+def _not_private(host: str) -> str | None:
+    """Why ``host`` cannot be trusted with a plain scheduler, or None if it is loopback/private."""
+    if host.lower() in ("localhost", "localhost."):
+        return None
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        if not host:
+            return "no host can be read in it"
+        return f"{host} is a host name (loopback or private cannot be told without a lookup)"
+    mapped = getattr(ip, "ipv4_mapped", None)
+    if any((mapped or ip) in net for net in PRIVATE_NETWORKS):
+        return None
+    return f"{host} is not a loopback or private address"
+
+
+def tls_security():
+    """Dask's own TLS security objects (``distributed.security.Security``) for a ``tls://``
+    scheduler, from Dask's configuration, which ``dask scheduler`` and ``dask worker`` read too:
+    ``distributed.comm.tls.ca-file``, ``.client.cert`` and ``.client.key`` (a YAML file in
+    ~/.config/dask, or $DASK_DISTRIBUTED__COMM__TLS__CA_FILE, ...__CLIENT__CERT,
+    ...__CLIENT__KEY). Encryption is required on every connection of this client. Raises
+    :class:`SchedulerRefused` if the CA or the client's certificate is not set or not a file."""
+    from distributed.security import Security
+    sec = Security(require_encryption=True)
+    files = {"distributed.comm.tls.ca-file": sec.tls_ca_file,
+             "distributed.comm.tls.client.cert": sec.tls_client_cert,
+             "distributed.comm.tls.client.key": sec.tls_client_key}
+    for key, value in files.items():
+        if value is None and key.endswith(".key"):
+            continue                   # the key may be in the certificate's file
+        if not value or ("\n" not in value and not os.path.isfile(value)):   # "\n": a PEM itself
+            env = "$DASK_" + key.upper().replace(".", "__").replace("-", "_")
+            raise SchedulerRefused(
+                f"a tls:// scheduler needs Dask's TLS configuration: {key} is "
+                + (f"{value!r}, not a file" if value else
+                   f"not set ({env} or a Dask config file: docs/cluster.md)"))
+    return sec
+
+
+def check_scheduler(address: str | None = None, insecure: bool | None = None) -> str | None:
+    """The scheduler address to use (``address``, else $SKI_FMU_SCHEDULER, as
+    :func:`scheduler_address`; None: the local pool), if it may be used: decided from the string
+    alone, before any connection (no lookup, no socket). ``tls://`` (and ``wss://``) with Dask's
+    TLS configuration (:func:`tls_security`); ``tcp://``, a bare ``HOST:PORT``, ``ws://`` and
+    ``ucx://`` only on a loopback or private address (:data:`PRIVATE_NETWORKS`, or
+    ``localhost``), since a Dask scheduler runs whatever code its clients send and these
+    transports neither encrypt nor authenticate; ``inproc://`` (this process only); any other
+    address only with ``insecure`` (default: $SKI_FMU_SCHEDULER_INSECURE is 1, as
+    ``--insecure`` sets it). Raises :class:`SchedulerRefused`, one line: why, and what to do."""
+    addr = scheduler_address(address)
+    if addr is None:
+        return None
+    if insecure is None:
+        insecure = os.environ.get(INSECURE_VARIABLE, "").strip() not in ("", "0")
+    scheme, host = split_address(addr)
+    if scheme in TLS_SCHEMES:
+        tls_security()
+        return addr
+    if insecure or scheme == "inproc":
+        return addr
+    if scheme not in PLAIN_SCHEMES:
+        raise SchedulerRefused(
+            f"refused the Dask scheduler {addr}: {scheme}:// is not a transport this check can "
+            "judge; use tls:// (docs/cluster.md) or tcp:// on a loopback or private address, or "
+            "pass --insecure if you trust every machine that can reach it")
+    why = _not_private(host)
+    if why is not None:
+        raise SchedulerRefused(
+            f"refused the Dask scheduler {addr}: {why}, and a Dask scheduler runs any code its "
+            f"clients send ({scheme}:// is unencrypted and unauthenticated); bind it to 127.0.0.1 "
+            "or a private interface, use tls:// (docs/cluster.md), or pass --insecure if you "
+            "trust every machine that can reach it")
+    return addr
+
+
 class DaskPool:
     """A Dask distributed cluster as a pool with the ``concurrent.futures`` interface (Dask's
     own ``Client.get_executor``), its workers single-threaded. ``workers``: the cluster's
-    threads when connected."""
+    threads when connected. The address passes :func:`check_scheduler` (``insecure`` as there)
+    before anything else; ``timeout``: seconds to connect (default: Dask's
+    ``distributed.comm.timeouts.connect``, 30 s)."""
 
-    def __init__(self, address: str, timeout: float = 30.0):
+    def __init__(self, address: str, timeout: float | None = None, insecure: bool | None = None):
+        check_scheduler(address, insecure)
         try:
             from distributed import Client
         except ImportError as exc:          # a dependency of the package; a clear line if absent
             raise RuntimeError("a Dask scheduler was given but dask[distributed] is not installed "
                                "(pip install 'dask[distributed]')") from exc
         try:
-            self.client = Client(address, timeout=timeout, set_as_default=False)
+            security = tls_security() if split_address(address)[0] in TLS_SCHEMES else None
+            self.client = Client(address, security=security, set_as_default=False,
+                                 **({} if timeout is None else {"timeout": timeout}))
         except OSError as exc:
             raise RuntimeError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
         self.address = address

@@ -380,8 +380,12 @@ def _cmd_synth(args) -> int:
 
 def _scheduler_option(parser) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="Dask scheduler (tcp://HOST:PORT) to run the simulations on "
-                             "(default: $SKI_FMU_SCHEDULER, else the local processes)")
+                        help="Dask scheduler (tls://HOST:PORT, or tcp:// on a loopback or private "
+                             "address) to run the simulations on (default: $SKI_FMU_SCHEDULER, "
+                             "else the local processes; docs/cluster.md)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="accept a tcp:// scheduler that is not on a loopback or private "
+                             "address (it runs any code its clients send)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -559,7 +563,13 @@ def main(argv=None) -> int:
         # one switch for every pool of the command (harness.jobs.make_pool reads it)
         from harness.jobs import SCHEDULER_VARIABLE
         os.environ[SCHEDULER_VARIABLE] = args.scheduler
+    if getattr(args, "insecure", False):
+        from harness.jobs import INSECURE_VARIABLE
+        os.environ[INSECURE_VARIABLE] = "1"
     try:
+        if hasattr(args, "scheduler"):     # the scheduler's address judged before any work
+            from harness.jobs import check_scheduler
+            check_scheduler()
         return args.func(args)
     except (UserError, ValueError, OSError, RuntimeError) as exc:   # ScheduleError is a ValueError
         print(f"ski-fmu {args.command}: error: {exc}", file=sys.stderr)
