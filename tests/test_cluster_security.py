@@ -28,7 +28,7 @@ from harness.jobs import (INSECURE_VARIABLE, SCHEDULER_VARIABLE, DaskPool, JobRu
                           SchedulerRefused, check_scheduler, make_pool, split_address, tls_security)
 
 ROOT = Path(__file__).resolve().parent.parent
-CLI = ["-m", "ski_fmu.cli"]                      # the ski-fmu command, as tests/test_cli.py runs it
+CLI = ["-m", "harness.cli"]                      # the ski-fmu command, as tests/test_cli.py runs it
 TLS_ENV = {"ca": "DASK_DISTRIBUTED__COMM__TLS__CA_FILE",
            "cert": "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT",
            "key": "DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY"}
