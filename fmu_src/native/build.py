@@ -16,6 +16,7 @@ binary is compiled from exactly those files with gcc. ``resources/`` holds the s
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 import platform
 import re
@@ -32,13 +33,32 @@ from ..model_xml import fmt, type_definitions, unit_definitions
 
 HERE = Path(__file__).resolve().parent
 FMI_INCLUDE = HERE.parent / "include"
-MODEL_IDENTIFIER = "SkiSnowContact"
+
+
+def kernel_dir() -> Path:
+    """ski_fmu/csrc, the C kernel's sources (found without importing ski_fmu)."""
+    return Path(importlib.util.find_spec("ski_fmu").submodule_search_locations[0]) / "csrc"
+
+
+def c_defines(header: Path) -> dict[str, str]:
+    """The object-like macros a C header defines, name -> value ('' for a bare flag), with the
+    comments left out: the facts this build shares with the C code are read from it."""
+    text = re.sub(r"/\*.*?\*/", "", header.read_text(encoding="ascii"), flags=re.S)
+    return dict(re.findall(r"^#define[ \t]+(\w+)(?![\w(])[ \t]*(.*?)[ \t]*$", text, flags=re.M))
+
+
+# config.h: the model's identifier and its capabilities (which interfaces, whether directional
+# derivatives), so that both modelDescription.xml files say what the C implements
+CONFIG = c_defines(HERE / "config.h")
+MODEL_IDENTIFIER = CONFIG["MODEL_IDENTIFIER"]
+INTERFACES = {"ModelExchange": "MODEL_EXCHANGE", "CoSimulation": "CO_SIMULATION"}
 FMU_NAMES = {2: "SkiSnowContact.fmu", 3: "SkiSnowContact3.fmu"}
 PLATFORM_DIRS = {2: "linux64", 3: "x86_64-linux"}       # FMI 2.0 / 3.0 names of linux x86-64
 DEFAULT_STEP = 5e-5      # s, the communication step of the sledge system (fmu_src.build)
 
 # the FMI layer (this folder) and the kernel (ski_fmu/csrc) that go into sources/
-LAYER_FILES = ["config.h", "model.h", "model.c", "cosimulation.c", "ski_json.h", "ski_json.c"]
+LAYER_FILES = ["config.h", "model.h", "wrapper.h", "model.c", "cosimulation.c", "ski_json.h",
+               "ski_json.c"]
 KERNEL_FILES = ["ski_contact.h", "ski_contact.c", "ski_kernel.inc"]
 GENERATED = ["variables.h", "variables.c"]
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
@@ -158,11 +178,6 @@ def shipped_skis() -> dict[str, Path]:
     import ski_fmu
     root = Path(ski_fmu.__file__).resolve().parent / "data" / "skis"
     return {p.stem: p for p in sorted(root.glob("*.json"))}
-
-
-def kernel_dir() -> Path:
-    import ski_fmu
-    return Path(ski_fmu.__file__).resolve().parent / "csrc"
 
 
 def generate_table(variables) -> tuple[str, str]:
@@ -296,14 +311,16 @@ def output_dependencies(variables) -> dict[int, list[int]]:
 # ------------------------------------------------------------------------ modelDescription
 
 def _capabilities(fmi_version: int) -> dict[str, str]:
+    derivatives = "true" if "PROVIDES_DIRECTIONAL_DERIVATIVE" in CONFIG else "false"
     common = {"modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
               "canBeInstantiatedOnlyOncePerProcess": "false"}
     if fmi_version == 2:
         common.update(canNotUseMemoryManagementFunctions="false", canGetAndSetFMUstate="true",
-                      canSerializeFMUstate="true", providesDirectionalDerivative="true")
+                      canSerializeFMUstate="true", providesDirectionalDerivative=derivatives)
     else:
         common.update(canGetAndSetFMUState="true", canSerializeFMUState="true",
-                      providesDirectionalDerivatives="true", providesAdjointDerivatives="false")
+                      providesDirectionalDerivatives=derivatives,
+                      providesAdjointDerivatives="false")
     return common
 
 
@@ -333,6 +350,19 @@ def _value_attributes(v) -> dict[str, str]:
             a["max"] = fmt(float(v.max)) if v.type == "Real" else str(int(v.max))
     return a
 
+
+# what each interface element says besides _capabilities, by (element, FMI version)
+INTERFACE_ATTRIBUTES = {
+    ("ModelExchange", 2): {"completedIntegratorStepNotNeeded": "true"},
+    ("ModelExchange", 3): {"needsCompletedIntegratorStep": "false"},
+    ("CoSimulation", 2): {"canHandleVariableCommunicationStepSize": "true",
+                          "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
+                          "canRunAsynchronuously": "false"},
+    ("CoSimulation", 3): {"canHandleVariableCommunicationStepSize": "true",
+                          "maxOutputDerivativeOrder": "0", "providesIntermediateUpdate": "false",
+                          "canReturnEarlyAfterIntermediateUpdate": "false",
+                          "hasEventMode": "false"},
+}
 
 FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
              "String": "String"}
@@ -364,25 +394,14 @@ def model_description(variables, fmi_version: int, token: str) -> bytes:
     root.set("variableNamingConvention", "structured")
     if fmi_version == 2:
         root.set("numberOfEventIndicators", "0")
-    sources = SOURCE_FILES[fmi_version]
-    me = ET.SubElement(root, "ModelExchange", _capabilities(fmi_version))
-    cs = ET.SubElement(root, "CoSimulation", _capabilities(fmi_version))
-    cs.set("canHandleVariableCommunicationStepSize", "true")
-    if fmi_version == 2:
-        me.set("completedIntegratorStepNotNeeded", "true")
-        cs.set("canInterpolateInputs", "false")
-        cs.set("maxOutputDerivativeOrder", "0")
-        cs.set("canRunAsynchronuously", "false")
-        for el in (me, cs):
-            files = ET.SubElement(el, "SourceFiles")
-            for f in sources:
-                ET.SubElement(files, "File", name=f)
-    else:
-        me.set("needsCompletedIntegratorStep", "false")
-        cs.set("maxOutputDerivativeOrder", "0")
-        cs.set("providesIntermediateUpdate", "false")
-        cs.set("canReturnEarlyAfterIntermediateUpdate", "false")
-        cs.set("hasEventMode", "false")
+    for tag, macro in INTERFACES.items():
+        if macro in CONFIG:             # the interfaces config.h says the C has
+            el = ET.SubElement(root, tag, {**_capabilities(fmi_version),
+                                           **INTERFACE_ATTRIBUTES[tag, fmi_version]})
+            if fmi_version == 2:
+                files = ET.SubElement(el, "SourceFiles")
+                for f in SOURCE_FILES[2]:
+                    ET.SubElement(files, "File", name=f)
     root.append(unit_definitions(variables))
     td = type_definitions(variables, fmi_version)
     if td is not None:

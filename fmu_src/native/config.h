@@ -18,17 +18,15 @@
 
 #define MODEL_IDENTIFIER SkiSnowContact
 
-/* capabilities (the modelDescription.xml files say the same) */
-#define CO_SIMULATION
-#define MODEL_EXCHANGE
-#define GET_FLOAT64
-#define SET_FLOAT64
-#define GET_INT32
-#define SET_INT32
-#define GET_STRING
-#define SET_STRING
-/* fmi2/3GetDirectionalDerivative: the kernel's forward-mode tangent (skc_evaluate_tangent),
- * exact for the branch each sub-segment takes (ski_contact.h, "derivatives") */
+/* Capabilities: what the model implements. Without one, the shared code puts its default
+ * refusal in place (cosimulation.c); build.py reads these lines for both modelDescription.xml
+ * files. The variable types (Float64, Int32, Enumeration, String) are not listed: the variable
+ * table (fmu_src/variables.py) decides them, and every get and set is checked against it. */
+#define CO_SIMULATION            /* else: instantiating for Co-Simulation is an error */
+#define MODEL_EXCHANGE           /* else: instantiating for Model Exchange is an error */
+/* the hook getDirectionalDerivative (model.c): the kernel's forward-mode tangent
+ * (skc_evaluate_tangent), exact for the branch each sub-segment takes (ski_contact.h,
+ * "derivatives"); else: fmi2/3GetDirectionalDerivative is an error */
 #define PROVIDES_DIRECTIONAL_DERIVATIVE
 
 #define N_SKIS 2                 /* ski[1] left, ski[2] right */

@@ -1,7 +1,8 @@
 /*
  * cosimulation.c -- the FMI plumbing shared by fmi2Functions.c and fmi3Functions.c, written
  * once and free of the FMI version: instances, logging, the checks of every get and set against
- * the generated variable table, the (stateless) step, FMU state. See model.h.
+ * the generated variable table, the (stateless) step, FMU state, and the default refusals of
+ * what config.h does not claim (an interface, directional derivatives). See model.h.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -100,6 +101,15 @@ bool allowedState(ModelInstance *comp, int allowed, const char *f)
     return false;
 }
 
+bool allowedInterface(ModelInstance *comp, InterfaceType type, const char *f)
+{
+    if (comp->type == type)
+        return true;
+    failWith(comp, f, "the instance was instantiated for %s",
+             comp->type == ModelExchange ? "Model Exchange" : "Co-Simulation");
+    return false;
+}
+
 /* ---------------------------------------------------------------------------- instances */
 
 static char *copyString(allocateMemoryType allocateMemory, const char *s)
@@ -109,6 +119,36 @@ static char *copyString(allocateMemoryType allocateMemory, const char *s)
     if (copy != NULL)
         memcpy(copy, s, n);
     return copy;
+}
+
+/* a copy of a directory path with a separator at the end: the model appends file names */
+static char *copyDirectory(allocateMemoryType allocateMemory, const char *path)
+{
+    size_t n = strlen(path);
+    char *copy = (char *)allocateMemory(n + 2, 1);
+    if (copy == NULL)
+        return NULL;
+    memcpy(copy, path, n);
+    if (n == 0 || (path[n - 1] != '/' && path[n - 1] != '\\'))
+        copy[n++] = '/';
+    copy[n] = '\0';
+    return copy;
+}
+
+/* the interfaces config.h says the model has (CO_SIMULATION, MODEL_EXCHANGE); an
+ * instance of another is refused here, so the functions of that interface are never reached */
+static bool interfaceProvided(InterfaceType type)
+{
+#ifdef MODEL_EXCHANGE
+    if (type == ModelExchange)
+        return true;
+#endif
+#ifdef CO_SIMULATION
+    if (type == CoSimulation)
+        return true;
+#endif
+    UNUSED(type);
+    return false;
 }
 
 /* a message before the instance exists */
@@ -143,6 +183,12 @@ ModelInstance *createModelInstance(const InstanceSetup *setup)
         setupError(&log, buf);
         return NULL;
     }
+    if (!interfaceProvided(setup->type)) {
+        snprintf(buf, sizeof buf, "Instantiate: %s has no %s interface", MODEL_NAME,
+                 setup->type == ModelExchange ? "Model Exchange" : "Co-Simulation");
+        setupError(&log, buf);
+        return NULL;
+    }
     comp = (ModelInstance *)allocateMemory(1, sizeof(ModelInstance));
     if (comp == NULL) {
         setupError(&log, "Instantiate: out of memory");
@@ -152,7 +198,7 @@ ModelInstance *createModelInstance(const InstanceSetup *setup)
     comp->freeMemory = freeMemory;
     comp->instanceName = copyString(allocateMemory, setup->instanceName);
     comp->resourcePath = setup->resourcePath != NULL
-                         ? copyString(allocateMemory, setup->resourcePath) : NULL;
+                         ? copyDirectory(allocateMemory, setup->resourcePath) : NULL;
     if (comp->instanceName == NULL || (setup->resourcePath != NULL && comp->resourcePath == NULL)) {
         setupError(&log, "Instantiate: out of memory");
         freeModelInstance(comp);
@@ -495,6 +541,7 @@ Status doStep(ModelInstance *comp, const char *f, double currentCommunicationPoi
     return OK;
 }
 
+#ifdef PROVIDES_DIRECTIONAL_DERIVATIVE
 Status directionalDerivative(ModelInstance *comp, const char *f, const unsigned int unknowns[],
                              size_t nUnknowns, const unsigned int knowns[], size_t nKnowns,
                              const double seed[], double sensitivity[])
@@ -528,6 +575,21 @@ Status directionalDerivative(ModelInstance *comp, const char *f, const unsigned 
     }
     return OK;
 }
+#else
+/* the default when config.h does not say the model has the hook getDirectionalDerivative */
+Status directionalDerivative(ModelInstance *comp, const char *f, const unsigned int unknowns[],
+                             size_t nUnknowns, const unsigned int knowns[], size_t nKnowns,
+                             const double seed[], double sensitivity[])
+{
+    UNUSED(unknowns);
+    UNUSED(nUnknowns);
+    UNUSED(knowns);
+    UNUSED(nKnowns);
+    UNUSED(seed);
+    UNUSED(sensitivity);
+    return failWith(comp, f, "this FMU provides no directional derivatives");
+}
+#endif
 
 /* --------------------------------------------------------------------------- FMU state */
 

@@ -6,35 +6,17 @@
  * Compiled without a function prefix: a binary FMU exports the plain fmi2* names. A host that
  * links the sources statically defines FMI2_FUNCTION_PREFIX (e.g. SkiSnowContact_) itself.
  */
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
 
-/* the modes in which each function may be called (FMI 2.0.4, sections 3.2.3 and 4.2.4) */
-#define ALIVE (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode \
-               | Terminated | ErrorState)
-#define RUNNING (EventMode | ContinuousTimeMode | StepMode)
-#define MASK_GET (InitializationMode | RUNNING | Terminated | ErrorState)
-#define MASK_SET_REAL (Instantiated | InitializationMode | RUNNING)
-#define MASK_SET_OTHER (Instantiated | InitializationMode | EventMode | StepMode)
-#define MASK_GET_STATE (Instantiated | InitializationMode | RUNNING | Terminated)
-#define MASK_DERIVATIVE (InitializationMode | RUNNING | Terminated)
-/* terminate is accepted after an error too, so that a host's clean-up does not fail */
-#define MASK_TERMINATE (RUNNING | ErrorState)
-#define MASK_ME_QUERY (InitializationMode | EventMode | ContinuousTimeMode | Terminated)
+/* the names wrapper.h's macros use */
+#define FMI_STATUS fmi2Status
+#define FMI_INSTANCE c
+#include "wrapper.h"
 
 #define INTEGER_TYPES ((1 << T_INT32) | (1 << T_ENUMERATION))  /* fmi2Integer carries both */
-
-/* the instance of c if it exists and may call function F (its name) now; else the function
- * returns fmi2Error (the mode test is inline: it runs on every call, and FMPy's container FMU
- * makes one call per connected value) */
-#define BEGIN(F, MASK)                                                                         \
-    ModelInstance *comp = (ModelInstance *)c;                                                  \
-    if (comp == NULL || (!((int)comp->state & (MASK)) && !allowedState(comp, (MASK), F)))      \
-        return fmi2Error;
 
 /* ------------------------------------------------------------------------------ callbacks */
 
@@ -68,8 +50,8 @@ static int hexValue(char c)
 }
 
 /* fmuResourceLocation is a URI (file:///dir/resources, file:/dir, file://localhost/dir, with
- * %XX escapes); the model reads files by native path: the directory with a separator at the
- * end (malloc'ed). Anything else is taken as a path already. */
+ * %XX escapes); the model reads files by native path (malloc'ed; createModelInstance adds the
+ * separator at the end). Anything else is taken as a path already. */
 static char *resourcePath(const char *uri)
 {
     const char *p = uri;
@@ -89,7 +71,7 @@ static char *resourcePath(const char *uri)
             p++;
 #endif
     }
-    path = (char *)malloc(strlen(p) + 2);
+    path = (char *)malloc(strlen(p) + 1);
     if (path == NULL)
         return NULL;
     while (*p != '\0') {
@@ -100,8 +82,6 @@ static char *resourcePath(const char *uri)
             path[n++] = *p++;
         }
     }
-    if (n == 0 || (path[n - 1] != '/' && path[n - 1] != '\\'))
-        path[n++] = '/';
     path[n] = '\0';
     return path;
 }
@@ -153,9 +133,9 @@ const char *fmi2GetVersion(void)
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    BEGIN("fmi2SetDebugLogging", ALIVE)
-    return (fmi2Status)setDebugLogging(comp, "fmi2SetDebugLogging", loggingOn != fmi2False,
-                                       nCategories, categories);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(setDebugLogging(comp, __func__, loggingOn != fmi2False, nCategories, categories));
+    END_FUNCTION()
 }
 
 /* ------------------------------------------------------------------------ initialization */
@@ -164,44 +144,43 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    BEGIN("fmi2SetupExperiment", Instantiated)
+    BEGIN_FUNCTION(Instantiated)
     UNUSED(toleranceDefined);
     UNUSED(tolerance);
     comp->startTime = startTime;
     comp->time = startTime;
     if (stopTimeDefined)
         comp->stopTime = stopTime;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    BEGIN("fmi2EnterInitializationMode", Instantiated)
+    BEGIN_FUNCTION(Instantiated)
     comp->state = InitializationMode;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    Status status;
-    BEGIN("fmi2ExitInitializationMode", InitializationMode)
-    status = exitInitialization(comp, "fmi2ExitInitializationMode");
-    if (status <= Warning)
-        comp->state = comp->type == ModelExchange ? EventMode : StepMode;
-    return (fmi2Status)status;
+    BEGIN_FUNCTION(InitializationMode)
+    CALL(exitInitialization(comp, __func__));
+    comp->state = comp->type == ModelExchange ? EventMode : StepMode;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    BEGIN("fmi2Terminate", MASK_TERMINATE)
+    BEGIN_FUNCTION(MASK_TERMINATE)
     comp->state = Terminated;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    BEGIN("fmi2Reset", ALIVE)
-    return (fmi2Status)reset(comp);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(reset(comp));
+    END_FUNCTION()
 }
 
 /* --------------------------------------------------------------------- getters, setters */
@@ -209,102 +188,115 @@ fmi2Status fmi2Reset(fmi2Component c)
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[])
 {
-    BEGIN("fmi2GetReal", MASK_GET)
-    return (fmi2Status)getFloat64Values(comp, "fmi2GetReal", vr, nvr, value);
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(getFloat64Values(comp, __func__, vr, nvr, value));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[])
 {
-    BEGIN("fmi2GetInteger", MASK_GET)
-    return (fmi2Status)getIntValues(comp, "fmi2GetInteger", INTEGER_TYPES, vr, nvr, value);
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(getIntValues(comp, __func__, INTEGER_TYPES, vr, nvr, value));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[])
 {
-    BEGIN("fmi2GetBoolean", MASK_GET)
+    BEGIN_FUNCTION(MASK_GET)
     UNUSED(value);
-    return (fmi2Status)noVariablesOfType(comp, "fmi2GetBoolean", "Boolean", vr, nvr);
+    CALL(noVariablesOfType(comp, __func__, "Boolean", vr, nvr));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[])
 {
-    BEGIN("fmi2GetString", MASK_GET)
-    return (fmi2Status)getStringValues(comp, "fmi2GetString", vr, nvr, value);
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(getStringValues(comp, __func__, vr, nvr, value));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[])
 {
-    BEGIN("fmi2SetReal", MASK_SET_REAL)
-    return (fmi2Status)setFloat64Values(comp, "fmi2SetReal", vr, nvr, value);
+    BEGIN_FUNCTION(MASK_SET_FLOAT)
+    CALL(setFloat64Values(comp, __func__, vr, nvr, value));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[])
 {
-    BEGIN("fmi2SetInteger", MASK_SET_OTHER)
-    return (fmi2Status)setIntValues(comp, "fmi2SetInteger", INTEGER_TYPES, vr, nvr, value);
+    BEGIN_FUNCTION(MASK_SET_OTHER)
+    CALL(setIntValues(comp, __func__, INTEGER_TYPES, vr, nvr, value));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[])
 {
-    BEGIN("fmi2SetBoolean", MASK_SET_OTHER)
+    BEGIN_FUNCTION(MASK_SET_OTHER)
     UNUSED(value);
-    return (fmi2Status)noVariablesOfType(comp, "fmi2SetBoolean", "Boolean", vr, nvr);
+    CALL(noVariablesOfType(comp, __func__, "Boolean", vr, nvr));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[])
 {
-    BEGIN("fmi2SetString", MASK_SET_OTHER)
-    return (fmi2Status)setStringValues(comp, "fmi2SetString", vr, nvr, value);
+    BEGIN_FUNCTION(MASK_SET_OTHER)
+    CALL(setStringValues(comp, __func__, vr, nvr, value));
+    END_FUNCTION()
 }
 
 /* ---------------------------------------------------------------------------- FMU state */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    BEGIN("fmi2GetFMUstate", MASK_GET_STATE)
-    return (fmi2Status)getFMUState(comp, "fmi2GetFMUstate", FMUstate);
+    BEGIN_FUNCTION(MASK_GET_STATE)
+    CALL(getFMUState(comp, __func__, FMUstate));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
-    BEGIN("fmi2SetFMUstate", ALIVE)
-    return (fmi2Status)setFMUState(comp, FMUstate);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(setFMUState(comp, FMUstate));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    BEGIN("fmi2FreeFMUstate", ALIVE)
-    return (fmi2Status)freeFMUState(comp, FMUstate);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(freeFMUState(comp, FMUstate));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
-    BEGIN("fmi2SerializedFMUstateSize", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     UNUSED(FMUstate);
-    return (fmi2Status)serializedFMUStateSize(comp, "fmi2SerializedFMUstateSize", size);
+    CALL(serializedFMUStateSize(comp, __func__, size));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size)
 {
-    BEGIN("fmi2SerializeFMUstate", ALIVE)
-    return (fmi2Status)serializeFMUState(comp, FMUstate, (unsigned char *)serializedState,
-                                         size);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(serializeFMUState(comp, FMUstate, (unsigned char *)serializedState, size));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate)
 {
-    BEGIN("fmi2DeSerializeFMUstate", ALIVE)
-    return (fmi2Status)deserializeFMUState(comp, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size,
-                                           FMUstate);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(deserializeFMUState(comp, __func__, (const unsigned char *)serializedState, size,
+                             FMUstate));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
@@ -313,56 +305,41 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    BEGIN("fmi2GetDirectionalDerivative", MASK_DERIVATIVE)
-    return (fmi2Status)directionalDerivative(comp, "fmi2GetDirectionalDerivative",
-                                             vUnknown_ref, nUnknown, vKnown_ref, nKnown,
-                                             dvKnown, dvUnknown);
+    BEGIN_FUNCTION(MASK_DERIVATIVE)
+    CALL(directionalDerivative(comp, __func__, vUnknown_ref, nUnknown, vKnown_ref, nKnown,
+                               dvKnown, dvUnknown));
+    END_FUNCTION()
 }
 
 /* ------------------------------------------------------------ Model Exchange (no states) */
 
-/* the interface the instance was made for, or an Error */
-static bool interfaceIs(ModelInstance *comp, InterfaceType type, const char *f)
-{
-    if (comp->type == type)
-        return true;
-    failWith(comp, f, "the instance was instantiated for %s",
-             comp->type == ModelExchange ? "Model Exchange" : "Co-Simulation");
-    return false;
-}
-
-#define BEGIN_ME(F, MASK)                                                                      \
-    BEGIN(F, MASK)                                                                             \
-    if (!interfaceIs(comp, ModelExchange, F))                                                 \
-        return fmi2Error;
-
 fmi2Status fmi2EnterEventMode(fmi2Component c)
 {
-    BEGIN_ME("fmi2EnterEventMode", EventMode | ContinuousTimeMode)
+    BEGIN_INTERFACE(ModelExchange, EventMode | ContinuousTimeMode)
     comp->state = EventMode;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 /* no events: the discrete states never change and no time event is ahead */
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
 {
-    BEGIN_ME("fmi2NewDiscreteStates", EventMode)
+    BEGIN_INTERFACE(ModelExchange, EventMode)
     if (eventInfo == NULL)
-        return (fmi2Status)failWith(comp, "fmi2NewDiscreteStates", "eventInfo is NULL");
+        CALL(failWith(comp, __func__, "eventInfo is NULL"));
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
     eventInfo->valuesOfContinuousStatesChanged = fmi2False;
     eventInfo->nextEventTimeDefined = fmi2False;
     eventInfo->nextEventTime = 0.0;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
 {
-    BEGIN_ME("fmi2EnterContinuousTimeMode", EventMode)
+    BEGIN_INTERFACE(ModelExchange, EventMode)
     comp->state = ContinuousTimeMode;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
@@ -370,80 +347,61 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation)
 {
-    BEGIN_ME("fmi2CompletedIntegratorStep", ContinuousTimeMode)
+    BEGIN_INTERFACE(ModelExchange, ContinuousTimeMode)
     UNUSED(noSetFMUStatePriorToCurrentPoint);
     if (enterEventMode == NULL || terminateSimulation == NULL)
-        return (fmi2Status)failWith(comp, "fmi2CompletedIntegratorStep",
-                                    "enterEventMode or terminateSimulation is NULL");
+        CALL(failWith(comp, __func__, "enterEventMode or terminateSimulation is NULL"));
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
 {
-    BEGIN_ME("fmi2SetTime", EventMode | ContinuousTimeMode)
+    BEGIN_INTERFACE(ModelExchange, EventMode | ContinuousTimeMode)
     comp->time = time;
-    return fmi2OK;
-}
-
-/* the four state functions of an FMU with zero continuous states: only nx = 0 is right */
-static fmi2Status noStates(fmi2Component c, const char *f, size_t n)
-{
-    ModelInstance *comp = (ModelInstance *)c;
-    if (comp == NULL || !allowedState(comp, MASK_ME_QUERY | RUNNING, f)
-            || !interfaceIs(comp, ModelExchange, f))
-        return fmi2Error;
-    if (n != 0)
-        return (fmi2Status)failWith(comp, f, "this FMU has no continuous states or event "
-                                    "indicators (n = %lu, expected 0)", (unsigned long)n);
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
 {
     UNUSED(x);
-    return noStates(c, "fmi2SetContinuousStates", nx);
+    NO_STATES(nx)
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
     UNUSED(derivatives);
-    return noStates(c, "fmi2GetDerivatives", nx);
+    NO_STATES(nx)
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
     UNUSED(eventIndicators);
-    return noStates(c, "fmi2GetEventIndicators", ni);
+    NO_STATES(ni)
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
     UNUSED(x);
-    return noStates(c, "fmi2GetContinuousStates", nx);
+    NO_STATES(nx)
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 {
     UNUSED(x_nominal);
-    return noStates(c, "fmi2GetNominalsOfContinuousStates", nx);
+    NO_STATES(nx)
 }
 
 /* ---------------------------------------------------------------------- Co-Simulation */
 
-#define BEGIN_CS(F, MASK)                                                                      \
-    BEGIN(F, MASK)                                                                             \
-    if (!interfaceIs(comp, CoSimulation, F))                                                  \
-        return fmi2Error;
-
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
-    BEGIN_CS("fmi2DoStep", StepMode)
+    BEGIN_INTERFACE(CoSimulation, StepMode)
     UNUSED(noSetFMUStatePriorToCurrentPoint);
-    return (fmi2Status)doStep(comp, "fmi2DoStep", currentCommunicationPoint,
-                              communicationStepSize);
+    CALL(doStep(comp, __func__, currentCommunicationPoint, communicationStepSize));
+    END_FUNCTION()
 }
 
 /* canInterpolateInputs="false", maxOutputDerivativeOrder="0", canRunAsynchronuously="false" */
@@ -451,79 +409,84 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
 {
-    BEGIN_CS("fmi2SetRealInputDerivatives", ALIVE)
+    BEGIN_INTERFACE(CoSimulation, ALIVE)
     UNUSED(vr);
     UNUSED(order);
     UNUSED(value);
-    if (nvr == 0)
-        return fmi2OK;
-    return (fmi2Status)failWith(comp, "fmi2SetRealInputDerivatives", "input derivatives are "
-                                "not used (canInterpolateInputs is false)");
+    if (nvr != 0)
+        CALL(failWith(comp, __func__, "input derivatives are not used (canInterpolateInputs "
+                      "is false)"));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[],
                                         fmi2Real value[])
 {
-    BEGIN_CS("fmi2GetRealOutputDerivatives", ALIVE)
+    BEGIN_INTERFACE(CoSimulation, ALIVE)
     UNUSED(vr);
     UNUSED(order);
     UNUSED(value);
-    if (nvr == 0)
-        return fmi2OK;
-    return (fmi2Status)failWith(comp, "fmi2GetRealOutputDerivatives", "output derivatives "
-                                "are not provided (maxOutputDerivativeOrder is 0)");
+    if (nvr != 0)
+        CALL(failWith(comp, __func__, "output derivatives are not provided "
+                      "(maxOutputDerivativeOrder is 0)"));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    BEGIN_CS("fmi2CancelStep", ALIVE)
-    return (fmi2Status)failWith(comp, "fmi2CancelStep", "fmi2DoStep never returns "
-                                "fmi2Pending: there is no step to cancel");
+    BEGIN_INTERFACE(CoSimulation, ALIVE)
+    CALL(failWith(comp, __func__, "fmi2DoStep never returns fmi2Pending: there is no step to "
+                  "cancel"));
+    END_FUNCTION()
 }
 
 /* The status inquiries: asynchronous steps (fmi2Pending) never happen, so of the status kinds
- * only the last successful time and "terminated" (never) have an answer. */
+ * only the last successful time and "terminated" (never) have an answer; the others are an
+ * Error of the inquiry named f. */
 static fmi2Status noStatus(fmi2Component c, const char *f)
 {
-    BEGIN_CS(f, ALIVE)
-    return (fmi2Status)failWith(comp, f, "no such status: fmi2DoStep never returns fmi2Pending "
-                                "(canRunAsynchronuously is false)");
+    BEGIN_NAMED(f, ALIVE)
+    if (!allowedInterface(comp, CoSimulation, f))
+        return fmi2Error;
+    CALL(failWith(comp, f, "no such status: fmi2DoStep never returns fmi2Pending "
+                  "(canRunAsynchronuously is false)"));
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     UNUSED(s), UNUSED(value);
-    return noStatus(c, "fmi2GetStatus");
+    return noStatus(c, __func__);
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
     UNUSED(s), UNUSED(value);
-    return noStatus(c, "fmi2GetIntegerStatus");
+    return noStatus(c, __func__);
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
     UNUSED(s), UNUSED(value);
-    return noStatus(c, "fmi2GetStringStatus");
+    return noStatus(c, __func__);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    BEGIN_CS("fmi2GetRealStatus", ALIVE)
+    BEGIN_INTERFACE(CoSimulation, ALIVE)
     if (s != fmi2LastSuccessfulTime || value == NULL)
-        return (fmi2Status)failWith(comp, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime "
-                                    "is available, into a non-NULL value");
+        CALL(failWith(comp, __func__, "only fmi2LastSuccessfulTime is available, into a "
+                      "non-NULL value"));
     *value = comp->time;
-    return fmi2OK;
+    END_FUNCTION()
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    BEGIN_CS("fmi2GetBooleanStatus", ALIVE)
+    BEGIN_INTERFACE(CoSimulation, ALIVE)
     if (s != fmi2Terminated || value == NULL)
-        return noStatus(c, "fmi2GetBooleanStatus");
+        return noStatus(c, __func__);
     *value = fmi2False;             /* the contact never asks to end the simulation */
-    return fmi2OK;
+    END_FUNCTION()
 }

@@ -7,52 +7,23 @@
  * Compiled without a function prefix: a binary FMU exports the plain fmi3* names.
  */
 #include <limits.h>
-#include <stdlib.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "model.h"
 
-/* the modes in which each function may be called (FMI 3.0, section 4 and 5 state machines) */
-#define ALIVE (Instantiated | InitializationMode | EventMode | ContinuousTimeMode | StepMode \
-               | Terminated | ErrorState)
-#define RUNNING (EventMode | ContinuousTimeMode | StepMode)
-#define MASK_GET (InitializationMode | RUNNING | Terminated | ErrorState)
-#define MASK_SET_FLOAT (Instantiated | InitializationMode | RUNNING)
-#define MASK_SET_OTHER (Instantiated | InitializationMode | EventMode | StepMode)
-#define MASK_GET_STATE (Instantiated | InitializationMode | RUNNING | Terminated)
-#define MASK_DERIVATIVE (InitializationMode | RUNNING | Terminated)
-#define MASK_TERMINATE (RUNNING | ErrorState)      /* after an error too: the host's clean-up */
-#define MASK_ME_QUERY (InitializationMode | RUNNING | Terminated)
-
-/* the instance if it exists and may call function F (its name) now; else fmi3Error */
-#define BEGIN(F, MASK)                                                                         \
-    ModelInstance *comp = (ModelInstance *)instance;                                           \
-    if (comp == NULL || (!((int)comp->state & (MASK)) && !allowedState(comp, (MASK), F)))      \
-        return fmi3Error;
-
-#define BEGIN_IF(F, MASK, TYPE)                                                                \
-    BEGIN(F, MASK)                                                                             \
-    if (!interfaceIs(comp, TYPE, F))                                                           \
-        return fmi3Error;
-
-static bool interfaceIs(ModelInstance *comp, InterfaceType type, const char *f)
-{
-    if (comp->type == type)
-        return true;
-    failWith(comp, f, "the instance was instantiated for %s",
-             comp->type == ModelExchange ? "Model Exchange" : "Co-Simulation");
-    return false;
-}
+/* the names wrapper.h's macros use */
+#define FMI_STATUS fmi3Status
+#define FMI_INSTANCE instance
+#include "wrapper.h"
 
 /* FMI 3 array getters and setters pass nValues beside nValueReferences; for scalars they agree */
-static bool scalarCount(ModelInstance *comp, const char *f, size_t nvr, size_t nValues)
+static Status scalarCount(ModelInstance *comp, const char *f, size_t nvr, size_t nValues)
 {
     if (nvr == nValues)
-        return true;
-    failWith(comp, f, "nValues = %lu but nValueReferences = %lu (the variables are scalars)",
-             (unsigned long)nValues, (unsigned long)nvr);
-    return false;
+        return OK;
+    return failWith(comp, f, "nValues = %lu but nValueReferences = %lu (the variables are "
+                    "scalars)", (unsigned long)nValues, (unsigned long)nvr);
 }
 
 /* ------------------------------------------------------------------------------ callbacks */
@@ -64,26 +35,9 @@ static void emit3(const LogTarget *log, Status status, const char *category,
                                           message);
 }
 
-/* resourcePath is a native directory path; the model wants it with a separator at the end */
-static char *resourceDirectory(const char *path)
-{
-    size_t n;
-    char *dir;
-    if (path == NULL)
-        return NULL;
-    n = strlen(path);
-    dir = (char *)malloc(n + 2);
-    if (dir == NULL)
-        return NULL;
-    memcpy(dir, path, n);
-    if (n == 0 || (path[n - 1] != '/' && path[n - 1] != '\\'))
-        dir[n++] = '/';
-    dir[n] = '\0';
-    return dir;
-}
-
 /* ----------------------------------------------------------------- creation, destruction */
 
+/* resourcePath is a native directory path already (createModelInstance adds the separator) */
 static fmi3Instance instantiate(fmi3String instanceName, fmi3String instantiationToken,
                                 fmi3String resourcePath, fmi3Boolean loggingOn,
                                 fmi3InstanceEnvironment instanceEnvironment,
@@ -98,12 +52,11 @@ static fmi3Instance instantiate(fmi3String instanceName, fmi3String instantiatio
     setup.log.environment = instanceEnvironment;
     setup.instanceName = instanceName;
     setup.instantiationToken = instantiationToken;
-    setup.resourcePath = resourceDirectory(resourcePath);
+    setup.resourcePath = resourcePath;
     setup.loggingOn = loggingOn;
     setup.type = type;
     setup.nVariables = N_VARIABLES;
     comp = createModelInstance(&setup);
-    free((void *)setup.resourcePath);
     if (comp != NULL)
         comp->eventModeUsed = eventModeUsed;
     return comp;
@@ -152,6 +105,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName,
                                                fmi3LockPreemptionCallback lockPreemption,
                                                fmi3UnlockPreemptionCallback unlockPreemption)
 {
+    char message[160];
+    UNUSED(instanceName);
     UNUSED(instantiationToken);
     UNUSED(resourcePath);
     UNUSED(visible);
@@ -159,11 +114,10 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName,
     UNUSED(clockUpdate);
     UNUSED(lockPreemption);
     UNUSED(unlockPreemption);
+    snprintf(message, sizeof message, "%s: %s has no Scheduled Execution interface (use "
+             "Co-Simulation or Model Exchange)", __func__, MODEL_NAME);
     if (logMessage != NULL)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateScheduledExecution: SkiSnowContact has no Scheduled "
-                   "Execution interface (use Co-Simulation or Model Exchange)");
-    UNUSED(instanceName);
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError", message);
     return NULL;
 }
 
@@ -180,9 +134,9 @@ const char *fmi3GetVersion(void)
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
                                size_t nCategories, const fmi3String categories[])
 {
-    BEGIN("fmi3SetDebugLogging", ALIVE)
-    return (fmi3Status)setDebugLogging(comp, "fmi3SetDebugLogging", loggingOn, nCategories,
-                                       categories);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(setDebugLogging(comp, __func__, loggingOn, nCategories, categories));
+    END_FUNCTION()
 }
 
 /* ------------------------------------------------------------------------ initialization */
@@ -191,7 +145,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
-    BEGIN("fmi3EnterInitializationMode", Instantiated)
+    BEGIN_FUNCTION(Instantiated)
     UNUSED(toleranceDefined);
     UNUSED(tolerance);
     comp->startTime = startTime;
@@ -199,37 +153,36 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     if (stopTimeDefined)
         comp->stopTime = stopTime;
     comp->state = InitializationMode;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    Status status;
-    BEGIN("fmi3ExitInitializationMode", InitializationMode)
-    status = exitInitialization(comp, "fmi3ExitInitializationMode");
-    if (status <= Warning)
-        comp->state = comp->type == CoSimulation && !comp->eventModeUsed ? StepMode : EventMode;
-    return (fmi3Status)status;
+    BEGIN_FUNCTION(InitializationMode)
+    CALL(exitInitialization(comp, __func__));
+    comp->state = comp->type == CoSimulation && !comp->eventModeUsed ? StepMode : EventMode;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    BEGIN("fmi3EnterEventMode", ContinuousTimeMode | StepMode)
+    BEGIN_FUNCTION(ContinuousTimeMode | StepMode)
     comp->state = EventMode;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    BEGIN("fmi3Terminate", MASK_TERMINATE)
+    BEGIN_FUNCTION(MASK_TERMINATE)
     comp->state = Terminated;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    BEGIN("fmi3Reset", ALIVE)
-    return (fmi3Status)reset(comp);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(reset(comp));
+    END_FUNCTION()
 }
 
 /* --------------------------------------------------------------------- getters, setters */
@@ -237,37 +190,37 @@ fmi3Status fmi3Reset(fmi3Instance instance)
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nValues)
 {
-    BEGIN("fmi3GetFloat64", MASK_GET)
-    if (!scalarCount(comp, "fmi3GetFloat64", nvr, nValues))
-        return fmi3Error;
-    return (fmi3Status)getFloat64Values(comp, "fmi3GetFloat64", vr, nvr, values);
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
+    CALL(getFloat64Values(comp, __func__, vr, nvr, values));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues)
 {
-    BEGIN("fmi3SetFloat64", MASK_SET_FLOAT)
-    if (!scalarCount(comp, "fmi3SetFloat64", nvr, nValues))
-        return fmi3Error;
-    return (fmi3Status)setFloat64Values(comp, "fmi3SetFloat64", vr, nvr, values);
+    BEGIN_FUNCTION(MASK_SET_FLOAT)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
+    CALL(setFloat64Values(comp, __func__, vr, nvr, values));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Int32 values[], size_t nValues)
 {
-    BEGIN("fmi3GetInt32", MASK_GET)
-    if (!scalarCount(comp, "fmi3GetInt32", nvr, nValues))
-        return fmi3Error;
-    return (fmi3Status)getIntValues(comp, "fmi3GetInt32", 1 << T_INT32, vr, nvr, values);
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
+    CALL(getIntValues(comp, __func__, 1 << T_INT32, vr, nvr, values));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int32 values[], size_t nValues)
 {
-    BEGIN("fmi3SetInt32", MASK_SET_OTHER)
-    if (!scalarCount(comp, "fmi3SetInt32", nvr, nValues))
-        return fmi3Error;
-    return (fmi3Status)setIntValues(comp, "fmi3SetInt32", 1 << T_INT32, vr, nvr, values);
+    BEGIN_FUNCTION(MASK_SET_OTHER)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
+    CALL(setIntValues(comp, __func__, 1 << T_INT32, vr, nvr, values));
+    END_FUNCTION()
 }
 
 /* FMI 3 reads and writes enumerations (here `law`) as Int64; there are few, one at a time */
@@ -275,71 +228,66 @@ fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
                         fmi3Int64 values[], size_t nValues)
 {
     size_t i;
-    BEGIN("fmi3GetInt64", MASK_GET)
-    if (!scalarCount(comp, "fmi3GetInt64", nvr, nValues))
-        return fmi3Error;
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
     if (nvr > 0 && values == NULL)
-        return (fmi3Status)failWith(comp, "fmi3GetInt64", "values is NULL");
+        CALL(failWith(comp, __func__, "values is NULL"));
     for (i = 0; i < nvr; i++) {
         int v;
-        Status status = getIntValues(comp, "fmi3GetInt64", 1 << T_ENUMERATION, vr + i, 1, &v);
-        if (status != OK)
-            return (fmi3Status)status;
+        CALL(getIntValues(comp, __func__, 1 << T_ENUMERATION, vr + i, 1, &v));
         values[i] = v;
     }
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int64 values[], size_t nValues)
 {
     size_t i;
-    BEGIN("fmi3SetInt64", MASK_SET_OTHER)
-    if (!scalarCount(comp, "fmi3SetInt64", nvr, nValues))
-        return fmi3Error;
+    BEGIN_FUNCTION(MASK_SET_OTHER)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
     if (nvr > 0 && (values == NULL || vr == NULL))
-        return (fmi3Status)failWith(comp, "fmi3SetInt64", "vr or values is NULL");
+        CALL(failWith(comp, __func__, "vr or values is NULL"));
     for (i = 0; i < nvr; i++)       /* all or nothing: the range of int first */
         if (values[i] < INT_MIN || values[i] > INT_MAX)
-            return (fmi3Status)failWith(comp, "fmi3SetInt64", "value %lld for value reference "
-                                        "%u is out of range", (long long)values[i], vr[i]);
+            CALL(failWith(comp, __func__, "value %lld for value reference %u is out of range",
+                          (long long)values[i], vr[i]));
     for (i = 0; i < nvr; i++) {
         const int v = (int)values[i];
-        Status status = setIntValues(comp, "fmi3SetInt64", 1 << T_ENUMERATION, vr + i, 1, &v);
-        if (status != OK)
-            return (fmi3Status)status;
+        CALL(setIntValues(comp, __func__, 1 << T_ENUMERATION, vr + i, 1, &v));
     }
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          fmi3String values[], size_t nValues)
 {
-    BEGIN("fmi3GetString", MASK_GET)
-    if (!scalarCount(comp, "fmi3GetString", nvr, nValues))
-        return fmi3Error;
-    return (fmi3Status)getStringValues(comp, "fmi3GetString", vr, nvr, values);
+    BEGIN_FUNCTION(MASK_GET)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
+    CALL(getStringValues(comp, __func__, vr, nvr, values));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          const fmi3String values[], size_t nValues)
 {
-    BEGIN("fmi3SetString", MASK_SET_OTHER)
-    if (!scalarCount(comp, "fmi3SetString", nvr, nValues))
-        return fmi3Error;
-    return (fmi3Status)setStringValues(comp, "fmi3SetString", vr, nvr, values);
+    BEGIN_FUNCTION(MASK_SET_OTHER)
+    CALL(scalarCount(comp, __func__, nvr, nValues));
+    CALL(setStringValues(comp, __func__, vr, nvr, values));
+    END_FUNCTION()
 }
 
 /* the types this FMU has no variables of: a call with value references is an Error naming the
  * first one */
-#define NO_VARIABLES(KIND, NAME, MASK, VALUES)                                                \
-    fmi3Status fmi3##KIND##NAME(fmi3Instance instance, const fmi3ValueReference vr[],        \
+#define NO_VARIABLES(KIND, NAME, MASK, VALUES)                                                 \
+    fmi3Status fmi3##KIND##NAME(fmi3Instance instance, const fmi3ValueReference vr[],         \
                                 size_t nvr, VALUES, size_t nValues)                            \
     {                                                                                          \
-        BEGIN("fmi3" #KIND #NAME, MASK)                                                        \
+        BEGIN_FUNCTION(MASK)                                                                   \
         UNUSED(values);                                                                        \
         UNUSED(nValues);                                                                       \
-        return (fmi3Status)noVariablesOfType(comp, "fmi3" #KIND #NAME, #NAME, vr, nvr);      \
+        CALL(noVariablesOfType(comp, __func__, #NAME, vr, nvr));                               \
+        END_FUNCTION()                                                                         \
     }
 
 NO_VARIABLES(Get, Float32, MASK_GET, fmi3Float32 values[])
@@ -362,37 +310,41 @@ NO_VARIABLES(Set, Boolean, MASK_SET_OTHER, const fmi3Boolean values[])
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues)
 {
-    BEGIN("fmi3GetBinary", MASK_GET)
+    BEGIN_FUNCTION(MASK_GET)
     UNUSED(valueSizes);
     UNUSED(values);
     UNUSED(nValues);
-    return (fmi3Status)noVariablesOfType(comp, "fmi3GetBinary", "Binary", vr, nvr);
+    CALL(noVariablesOfType(comp, __func__, "Binary", vr, nvr));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
 {
-    BEGIN("fmi3SetBinary", MASK_SET_OTHER)
+    BEGIN_FUNCTION(MASK_SET_OTHER)
     UNUSED(valueSizes);
     UNUSED(values);
     UNUSED(nValues);
-    return (fmi3Status)noVariablesOfType(comp, "fmi3SetBinary", "Binary", vr, nvr);
+    CALL(noVariablesOfType(comp, __func__, "Binary", vr, nvr));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Clock values[])
 {
-    BEGIN("fmi3GetClock", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     UNUSED(values);
-    return (fmi3Status)noVariablesOfType(comp, "fmi3GetClock", "Clock", vr, nvr);
+    CALL(noVariablesOfType(comp, __func__, "Clock", vr, nvr));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Clock values[])
 {
-    BEGIN("fmi3SetClock", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     UNUSED(values);
-    return (fmi3Status)noVariablesOfType(comp, "fmi3SetClock", "Clock", vr, nvr);
+    CALL(noVariablesOfType(comp, __func__, "Clock", vr, nvr));
+    END_FUNCTION()
 }
 
 /* ------------------------------------------------------------------ variable dependencies */
@@ -403,11 +355,12 @@ fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
-    BEGIN("fmi3GetNumberOfVariableDependencies", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     UNUSED(valueReference);
     UNUSED(nDependencies);
-    return (fmi3Status)failWith(comp, "fmi3GetNumberOfVariableDependencies", "not provided: "
-                                "the dependencies are in modelDescription.xml (ModelStructure)");
+    CALL(failWith(comp, __func__, "not provided: the dependencies are in modelDescription.xml "
+                  "(ModelStructure)"));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -417,57 +370,64 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        fmi3DependencyKind dependencyKinds[],
                                        size_t nDependencies)
 {
-    BEGIN("fmi3GetVariableDependencies", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     UNUSED(dependent);
     UNUSED(elementIndicesOfDependent);
     UNUSED(independents);
     UNUSED(elementIndicesOfIndependents);
     UNUSED(dependencyKinds);
     UNUSED(nDependencies);
-    return (fmi3Status)failWith(comp, "fmi3GetVariableDependencies", "not provided: the "
-                                "dependencies are in modelDescription.xml (ModelStructure)");
+    CALL(failWith(comp, __func__, "not provided: the dependencies are in modelDescription.xml "
+                  "(ModelStructure)"));
+    END_FUNCTION()
 }
 
 /* ---------------------------------------------------------------------------- FMU state */
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    BEGIN("fmi3GetFMUState", MASK_GET_STATE)
-    return (fmi3Status)getFMUState(comp, "fmi3GetFMUState", FMUState);
+    BEGIN_FUNCTION(MASK_GET_STATE)
+    CALL(getFMUState(comp, __func__, FMUState));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
-    BEGIN("fmi3SetFMUState", ALIVE)
-    return (fmi3Status)setFMUState(comp, FMUState);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(setFMUState(comp, FMUState));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
-    BEGIN("fmi3FreeFMUState", ALIVE)
-    return (fmi3Status)freeFMUState(comp, FMUState);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(freeFMUState(comp, FMUState));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size)
 {
-    BEGIN("fmi3SerializedFMUStateSize", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     UNUSED(FMUState);
-    return (fmi3Status)serializedFMUStateSize(comp, "fmi3SerializedFMUStateSize", size);
+    CALL(serializedFMUStateSize(comp, __func__, size));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size)
 {
-    BEGIN("fmi3SerializeFMUState", ALIVE)
-    return (fmi3Status)serializeFMUState(comp, FMUState, serializedState, size);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(serializeFMUState(comp, FMUState, serializedState, size));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState)
 {
-    BEGIN("fmi3DeserializeFMUState", ALIVE)
-    return (fmi3Status)deserializeFMUState(comp, "fmi3DeserializeFMUState", serializedState, size, FMUState);
+    BEGIN_FUNCTION(ALIVE)
+    CALL(deserializeFMUState(comp, __func__, serializedState, size, FMUState));
+    END_FUNCTION()
 }
 
 /* ---------------------------------------------------------------------------- derivatives */
@@ -478,15 +438,15 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    BEGIN("fmi3GetDirectionalDerivative", MASK_DERIVATIVE)
+    BEGIN_FUNCTION(MASK_DERIVATIVE)
     if (nSeed != nKnowns || nSensitivity != nUnknowns)
-        return (fmi3Status)failWith(comp, "fmi3GetDirectionalDerivative", "nSeed = %lu and "
-                                    "nSensitivity = %lu must equal nKnowns = %lu and "
-                                    "nUnknowns = %lu (the variables are scalars)",
-                                    (unsigned long)nSeed, (unsigned long)nSensitivity,
-                                    (unsigned long)nKnowns, (unsigned long)nUnknowns);
-    return (fmi3Status)directionalDerivative(comp, "fmi3GetDirectionalDerivative", unknowns,
-                                             nUnknowns, knowns, nKnowns, seed, sensitivity);
+        CALL(failWith(comp, __func__, "nSeed = %lu and nSensitivity = %lu must equal nKnowns = "
+                      "%lu and nUnknowns = %lu (the variables are scalars)",
+                      (unsigned long)nSeed, (unsigned long)nSensitivity,
+                      (unsigned long)nKnowns, (unsigned long)nUnknowns));
+    CALL(directionalDerivative(comp, __func__, unknowns, nUnknowns, knowns, nKnowns, seed,
+                               sensitivity));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -494,7 +454,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    BEGIN("fmi3GetAdjointDerivative", MASK_DERIVATIVE)
+    BEGIN_FUNCTION(MASK_DERIVATIVE)
     UNUSED(unknowns);
     UNUSED(nUnknowns);
     UNUSED(knowns);
@@ -503,26 +463,29 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     UNUSED(nSeed);
     UNUSED(sensitivity);
     UNUSED(nSensitivity);
-    return (fmi3Status)failWith(comp, "fmi3GetAdjointDerivative", "adjoint derivatives are "
-                                "not provided (providesAdjointDerivatives is false)");
+    CALL(failWith(comp, __func__, "adjoint derivatives are not provided "
+                  "(providesAdjointDerivatives is false)"));
+    END_FUNCTION()
 }
 
 /* ------------------------------------------------- configuration, clocks (none here) */
 
+/* the functions of configuration mode and clocks: an Error of the function named f */
 static fmi3Status noClocks(fmi3Instance instance, const char *f)
 {
-    BEGIN(f, ALIVE)
-    return (fmi3Status)failWith(comp, f, "this FMU has no structural parameters and no clocks");
+    BEGIN_NAMED(f, ALIVE)
+    CALL(failWith(comp, f, "this FMU has no structural parameters and no clocks"));
+    END_FUNCTION()
 }
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
 {
-    return noClocks(instance, "fmi3EnterConfigurationMode");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
 {
-    return noClocks(instance, "fmi3ExitConfigurationMode");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
@@ -530,7 +493,7 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
                                   fmi3IntervalQualifier qualifiers[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(intervals), UNUSED(qualifiers);
-    return noClocks(instance, "fmi3GetIntervalDecimal");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
@@ -539,28 +502,28 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
                                    fmi3IntervalQualifier qualifiers[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions), UNUSED(qualifiers);
-    return noClocks(instance, "fmi3GetIntervalFraction");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                size_t nvr, fmi3Float64 shifts[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(shifts);
-    return noClocks(instance, "fmi3GetShiftDecimal");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                 size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions);
-    return noClocks(instance, "fmi3GetShiftFraction");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                   size_t nvr, const fmi3Float64 intervals[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(intervals);
-    return noClocks(instance, "fmi3SetIntervalDecimal");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
@@ -568,14 +531,14 @@ fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
                                    const fmi3UInt64 resolutions[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions);
-    return noClocks(instance, "fmi3SetIntervalFraction");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                size_t nvr, const fmi3Float64 shifts[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(shifts);
-    return noClocks(instance, "fmi3SetShiftDecimal");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
@@ -583,22 +546,22 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
                                 const fmi3UInt64 resolutions[])
 {
     UNUSED(vr), UNUSED(nvr), UNUSED(counters), UNUSED(resolutions);
-    return noClocks(instance, "fmi3SetShiftFraction");
+    return noClocks(instance, __func__);
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
     UNUSED(clockReference), UNUSED(activationTime);
-    return noClocks(instance, "fmi3ActivateModelPartition");
+    return noClocks(instance, __func__);
 }
 
 /* ------------------------------------------------------------------------- event mode */
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
 {
-    BEGIN("fmi3EvaluateDiscreteStates", RUNNING)
-    return fmi3OK;                  /* there are no discrete states */
+    BEGIN_FUNCTION(RUNNING)
+    END_FUNCTION()                  /* there are no discrete states */
 }
 
 /* no events: nothing changes, no time event is ahead */
@@ -610,7 +573,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime)
 {
-    BEGIN("fmi3UpdateDiscreteStates", EventMode)
+    BEGIN_FUNCTION(EventMode)
     if (discreteStatesNeedUpdate != NULL)
         *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation != NULL)
@@ -623,16 +586,16 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance,
         *nextEventTimeDefined = fmi3False;
     if (nextEventTime != NULL)
         *nextEventTime = 0.0;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 /* ------------------------------------------------------------ Model Exchange (no states) */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    BEGIN_IF("fmi3EnterContinuousTimeMode", EventMode, ModelExchange)
+    BEGIN_INTERFACE(ModelExchange, EventMode)
     comp->state = ContinuousTimeMode;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
@@ -640,107 +603,95 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation)
 {
-    BEGIN_IF("fmi3CompletedIntegratorStep", ContinuousTimeMode, ModelExchange)
+    BEGIN_INTERFACE(ModelExchange, ContinuousTimeMode)
     UNUSED(noSetFMUStatePriorToCurrentPoint);
     if (enterEventMode == NULL || terminateSimulation == NULL)
-        return (fmi3Status)failWith(comp, "fmi3CompletedIntegratorStep",
-                                    "enterEventMode or terminateSimulation is NULL");
+        CALL(failWith(comp, __func__, "enterEventMode or terminateSimulation is NULL"));
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    BEGIN_IF("fmi3SetTime", EventMode | ContinuousTimeMode, ModelExchange)
+    BEGIN_INTERFACE(ModelExchange, EventMode | ContinuousTimeMode)
     comp->time = time;
-    return fmi3OK;
-}
-
-/* the functions of continuous states and event indicators: this FMU has none of either */
-static fmi3Status noStates(fmi3Instance instance, const char *f, size_t n)
-{
-    BEGIN_IF(f, MASK_ME_QUERY, ModelExchange)
-    if (n != 0)
-        return (fmi3Status)failWith(comp, f, "this FMU has no continuous states or event "
-                                    "indicators (n = %lu, expected 0)", (unsigned long)n);
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx)
 {
     UNUSED(x);
-    return noStates(instance, "fmi3SetContinuousStates", nx);
+    NO_STATES(nx)
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nx)
 {
     UNUSED(derivatives);
-    return noStates(instance, "fmi3GetContinuousStateDerivatives", nx);
+    NO_STATES(nx)
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t ni)
 {
     UNUSED(eventIndicators);
-    return noStates(instance, "fmi3GetEventIndicators", ni);
+    NO_STATES(ni)
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx)
 {
     UNUSED(x);
-    return noStates(instance, "fmi3GetContinuousStates", nx);
+    NO_STATES(nx)
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nx)
 {
     UNUSED(nominals);
-    return noStates(instance, "fmi3GetNominalsOfContinuousStates", nx);
+    NO_STATES(nx)
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    BEGIN("fmi3GetNumberOfEventIndicators", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     if (nEventIndicators == NULL)
-        return (fmi3Status)failWith(comp, "fmi3GetNumberOfEventIndicators", "argument is NULL");
+        CALL(failWith(comp, __func__, "argument is NULL"));
     *nEventIndicators = 0;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    BEGIN("fmi3GetNumberOfContinuousStates", ALIVE)
+    BEGIN_FUNCTION(ALIVE)
     if (nContinuousStates == NULL)
-        return (fmi3Status)failWith(comp, "fmi3GetNumberOfContinuousStates",
-                                    "argument is NULL");
+        CALL(failWith(comp, __func__, "argument is NULL"));
     *nContinuousStates = 0;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 /* ---------------------------------------------------------------------- Co-Simulation */
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    BEGIN_IF("fmi3EnterStepMode", EventMode, CoSimulation)
+    BEGIN_INTERFACE(CoSimulation, EventMode)
     comp->state = StepMode;
-    return fmi3OK;
+    END_FUNCTION()
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                     size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues)
 {
-    BEGIN_IF("fmi3GetOutputDerivatives", ALIVE, CoSimulation)
+    BEGIN_INTERFACE(CoSimulation, ALIVE)
     UNUSED(vr);
     UNUSED(orders);
     UNUSED(values);
     UNUSED(nValues);
-    if (nvr == 0)
-        return fmi3OK;
-    return (fmi3Status)failWith(comp, "fmi3GetOutputDerivatives", "output derivatives are not "
-                                "provided (maxOutputDerivativeOrder is 0)");
+    if (nvr != 0)
+        CALL(failWith(comp, __func__, "output derivatives are not provided "
+                      "(maxOutputDerivativeOrder is 0)"));
+    END_FUNCTION()
 }
 
 /* no events, no early return: a step always completes */
@@ -750,10 +701,11 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
-    Status status;
-    BEGIN_IF("fmi3DoStep", StepMode, CoSimulation)
+    BEGIN_INTERFACE(CoSimulation, StepMode)
     UNUSED(noSetFMUStatePriorToCurrentPoint);
-    status = doStep(comp, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    /* not CALL: the outputs are set after a failed step too (lastSuccessfulTime is then the
+     * time before it) */
+    status = doStep(comp, __func__, currentCommunicationPoint, communicationStepSize);
     if (eventHandlingNeeded != NULL)
         *eventHandlingNeeded = fmi3False;
     if (terminateSimulation != NULL)
@@ -762,5 +714,5 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         *earlyReturn = fmi3False;
     if (lastSuccessfulTime != NULL)
         *lastSuccessfulTime = comp->time;
-    return (fmi3Status)status;
+    END_FUNCTION()
 }

@@ -214,7 +214,6 @@ Status getDirectionalDerivative(ModelInstance *comp, const unsigned int unknowns
                                 size_t nUnknowns, const unsigned int knowns[], size_t nKnowns,
                                 const double seed[], double sensitivity[])
 {
-#ifdef PROVIDES_DIRECTIONAL_DERIVATIVE
     /* One forward-mode tangent evaluation along the seed: the direction goes into the kernel's
      * input layout (a known's slot is its place there; the knowns are pose inputs, checked by
      * the caller), the output direction is read from the unknowns' slots. Every output is a
@@ -263,16 +262,4 @@ Status getDirectionalDerivative(ModelInstance *comp, const unsigned int unknowns
     for (i = 0; i < nUnknowns; i++)
         sensitivity[i] = outDot[VARIABLES[unknowns[i]].slot - SLOT_SEG];
     return OK;
-#else
-    UNUSED(unknowns);
-    UNUSED(nUnknowns);
-    UNUSED(knowns);
-    UNUSED(nKnowns);
-    UNUSED(seed);
-    UNUSED(sensitivity);
-    logError(comp, "directional derivatives are not provided yet (providesDirectionalDerivative"
-             " is false): the contact kernel has no tangent evaluation (skc_evaluate_tangent) "
-             "yet");
-    return Error;
-#endif
 }

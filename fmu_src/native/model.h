@@ -4,6 +4,8 @@
  *
  *   fmi2Functions.c, fmi3Functions.c   the FMI 2.0 / 3.0 API: states, argument checks, the
  *                                      version's types and callbacks
+ *   wrapper.h                          what those two share: the modes of each call, the
+ *                                      macros that begin and end a call
  *   cosimulation.c                     shared once, version-free: instances, logging, the
  *                                      variable checks from the generated table, FMU state,
  *                                      the step
@@ -22,6 +24,10 @@
 #include "config.h"
 
 #define UNUSED(x) (void)(x)
+
+#define STRINGIFY_TOKEN(x) #x
+#define STRINGIFY(x) STRINGIFY_TOKEN(x)       /* the value of macro x as a string */
+#define MODEL_NAME STRINGIFY(MODEL_IDENTIFIER)
 
 #if defined(__GNUC__)
 #define PRINTF_FORMAT(f, a) __attribute__((format(printf, f, a)))
@@ -110,7 +116,8 @@ typedef struct {
     allocateMemoryType allocateMemory;  /* NULL: calloc / free */
     freeMemoryType freeMemory;
     const char *instanceName, *instantiationToken;
-    const char *resourcePath;        /* native path (the FMI 2 file URI already converted) */
+    const char *resourcePath;        /* native directory path, with or without a separator at
+                                        the end (the FMI 2 file URI already converted) */
     bool loggingOn;
     InterfaceType type;
     /* N_VARIABLES, or vr_time for FMI 2.0: its model description has no independent variable
@@ -136,6 +143,8 @@ const char *formatNumber(char *buf, size_t size, double x);
 
 /* false (and an Error logged) if the mode is not one of `allowed` */
 bool allowedState(ModelInstance *comp, int allowed, const char *f);
+/* false (and an Error logged) if the instance is not of the interface `type` */
+bool allowedInterface(ModelInstance *comp, InterfaceType type, const char *f);
 /* an Error of function f: log, enter ErrorState, return Error */
 Status failWith(ModelInstance *comp, const char *f, const char *message, ...)
     PRINTF_FORMAT(3, 4);
@@ -162,6 +171,8 @@ Status noVariablesOfType(ModelInstance *comp, const char *f, const char *typeNam
 Status exitInitialization(ModelInstance *comp, const char *f);
 Status doStep(ModelInstance *comp, const char *f, double currentCommunicationPoint,
               double communicationStepSize);
+/* the derivatives' checks and the hook getDirectionalDerivative; without
+ * PROVIDES_DIRECTIONAL_DERIVATIVE (config.h) an Error */
 Status directionalDerivative(ModelInstance *comp, const char *f, const unsigned int unknowns[],
                              size_t nUnknowns, const unsigned int knowns[], size_t nKnowns,
                              const double seed[], double sensitivity[]);
@@ -191,10 +202,12 @@ const char *getString(ModelInstance *comp, unsigned int vr);
 /* value is shorter than STRING_MAX_LEN (checked by the caller) */
 void setString(ModelInstance *comp, unsigned int vr, const char *value);
 void freeModelPhysics(ModelInstance *comp);
+#ifdef PROVIDES_DIRECTIONAL_DERIVATIVE
 /* the partial derivatives of Float64 outputs (unknowns) along a direction of Float64 inputs
  * (knowns, seed); value references already checked */
 Status getDirectionalDerivative(ModelInstance *comp, const unsigned int unknowns[],
                                 size_t nUnknowns, const unsigned int knowns[], size_t nKnowns,
                                 const double seed[], double sensitivity[]);
+#endif
 
 #endif /* MODEL_H */
