@@ -16,18 +16,18 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 CSRC = Path("ski_fmu") / "csrc"
-# -O2 without -march: the library must run on any x86-64 (or other) machine of its platform
-# (with GCC on x86-64 Linux the kernel's two passes are also compiled for AVX2 and picked at load
-# time, see SKC_HOT in ski_contact.c);
-# -fno-math-errno: sqrt need not set errno (nothing reads it), so it is one instruction;
-# -fno-trapping-math: the kernel never reads floating-point exception flags, so the compiler may
-# compute both sides of a select (pass 2 is written branch-free for that) -- with both, -O2
-# vectorises the loops over the sub-segments; neither changes a single computed number (no
-# -ffast-math: no reassociation, no finite-math assumptions);
-# -ffp-contract=off: no fused multiply-adds, so that the results agree bit for bit with the numba
-# oracle (and do not depend on the target's FMA)
-GCC_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off",
-             "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+
+
+def gcc_flags() -> list[str]:
+    """The kernel's compiler flags, kept in one file with the reasons for each
+    (ski_fmu/csrc/gcc_flags.txt): the native FMU's build (fmu_src/native/build.py) reads the same
+    file, so that its binary and this library compute the same numbers to the bit. Read by path:
+    the package is not importable while it is being built."""
+    lines = (CSRC / "gcc_flags.txt").read_text(encoding="ascii").splitlines()
+    return [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+
+
+GCC_FLAGS = gcc_flags()
 
 
 def api_functions() -> list[str]:
@@ -59,7 +59,7 @@ setup(
         # MuJoCo through function pointers: no MuJoCo headers or library at build time)
         sources=[str(CSRC / "ski_contact.c"), str(CSRC / "ski_engine.c")],
         depends=[str(CSRC / "ski_contact.h"), str(CSRC / "ski_kernel.inc"),
-                 str(CSRC / "ski_engine.h")],
+                 str(CSRC / "ski_engine.h"), str(CSRC / "gcc_flags.txt")],
         libraries=["m"],
     )],
     cmdclass={"build_ext": BuildCLibrary},

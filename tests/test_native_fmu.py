@@ -178,13 +178,18 @@ def test_sources_are_lint_clean_and_the_table_matches_the_xml(native):
     NB.slots(VARS)                 # raises unless the pose inputs and loads fill the kernel's arrays once
 
 
-def test_the_fmu_compiles_the_kernel_as_the_python_package_does():
-    """The same compiler flags as setup.py's (the FMU and ContactModel agree to the bit)."""
+def test_the_fmu_compiles_the_kernel_as_the_python_package_does(monkeypatch):
+    """The same compiler flags as setup.py's (the FMU and ContactModel agree to the bit): setup.py
+    run up to its setup() call (both read ski_fmu/csrc/gcc_flags.txt)."""
     import ast
     tree = ast.parse((REPO / "setup.py").read_text())
-    flags = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
-                 and getattr(n.targets[0], "id", "") == "GCC_FLAGS")
-    assert NB.KERNEL_FLAGS == flags
+    tree.body = [n for n in tree.body if not (isinstance(n, ast.Expr) and isinstance(n.value, ast.Call)
+                                              and getattr(n.value.func, "id", "") == "setup")]
+    monkeypatch.chdir(REPO)
+    scope = {"__name__": "setup_flags"}
+    exec(compile(tree, "setup.py", "exec"), scope)
+    assert NB.KERNEL_FLAGS == scope["GCC_FLAGS"]
+    assert {"-std=c99", "-ffp-contract=off", "-Werror"} <= set(NB.KERNEL_FLAGS)
 
 
 @pytest.mark.parametrize("version", [2, 3])

@@ -47,6 +47,13 @@ def c_defines(header: Path) -> dict[str, str]:
     return dict(re.findall(r"^#define[ \t]+(\w+)(?![\w(])[ \t]*(.*?)[ \t]*$", text, flags=re.M))
 
 
+def kernel_flags() -> list[str]:
+    """The C kernel's compiler flags: ski_fmu/csrc/gcc_flags.txt (which setup.py reads too),
+    one a line, '#' comments left out."""
+    lines = (kernel_dir() / "gcc_flags.txt").read_text(encoding="ascii").splitlines()
+    return [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+
+
 # config.h: the model's identifier and its capabilities (which interfaces, whether directional
 # derivatives), so that both modelDescription.xml files say what the C implements
 CONFIG = c_defines(HERE / "config.h")
@@ -64,12 +71,10 @@ GENERATED = ["variables.h", "variables.c"]
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 
-# gcc, the only compiler here, with the flags the Python package's kernel is built with
-# (setup.py's GCC_FLAGS, copied: an installed package has no setup.py; a test keeps the two
-# alike), so that the FMU's forces equal the in-process ContactModel's to the bit; hidden
-# visibility: only the fmi2*/fmi3* functions (FMI2_Export / FMI3_Export) are exported
-KERNEL_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off",
-                "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+# gcc, the only compiler here, with the flags the Python package's kernel is built with (the
+# one file both read), so that the FMU's forces equal the in-process ContactModel's to the bit;
+# hidden visibility: only the fmi2*/fmi3* functions (FMI2_Export / FMI3_Export) are exported
+KERNEL_FLAGS = kernel_flags()
 CFLAGS = [*KERNEL_FLAGS, "-fPIC", "-shared", "-fvisibility=hidden"]
 LDFLAGS = ["-lm", "-Wl,--no-undefined"]
 
@@ -89,8 +94,9 @@ SEGMENT_OUTPUTS = {"force": 0, "torque": 3, "depth": 6}              # seg[..][S
 TOTALS = {"Fn": 0, "Fs": 1, "Ff": 2}
 COMPONENTS = {"x": 0, "y": 1, "z": 2}
 QUAT_COMPONENTS = {"w": 0, "x": 1, "y": 2, "z": 3}
-N_SEG_OUT = 7            # SKC_N_SEG_OUT
-N_TOTALS = 3             # SKC_N_TOTALS
+KERNEL_CONSTANTS = c_defines(kernel_dir() / "ski_contact.h")
+N_SEG_OUT = int(KERNEL_CONSTANTS["SKC_N_SEG_OUT"])     # values per segment in seg[]
+N_TOTALS = int(KERNEL_CONSTANTS["SKC_N_TOTALS"])       # values per ski in totals[]
 SEGMENT = re.compile(r"ski\[(\d)\]\.seg\[(\d+)\]\.(\w+)(?:\.(\w))?$")
 TOTAL = re.compile(r"ski\[(\d)\]\.(Fn|Fs|Ff)$")
 TYPE_CODE = {"Real": "T_FLOAT64", "Integer": "T_INT32", "Enumeration": "T_ENUMERATION",
