@@ -16,6 +16,7 @@ binary is compiled from exactly those files with gcc. ``resources/`` holds the s
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 import platform
 import re
@@ -32,24 +33,48 @@ from ..model_xml import fmt, type_definitions, unit_definitions
 
 HERE = Path(__file__).resolve().parent
 FMI_INCLUDE = HERE.parent / "include"
-MODEL_IDENTIFIER = "SkiSnowContact"
+
+
+def kernel_dir() -> Path:
+    """ski_fmu/csrc, the C kernel's sources (found without importing ski_fmu)."""
+    return Path(importlib.util.find_spec("ski_fmu").submodule_search_locations[0]) / "csrc"
+
+
+def c_defines(header: Path) -> dict[str, str]:
+    """The object-like macros a C header defines, name -> value ('' for a bare flag), with the
+    comments left out: the facts this build shares with the C code are read from it."""
+    text = re.sub(r"/\*.*?\*/", "", header.read_text(encoding="ascii"), flags=re.S)
+    return dict(re.findall(r"^#define[ \t]+(\w+)(?![\w(])[ \t]*(.*?)[ \t]*$", text, flags=re.M))
+
+
+def kernel_flags() -> list[str]:
+    """The C kernel's compiler flags: ski_fmu/csrc/gcc_flags.txt (which setup.py reads too),
+    one a line, '#' comments left out."""
+    lines = (kernel_dir() / "gcc_flags.txt").read_text(encoding="ascii").splitlines()
+    return [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+
+
+# config.h: the model's identifier and its capabilities (which interfaces, whether directional
+# derivatives), so that both modelDescription.xml files say what the C implements
+CONFIG = c_defines(HERE / "config.h")
+MODEL_IDENTIFIER = CONFIG["MODEL_IDENTIFIER"]
+INTERFACES = {"ModelExchange": "MODEL_EXCHANGE", "CoSimulation": "CO_SIMULATION"}
 FMU_NAMES = {2: "SkiSnowContact.fmu", 3: "SkiSnowContact3.fmu"}
 PLATFORM_DIRS = {2: "linux64", 3: "x86_64-linux"}       # FMI 2.0 / 3.0 names of linux x86-64
 DEFAULT_STEP = 5e-5      # s, the communication step of the sledge system (fmu_src.build)
 
 # the FMI layer (this folder) and the kernel (ski_fmu/csrc) that go into sources/
-LAYER_FILES = ["config.h", "model.h", "model.c", "cosimulation.c", "ski_json.h", "ski_json.c"]
+LAYER_FILES = ["config.h", "model.h", "wrapper.h", "model.c", "cosimulation.c", "ski_json.h",
+               "ski_json.c"]
 KERNEL_FILES = ["ski_contact.h", "ski_contact.c", "ski_kernel.inc"]
 GENERATED = ["variables.h", "variables.c"]
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
                3: ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 
-# gcc, the only compiler here, with the flags the Python package's kernel is built with
-# (setup.py's GCC_FLAGS, copied: an installed package has no setup.py; a test keeps the two
-# alike), so that the FMU's forces equal the in-process ContactModel's to the bit; hidden
-# visibility: only the fmi2*/fmi3* functions (FMI2_Export / FMI3_Export) are exported
-KERNEL_FLAGS = ["-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math", "-ffp-contract=off",
-                "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+# gcc, the only compiler here, with the flags the Python package's kernel is built with (the
+# one file both read), so that the FMU's forces equal the in-process ContactModel's to the bit;
+# hidden visibility: only the fmi2*/fmi3* functions (FMI2_Export / FMI3_Export) are exported
+KERNEL_FLAGS = kernel_flags()
 CFLAGS = [*KERNEL_FLAGS, "-fPIC", "-shared", "-fvisibility=hidden"]
 LDFLAGS = ["-lm", "-Wl,--no-undefined"]
 
@@ -69,8 +94,9 @@ SEGMENT_OUTPUTS = {"force": 0, "torque": 3, "depth": 6}              # seg[..][S
 TOTALS = {"Fn": 0, "Fs": 1, "Ff": 2}
 COMPONENTS = {"x": 0, "y": 1, "z": 2}
 QUAT_COMPONENTS = {"w": 0, "x": 1, "y": 2, "z": 3}
-N_SEG_OUT = 7            # SKC_N_SEG_OUT
-N_TOTALS = 3             # SKC_N_TOTALS
+KERNEL_CONSTANTS = c_defines(kernel_dir() / "ski_contact.h")
+N_SEG_OUT = int(KERNEL_CONSTANTS["SKC_N_SEG_OUT"])     # values per segment in seg[]
+N_TOTALS = int(KERNEL_CONSTANTS["SKC_N_TOTALS"])       # values per ski in totals[]
 SEGMENT = re.compile(r"ski\[(\d)\]\.seg\[(\d+)\]\.(\w+)(?:\.(\w))?$")
 TOTAL = re.compile(r"ski\[(\d)\]\.(Fn|Fs|Ff)$")
 TYPE_CODE = {"Real": "T_FLOAT64", "Integer": "T_INT32", "Enumeration": "T_ENUMERATION",
@@ -158,11 +184,6 @@ def shipped_skis() -> dict[str, Path]:
     import ski_fmu
     root = Path(ski_fmu.__file__).resolve().parent / "data" / "skis"
     return {p.stem: p for p in sorted(root.glob("*.json"))}
-
-
-def kernel_dir() -> Path:
-    import ski_fmu
-    return Path(ski_fmu.__file__).resolve().parent / "csrc"
 
 
 def generate_table(variables) -> tuple[str, str]:
@@ -296,14 +317,16 @@ def output_dependencies(variables) -> dict[int, list[int]]:
 # ------------------------------------------------------------------------ modelDescription
 
 def _capabilities(fmi_version: int) -> dict[str, str]:
+    derivatives = "true" if "PROVIDES_DIRECTIONAL_DERIVATIVE" in CONFIG else "false"
     common = {"modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
               "canBeInstantiatedOnlyOncePerProcess": "false"}
     if fmi_version == 2:
         common.update(canNotUseMemoryManagementFunctions="false", canGetAndSetFMUstate="true",
-                      canSerializeFMUstate="true", providesDirectionalDerivative="true")
+                      canSerializeFMUstate="true", providesDirectionalDerivative=derivatives)
     else:
         common.update(canGetAndSetFMUState="true", canSerializeFMUState="true",
-                      providesDirectionalDerivatives="true", providesAdjointDerivatives="false")
+                      providesDirectionalDerivatives=derivatives,
+                      providesAdjointDerivatives="false")
     return common
 
 
@@ -333,6 +356,19 @@ def _value_attributes(v) -> dict[str, str]:
             a["max"] = fmt(float(v.max)) if v.type == "Real" else str(int(v.max))
     return a
 
+
+# what each interface element says besides _capabilities, by (element, FMI version)
+INTERFACE_ATTRIBUTES = {
+    ("ModelExchange", 2): {"completedIntegratorStepNotNeeded": "true"},
+    ("ModelExchange", 3): {"needsCompletedIntegratorStep": "false"},
+    ("CoSimulation", 2): {"canHandleVariableCommunicationStepSize": "true",
+                          "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
+                          "canRunAsynchronuously": "false"},
+    ("CoSimulation", 3): {"canHandleVariableCommunicationStepSize": "true",
+                          "maxOutputDerivativeOrder": "0", "providesIntermediateUpdate": "false",
+                          "canReturnEarlyAfterIntermediateUpdate": "false",
+                          "hasEventMode": "false"},
+}
 
 FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
              "String": "String"}
@@ -364,25 +400,14 @@ def model_description(variables, fmi_version: int, token: str) -> bytes:
     root.set("variableNamingConvention", "structured")
     if fmi_version == 2:
         root.set("numberOfEventIndicators", "0")
-    sources = SOURCE_FILES[fmi_version]
-    me = ET.SubElement(root, "ModelExchange", _capabilities(fmi_version))
-    cs = ET.SubElement(root, "CoSimulation", _capabilities(fmi_version))
-    cs.set("canHandleVariableCommunicationStepSize", "true")
-    if fmi_version == 2:
-        me.set("completedIntegratorStepNotNeeded", "true")
-        cs.set("canInterpolateInputs", "false")
-        cs.set("maxOutputDerivativeOrder", "0")
-        cs.set("canRunAsynchronuously", "false")
-        for el in (me, cs):
-            files = ET.SubElement(el, "SourceFiles")
-            for f in sources:
-                ET.SubElement(files, "File", name=f)
-    else:
-        me.set("needsCompletedIntegratorStep", "false")
-        cs.set("maxOutputDerivativeOrder", "0")
-        cs.set("providesIntermediateUpdate", "false")
-        cs.set("canReturnEarlyAfterIntermediateUpdate", "false")
-        cs.set("hasEventMode", "false")
+    for tag, macro in INTERFACES.items():
+        if macro in CONFIG:             # the interfaces config.h says the C has
+            el = ET.SubElement(root, tag, {**_capabilities(fmi_version),
+                                           **INTERFACE_ATTRIBUTES[tag, fmi_version]})
+            if fmi_version == 2:
+                files = ET.SubElement(el, "SourceFiles")
+                for f in SOURCE_FILES[2]:
+                    ET.SubElement(files, "File", name=f)
     root.append(unit_definitions(variables))
     td = type_definitions(variables, fmi_version)
     if td is not None:
