@@ -406,6 +406,7 @@ def evaluate_with(lib, model, pose):
     return res
 
 
+@pytest.mark.slow
 @NEEDS_GCC
 @pytest.mark.parametrize("defines", [[], ["-DSKC_NO_CLONES"]], ids=["as is", "baseline only"])
 def test_physics_sources_build_alone_with_libc_and_libm_only(tmp_path, defines):

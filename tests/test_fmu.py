@@ -16,6 +16,7 @@ from fmu_src.run import max_track_difference, simulate_via_fmu
 from ski_fmu.engine import EngineConfig, simulate
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow", "SkierSchedule", "SledgeOnSnowSchedule"])
 def test_fmpy_validate_and_fmutool_report_no_problem(built, name):
     assert check_validate(built[name]) == []
@@ -29,6 +30,7 @@ def test_lifecycle(built, name):
     assert check_lifecycle(built[name]) == []
 
 
+@pytest.mark.slow
 def test_container_track_equals_the_engine(built):
     """The WC experiment through SledgeOnSnow.fmu (FMPy's master, fixed step 5e-5 s, the native
     contact FMU) against the in-process engine at the same scheme and step (explicit, 5e-5 s):
@@ -42,6 +44,7 @@ def test_container_track_equals_the_engine(built):
     assert cos.run_time == pytest.approx(eng.run_time, abs=0.01)
 
 
+@pytest.mark.slow
 def test_ssp_through_libcosim_and_fmpy_agree_with_the_engine(built):
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
@@ -212,6 +215,7 @@ def _heading_swings(t, xy, cuts):
     return [head[(t >= a) & (t < b)][-1] - head[(t >= a) & (t < b)][0] for a, b in zip(cuts, cuts[1:])]
 
 
+@pytest.mark.slow
 def test_the_s_turn_container_agrees_with_the_engine_over_the_whole_run(built, s_turn_engine):
     """SledgeOnSnowSchedule.fmu (FMPy's container: SkierSchedule.fmu plays examples/s-turn.csv
     into the actuated Sledge's edge_angle_deg / lean_m, the Sledge and SkiSnowContact exchange
@@ -255,6 +259,7 @@ def test_the_sledge_fmu_refuses_actions_it_cannot_perform(built):
     s.freeInstance()
 
 
+@pytest.mark.slow
 def test_the_s_turn_ssp_runs_in_libcosim_and_fmpy(built, s_turn_engine):
     """SledgeOnSnowSchedule.ssp, the same three FMUs at 2.5e-5 s. libcosim's fixed-step master
     over its first 0.5 s, and FMPy's SSP master (Python, about 20 ms a step here) over its first

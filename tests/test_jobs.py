@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from harness.jobs import SCHEDULER_VARIABLE, scheduler_address
 
 
@@ -21,6 +23,7 @@ def test_the_scheduler_comes_from_the_argument_or_the_environment(monkeypatch):
     assert scheduler_address("tcp://h:1") == "tcp://h:1"
 
 
+@pytest.mark.slow
 def test_the_dask_cluster_checks_pass_in_their_own_process():
     here = Path(__file__).parent
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",

@@ -98,6 +98,7 @@ def _outcome(run, snow, kw, cfg):
     return res
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("label,kw", SWEEP, ids=[s[0] for s in SWEEP])
 def test_no_divergence_over_snow_and_effects_at_coarse_size(label, kw):
     """Coarse size: XT (the stiffer turn), 8 sub-segments, 3 s; the implicit step runs wherever

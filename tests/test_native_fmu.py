@@ -253,6 +253,7 @@ def test_model_structure_dependencies_cover_every_real_dependency(native):
     c.free()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["SkiSnowContact", "SkiSnowContact3"])
 def test_fmpy_validate_fmutool_and_lifecycle_report_no_problem(built, name):
     assert check_validate(built[name]) == []
@@ -402,6 +403,7 @@ def test_c_host_without_python(built):
     assert "libpython in this process: no" in res.stdout
 
 
+@pytest.mark.slow
 def test_the_sources_alone_build_a_binary_with_the_same_forces(native, tmp_path):
     """FMI 3.0: FMPy's source build (cmake, buildDescription.xml's one SourceFileSet); FMI 2.0: gcc
     by hand on the SourceFiles the modelDescription lists, nothing but sources/. Both binaries
@@ -670,6 +672,7 @@ def test_two_instances_reset_and_a_thousand_instantiate_free_cycles(native):
     assert growth < 1024 and not log.records
 
 
+@pytest.mark.slow
 def test_bench_host_runs(built):
     """ski-fmu bench fmu's C host (fmu_src/native/bench.c) builds and runs (tiny counts here): the
     FMU's forces are the kernel's, no memory is kept by instantiate/free cycles."""

@@ -24,6 +24,7 @@ def reproduced(tmp_path_factory):
     return cwd, json.loads((cwd / "r.json").read_text()), proc.stdout
 
 
+@pytest.mark.slow
 def test_default_folder_json_keys_and_files(reproduced):
     cwd, doc, stdout = reproduced
     out = cwd / "results" / "reproduce"
@@ -42,6 +43,7 @@ def test_default_folder_json_keys_and_files(reproduced):
     assert "virtual surveys" in report and "WC_track.png" in report
 
 
+@pytest.mark.slow
 def test_the_prediction_carries_its_uncertainty_band(reproduced):
     """reproduce --uncertainty 6 (issue 17): per run the 5-95 % run-time band beside Table 1's T,
     the track band (zero width at the common start, open further on), the share of the survey
@@ -61,6 +63,7 @@ def test_the_prediction_carries_its_uncertainty_band(reproduced):
     assert "uncertainty (6 runs)" in stdout
 
 
+@pytest.mark.slow
 def test_hypoplastic_within_035_m_and_elastic_at_least_10x(reproduced):
     _, doc, _ = reproduced
     for name in ("WC", "XT"):
@@ -70,6 +73,7 @@ def test_hypoplastic_within_035_m_and_elastic_at_least_10x(reproduced):
         assert md["elastic"] >= 10 * md["hypoplastic"]
 
 
+@pytest.mark.slow
 def test_elastic_refit_needs_snow_far_from_its_measurement(reproduced):
     """The paper's argument: refitted alone the elastic law can come close, but only with p* (or
     H) several standard deviations from Table 1's measurement."""
@@ -81,6 +85,7 @@ def test_elastic_refit_needs_snow_far_from_its_measurement(reproduced):
         assert abs(rd["elastic_refit_tension_sigma"]) > abs(max(rd["fitted"]["tension_sigma"].values(), key=abs))
 
 
+@pytest.mark.slow
 def test_predicted_running_time_within_10_percent(reproduced):
     _, doc, _ = reproduced
     for name in ("WC", "XT"):
@@ -89,6 +94,7 @@ def test_predicted_running_time_within_10_percent(reproduced):
         assert abs(rd["predicted_run_time_s"] - rd["table1_run_time_s"]) <= 0.10 * rd["table1_run_time_s"]
 
 
+@pytest.mark.slow
 def test_outside_ski_tail_deeper_with_the_hypoplastic_law(reproduced):
     """The numbers behind the depth figure: at the same snow the hypoplastic tail runs deeper
     relative to the ski's deepest point, while carving and at the fall line."""
@@ -102,6 +108,7 @@ def test_outside_ski_tail_deeper_with_the_hypoplastic_law(reproduced):
         assert hy[14:19].mean() > el[14:19].mean()
 
 
+@pytest.mark.slow
 def test_via_fmu_reports_the_container_against_the_engine(built, paper_runs):
     """``reproduce --via fmu``'s step on XT (the paper's snow as the 'fitted' one, to reuse the
     session's engine runs): the container's tracks equal the engine's (same step, same model)."""

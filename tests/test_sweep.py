@@ -71,6 +71,7 @@ def test_the_sidecut_and_width_transforms_keep_the_waist_and_set_the_radius():
         ski.with_sidecut_radius(-3.0)
 
 
+@pytest.mark.slow
 def test_a_stopped_sweep_continues_where_it_stopped_and_computes_nothing_twice(tmp_path):
     """XT, 2 x 2 points in this process: stopped (an exception, as a kill between two points)
     after the second point was stored, then run again: 2 computed and 2 from the cache, and its
@@ -105,6 +106,7 @@ def test_a_stopped_sweep_continues_where_it_stopped_and_computes_nothing_twice(t
     assert rows[0]["run_time_s"] < rows[1]["run_time_s"]
 
 
+@pytest.mark.slow
 def test_a_sweep_of_edge_angle_and_hardness_reproduces_howes_trend(tmp_path):
     """WC, edge angle 25/35/45 deg x H 0.1 and 5 N/mm^3 (p* 800 kPa: the edges hold on the hard
     snow). On the hard snow the radius at the fall line falls with the edge angle as

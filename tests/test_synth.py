@@ -25,6 +25,7 @@ def coarse_wc():
     return simulate("WC", config=EngineConfig(n_sub=8), progress=False)
 
 
+@pytest.mark.slow
 def test_regenerating_the_shipped_surveys_gives_the_same_bytes(tmp_path):
     """Both shipped surveys, remade by their documented command (2 processes, ~30 s)."""
     paths = regenerate_shipped(tmp_path)
@@ -106,6 +107,7 @@ def cli(*args):
                           text=True)
 
 
+@pytest.mark.slow
 def test_cli_writes_a_survey_and_its_truth(tmp_path):
     """Coarse fidelity to keep it short; the header's command gives it back."""
     out, truth = tmp_path / "s.csv", tmp_path / "t.json"
