@@ -74,7 +74,9 @@ def grip_loss_time(sim, threshold_deg: float = 10.0):
     return float(sim.t[k[0]]) if len(k) else None
 
 
-def _summary(sim, survey: Track) -> dict:
+def summary(sim, survey: Track) -> dict:
+    """One simulated run against its survey: Eq. 8, RMS, run time, the phase of the largest
+    deviation, the tail ratio, the grip loss, the final speed and the largest attack angle."""
     c = compare(sim.ref, survey.xy, sim_t=sim.t, sim_run_time=sim.run_time,
                 survey_run_time=survey.run_time, survey_t=survey.t)
     cum = track_length(sim.ref)
@@ -198,7 +200,7 @@ def _json_default(o):
 def _run_doc(r, survey, fitted, sims) -> dict:
     name = r.name
     hf, ef = fitted[(name, "hypoplastic")], fitted[(name, "elastic")]
-    summ = {k: _summary(sims[(name, k)], survey) for k in ("hypoplastic", "elastic", "elastic_refit")}
+    summ = {k: summary(sims[(name, k)], survey) for k in ("hypoplastic", "elastic", "elastic_refit")}
     pred = sims[(name, "predicted")]
     et = tension_sigma(r, ef.H, ef.p_star)
     k_fall = {k: fall_line_index(sims[(name, k)]) for k in ("hypoplastic", "elastic")}

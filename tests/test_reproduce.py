@@ -128,3 +128,28 @@ def test_via_fmu_reports_the_container_against_the_engine(built, paper_runs):
     for key in ("XT.hypoplastic", "XT.elastic_refit"):
         assert res[key]["max_track_difference_m"] < 1e-3
         assert abs(res[key]["run_time_fmu_s"] - res[key]["run_time_engine_s"]) < 0.01
+
+
+def test_the_summary_of_the_paper_run_against_its_survey_in_the_fast_tier():
+    """reproduce's per-run summary without the fits (the fast tier's cover of harness.reproduce):
+    WC at the paper's snow and Table 1's v0 against the shipped virtual survey (made at that snow,
+    5 % harder per 10 m downhill): within reproduce's 0.35 m, the running time within 3 % of the
+    paper's 9.6 s, grip kept (the attack angle below 10 deg) but for the last 0.5 s (the rigid
+    binding block's known end-of-run grip loss: 9.29 s of 9.57 measured), the largest deviation placed
+    before or after the fall line; the elastic law at the same snow leaves the tail shallower
+    (the paper's Fig. 3 point: the hypoplastic tail reaches the front's groove)."""
+    from harness.reproduce import fall_line_index, grip_loss_time, summary, tail_ratio
+    from harness.tracks import shipped_track
+    from ski_fmu.engine import simulate
+
+    survey = shipped_track("WC")
+    hypo = simulate("WC", law="hypoplastic", progress=False)
+    doc = summary(hypo, survey)
+    assert doc["max_deviation_m"] < 0.35
+    assert abs(doc["run_time_s"] - 9.6) < 0.03 * 9.6
+    lost = grip_loss_time(hypo)
+    assert (lost is None or lost > hypo.run_time - 0.5) and doc["grip_lost_at_s"] == lost
+    assert doc["max_deviation_at"]["phase"] in ("before the fall line", "after the fall line")
+    assert 0 < fall_line_index(hypo) < len(hypo.t) - 1          # the turn passes the fall line
+    elastic = simulate("WC", law="elastic", stop_time=5.0, progress=False)
+    assert tail_ratio(elastic) < tail_ratio(hypo)
