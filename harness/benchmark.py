@@ -71,9 +71,9 @@ from ski_fmu.effects import EFFECTS, LIBRARY, Effects
 from ski_fmu.engine import EngineConfig, simulate
 from ski_fmu.runs import load_run
 
-from .diagnosis_report import verdict_text
-from .diagnose import (DIAGNOSIS_CONFIG, EXPLAINED_MIN, PARAM, Model, diagnose, fit_model, observations,
-                       shrink_ratio)
+from .diagnosis import DIAGNOSIS_CONFIG, EXPLAINED_MIN, PARAM, Model, diagnose, fit_model, shrink_ratio
+from .diagnosis.observations import observations
+from .diagnosis.report import verdict_text
 from .jobs import make_pool
 from .metrics import compare, track_length
 from .synth import sample_along, survey_from_result
@@ -268,7 +268,7 @@ def _evidence(case: dict, survey: Track, doc: dict, truth: dict, pool, max_sims:
     fitted with the snow from those values (a law switch from the truth's snow), on the
     diagnosis's fit points with its noise, fit-settings error and priors, against its baseline at
     its fitted snow; and that refit's score as the diagnosis scores its candidates (held-out
-    points, run time, the snow's tension, k ln N: diagnose.score_of, from the same simulation),
+    points, run time, the snow's tension, k ln N: diagnosis.model.score_of, from the same simulation),
     to compare with the best model the diagnosis tried (best_score_tried)."""
     run = load_run(case["run"])
     obs = observations(run, survey)

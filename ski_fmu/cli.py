@@ -213,8 +213,8 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_diagnose(args) -> int:
-    from harness.diagnose import diagnose
-    from harness.diagnosis_report import _f, verdict_text, write
+    from harness.diagnosis import diagnose
+    from harness.diagnosis.report import fmt as _f, verdict_text, write
     from harness.tracks import load_track
     from .runs import load_run
 

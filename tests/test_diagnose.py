@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from harness.benchmark import correct, make_cases
-from harness.diagnose import DiagnosisError, diagnose, observations
+from harness.diagnosis import DiagnosisError, diagnose
+from harness.diagnosis.observations import observations
 from harness.tracks import Track, shipped_track
 from ski_fmu.effects import Effects
 from ski_fmu.engine import simulate
@@ -110,7 +111,8 @@ def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
     shift explains every position offset, so the evidence is the positions' whole chi^2 on the fit
     points (bounded above by that plus the snow priors' part, which a refit may trade)."""
     from harness.benchmark import _survey_points, truth_evidence
-    from harness.diagnose import SIGMA_DISC, Model
+    from harness.diagnosis import Model
+    from harness.diagnosis.settings import SIGMA_DISC
     from harness.fit import FIT_CONFIG
     run = load_run("XT")
     snow = run.paper_snow()
@@ -205,7 +207,7 @@ def test_paper_case_xt_elastic_baseline_lacks_plastic_snow(tmp_path):
     Table 1's priors) is diagnosed as missing plastic_snow. At the same snow the elastic law
     drifts metres where the winner stays within decimetres (> 10x, the paper's comparison); the
     refitted elastic baseline itself comes closer only with p* many sd from its measurement."""
-    from harness.diagnosis_report import write
+    from harness.diagnosis.report import write
     survey = shipped_track("XT")
     doc = diagnose("XT", survey, baseline="elastic", progress=False)
     md = write(doc, survey, tmp_path).read_text()             # diagnosis.md, JSON and figures
@@ -302,7 +304,9 @@ def test_a_residual_at_the_noise_is_none_only_with_the_snow_near_its_measurement
     beyond NONE_MAX, and the fitted snow within NONE_TENSION sd of its measurement. The first
     benchmark's seed-1 case 9 (a WC edge-angle offset of -3.1 deg) fitted the noise with H at
     -8.0 sd and p* at -4.8 sd (0.0284 N/mm^3, 33.9 kPa) and was called none."""
-    from harness.diagnose import NONE_TENSION, Fit, _noise_test
+    from harness.diagnosis import Fit
+    from harness.diagnosis.selection import noise_test as _noise_test
+    from harness.diagnosis.settings import NONE_TENSION
     from harness.fit import tension_sigma
     run = load_run("WC")
     r = np.full(20, 0.9)                               # chi^2 per observation 0.81, max 0.9
@@ -359,7 +363,7 @@ def test_forward_selection_names_two_effects_with_their_waterfall():
 
 
 def _fit(term, value, score):
-    from harness.diagnose import Fit
+    from harness.diagnosis import Fit
     return Fit(terms=(term,), values={term: (value,)}, H=1e9, p_star=2e5, chi2_fit=score,
                chi2_held=score, score=score, n_params=3, sims=0)
 
@@ -369,7 +373,7 @@ def test_the_screenings_step_is_the_bounded_least_squares_optimum():
     lies far outside the box: the bounded step stays in the box and is the box's optimum (no
     point of a fine grid of the box does better), while clipping the free step afterwards
     lands on a point several times worse; inside the box it is the free solution."""
-    from harness.diagnose import _bounded_step
+    from harness.diagnosis.screening import _bounded_step
     g = np.random.default_rng(3)
     snow = g.normal(size=(40, 2))
     a = g.normal(size=40)
@@ -396,7 +400,8 @@ def test_a_survey_frame_error_is_recovered_exactly_on_a_curved_track():
     """Survey points on a turn of growing curvature (y = x^2/60 + x^3/3000 over 30 m; not a
     circle, on which a rotation is a shift), moved by a frame error of (0.4 m, 0.2 m, 1.5 deg)
     about the origin: the exact frame fit of the screening recovers it to 1 mm and 0.01 deg."""
-    from harness.diagnose import PARAM, _frame_fit
+    from harness.diagnosis.screening import _frame_fit
+    from harness.diagnosis.settings import PARAM
     from harness.metrics import compare
     x = np.linspace(0, 30, 600)
     track = np.column_stack([x, x ** 2 / 60 + x ** 3 / 3000])
@@ -413,7 +418,8 @@ def test_a_term_at_its_range_limit_cannot_win_and_an_effect_must_beat_constructi
     """The selection's two rules of preference: a snow gradient fitted at 0.50 per 10 m (its
     range's end) is not ranked at all; an effect scoring 5 better than a construction term is
     ranked behind it, one scoring EFFECT_BURDEN + 1 better ahead of it."""
-    from harness.diagnose import EFFECT_BURDEN, _ranked, at_limit
+    from harness.diagnosis.selection import _ranked, at_limit
+    from harness.diagnosis.settings import EFFECT_BURDEN
     assert at_limit(_fit("snow_gradient", 0.5, 100.0)) == [("g", 0.5, 0.5)]
     assert at_limit(_fit("snow_gradient", 0.2, 100.0)) == []
     assert _ranked({"snow_gradient": _fit("snow_gradient", 0.5, 10.0)}) == []
@@ -429,7 +435,8 @@ def test_a_construction_value_far_from_its_estimate_loses_its_advantage_over_an_
     prior's -2 ln density): benchmark v2 case 4's torsion x2.07 (10.7 sd, score 258) is ranked
     behind the true edge-angle offset (score 310); the same score at x1.2 (2 sd) still wins, and
     the key of an effect is its score plus EFFECT_BURDEN."""
-    from harness.diagnose import EFFECT_BURDEN, PARAM, _ranked, rank_key
+    from harness.diagnosis.selection import _ranked, rank_key
+    from harness.diagnosis.settings import EFFECT_BURDEN, PARAM
     z = (2.0713 - 1.0) / PARAM["torsion"]["estimate_sd"]
     far_tors = _fit("torsion", 2.0713, 258.0)
     assert rank_key(far_tors) == pytest.approx(258.0 + z * z)
@@ -441,14 +448,14 @@ def test_a_construction_value_far_from_its_estimate_loses_its_advantage_over_an_
     # the data separate them (torsion fits better by 52, beyond GROUP_DELTA either way): the
     # winner is named alone, not grouped with the better-fitting term ranked behind it
     from types import SimpleNamespace as NS
-    from harness.diagnose import _term
+    from harness.diagnosis.selection import _term
     ranked = _ranked({"t": far_tors, "e": edge})
     assert _term(ranked[0], ranked, 600.0, NS(sigma_t=0.03)) == ("edge_angle_offset", "")
     close = _fit("torsion", 2.0713, 306.0)
     ranked = _ranked({"t": close, "e": edge})
     assert _term(ranked[0], ranked, 600.0, NS(sigma_t=0.03))[0] == ["edge_angle_offset", "torsion"]
     # the report says why the better-fitting torsion is not named
-    from harness.diagnose import attribution_flags
+    from harness.diagnosis.selection import attribution_flags
     flags = attribution_flags("XT", [dict(fit=edge, term="edge_angle_offset",
                                           fits={"edge_angle_offset": edge, "torsion": far_tors})], None)
     assert flags == ["edge_angle_offset: torsion fits better (score -52.4) but is not named: an effect "
@@ -466,7 +473,7 @@ def test_the_nuisance_refitted_beside_the_effects_is_the_best_by_the_ranking_key
     when no construction term is refitted (the step keeps its cost) and the key ranks it above
     that effect."""
     from types import SimpleNamespace as NS
-    from harness.diagnose import _refit_names, screened_tension2
+    from harness.diagnosis.selection import _refit_names, screened_tension2
     assert screened_tension2("torsion", {"theta": (1.45,)}) == pytest.approx(4.5 ** 2)
     assert screened_tension2("edge_angle_offset", {"theta": (2.4,)}) == 0.0
     screen = {"edge_angle_offset": dict(theta=(2.4,), predicted_gain=104.0),
@@ -501,7 +508,7 @@ def _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0):
     a simulation, ``misfit(sim, n)`` gives its n whitened track residuals, and the snow's priors
     are ln(H / H0), ln(p* / p0) in sd of 0.1. Returns the observations: 12 points, every third
     held out, no times."""
-    import harness.diagnose as dg
+    import harness.diagnosis.model as model_step
     from types import SimpleNamespace as NS
 
     def residual(self, sim, eff, H, p, mask=None, prior=True):
@@ -509,8 +516,8 @@ def _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0):
         snow = [math.log(H / H0) / 0.1, math.log(p / p0) / 0.1] if prior else []
         return np.concatenate([r, snow])
 
-    monkeypatch.setattr(dg, "_safe_sim", fake_sim)
-    monkeypatch.setattr(dg.Model, "residual", residual)
+    monkeypatch.setattr(model_step, "safe_sim", fake_sim)
+    monkeypatch.setattr(model_step.Model, "residual", residual)
     return NS(held=np.arange(12) % 3 == 2, survey=[None] * 12, sigma_T=None, sigma_t=None, n_obs=12)
 
 
@@ -523,7 +530,9 @@ def test_a_refit_starts_from_the_nested_model_when_the_screenings_estimate_is_wo
     did not check) a 6-simulation fit ends at a chi^2 of ~1e20, from the nested point (u = -0.4)
     it ends below the nested chi^2, and the nested point is never simulated."""
     from types import SimpleNamespace as NS
-    import harness.diagnose as dg
+    from harness.diagnosis.model import Model
+    from harness.diagnosis.screening import _refit_job
+    from harness.fit import FIT_CONFIG
     from ski_fmu.runs import load_run
     run = load_run("XT")
     H0, p0 = run.H_measured, run.p_star_measured
@@ -538,15 +547,15 @@ def test_a_refit_starts_from_the_nested_model_when_the_screenings_estimate_is_wo
         return np.full(n, math.expm1(min(u * u, 600.0))) * np.linspace(0.5, 1.5, n)
 
     obs = _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0)
-    nested = dg.Model(run, "hypoplastic", obs).residual(NS(torsion=1.0), None, H0, p0, mask=~obs.held)
+    nested = Model(run, "hypoplastic", obs).residual(NS(torsion=1.0), None, H0, p0, mask=~obs.held)
     nested_chi2 = float(nested @ nested)
-    seed = (H0, p0, dg.Effects(), fake_sim(NS(effects=None)))
+    seed = (H0, p0, Effects(), fake_sim(NS(effects=None)))
     calls.clear()
-    args = (run, "hypoplastic", obs, dg.FIT_CONFIG, ("torsion",), H0, p0, {"torsion": (1.25,)}, 6)
-    blind, _ = dg._refit_job(*args)
+    args = (run, "hypoplastic", obs, FIT_CONFIG, ("torsion",), H0, p0, {"torsion": (1.25,)}, 6)
+    blind, _ = _refit_job(*args)
     assert blind.chi2_fit > 1e15
     calls.clear()
-    f, n = dg._refit_job(*args, {"torsion": (1.0,)}, seed)
+    f, n = _refit_job(*args, {"torsion": (1.0,)}, seed)
     assert f.chi2_fit <= nested_chi2 and n <= 6
     assert calls and (H0, p0, None) not in calls        # the nested point came with the refit
 
@@ -560,7 +569,9 @@ def test_the_baseline_is_continued_along_a_curved_snow_valley_until_it_stops_gai
     rounds reach the minimum; on a linear residual (a bowl) the first continuation converges
     and nothing more is spent."""
     from types import SimpleNamespace as NS
-    import harness.diagnose as dg
+    import harness.diagnosis.model as model_step
+    from harness.diagnosis.model import Model, fit_baseline
+    from harness.diagnosis.settings import BASELINE_ROUNDS, BASELINE_TOL
     from ski_fmu.runs import load_run
     run = load_run("XT")
     H0, p0 = run.H_measured, run.p_star_measured
@@ -574,24 +585,24 @@ def test_the_baseline_is_continued_along_a_curved_snow_valley_until_it_stops_gai
         r = 10.0 * np.concatenate([np.full(n // 2, r1), np.full(n - n // 2, d)]) / math.sqrt(n / 2)
         return np.concatenate([r, [0.0, 0.0]]) if prior else r
 
-    monkeypatch.setattr(dg, "_safe_sim", lambda case: NS(H=case.H, p=case.p_star))
-    monkeypatch.setattr(dg.Model, "residual", residual)
+    monkeypatch.setattr(model_step, "safe_sim", lambda case: NS(H=case.H, p=case.p_star))
+    monkeypatch.setattr(model_step.Model, "residual", residual)
 
     def fit(rounds):
         obs = NS(held=np.arange(12) % 3 == 2, survey=[None] * 12, sigma_T=None, sigma_t=None,
                  n_obs=12, noise_source="given")
-        m = dg.Model(run, "hypoplastic", obs)
-        f = dg.fit_baseline(m, max_sims=10, max_sims_continue=10, rounds=rounds)
+        m = Model(run, "hypoplastic", obs)
+        f = fit_baseline(m, max_sims=10, max_sims_continue=10, rounds=rounds)
         return f, m.n_sims
 
     once, n_once = fit(1)
-    full, n_full = fit(dg.BASELINE_ROUNDS)
-    assert once.chi2_fit > 2 * dg.BASELINE_TOL
-    assert full.chi2_fit < 0.01 and n_full <= 9 + 10 * (1 + dg.BASELINE_ROUNDS)
+    full, n_full = fit(BASELINE_ROUNDS)
+    assert once.chi2_fit > 2 * BASELINE_TOL
+    assert full.chi2_fit < 0.01 and n_full <= 9 + 10 * (1 + BASELINE_ROUNDS)
     assert math.log(full.H / H0) == pytest.approx(-1.4, abs=0.01)
     assert math.log(full.p_star / p0) == pytest.approx(-0.5, abs=0.01)
     curved["on"] = False
-    (bowl_once, n1), (bowl, n4) = fit(1), fit(dg.BASELINE_ROUNDS)
+    (bowl_once, n1), (bowl, n4) = fit(1), fit(BASELINE_ROUNDS)
     assert bowl.chi2_fit < 1e-6 and n4 == n1
 
 
@@ -600,7 +611,8 @@ def test_a_further_term_must_pay_for_the_misfit_it_leaves():
     degree of freedom 0.8) needs NONE_GAIN; one that leaves a structured misfit of 2.5 times the
     noise needs 2.5 NONE_GAIN (benchmark v2, case 8: com_lateral +17 with 2.5 left is refused)."""
     from dataclasses import replace
-    from harness.diagnose import NONE_GAIN, further_gain_needed
+    from harness.diagnosis.selection import further_gain_needed
+    from harness.diagnosis.settings import NONE_GAIN
     quiet = replace(_fit("com_lateral", 0.01, 0.0), chi2_fit=0.8 * 25, n_fit=28)
     loud = replace(quiet, chi2_fit=2.5 * 25)
     assert quiet.dispersion == pytest.approx(0.8) and loud.dispersion == pytest.approx(2.5)
@@ -620,7 +632,9 @@ def test_a_frame_error_is_a_candidate_only_where_the_tracks_start_shows_it():
     the start test a chi^2 below FRAME_START_CHI2 on every one of 20 noise draws, the same survey
     rotated by 1 deg about the origin above it, shifted by 0.15 m across the start far above it."""
     from types import SimpleNamespace
-    from harness.diagnose import FRAME_START_CHI2, Model, Observations, frame_at_start
+    from harness.diagnosis import Model, Observations
+    from harness.diagnosis.screening import frame_at_start
+    from harness.diagnosis.settings import FRAME_START_CHI2
     x = np.linspace(0, 45, 900)
     track = np.column_stack([x, x ** 2 / 80 + x ** 3 / 4000])
     sim = SimpleNamespace(ref=track)
@@ -651,7 +665,8 @@ def test_a_further_terms_strength_must_be_three_of_its_sds_from_neutral():
     terms in benchmark v2 at fb61bc4); a switch (plate_binding) has no sd and is never
     refused."""
     from dataclasses import replace
-    from harness.diagnose import FURTHER_Z, strength_z
+    from harness.diagnosis.selection import strength_z
+    from harness.diagnosis.settings import FURTHER_Z
     weak = replace(_fit("snow_gradient", 0.078, 50.0), sd={"snow_gradient": (0.037,)})
     assert strength_z(weak) == pytest.approx(2.11, abs=0.01) and strength_z(weak) < FURTHER_Z
     strong = replace(weak, sd={"snow_gradient": (0.02,)}, chi2_pos=16.0, n_pos=19)
@@ -671,7 +686,9 @@ def test_a_frame_errors_strength_is_tested_jointly():
     from dataclasses import replace
     from scipy.stats import chi2, norm
 
-    from harness.diagnose import FURTHER_Z, Fit, strength_z
+    from harness.diagnosis import Fit
+    from harness.diagnosis.selection import strength_z
+    from harness.diagnosis.settings import FURTHER_Z
     d = np.array([0.3, 0.1, -0.5])
     u = d / np.linalg.norm(d)
     big, small = 5.0, np.linalg.norm(d) / 5.0
@@ -695,7 +712,8 @@ def test_a_construction_term_far_from_its_estimate_is_flagged():
     a 2-sigma interval): torsion x1.2 is 2 sd from its estimate, 15 kg of load 1.5 sd, a torsion
     x2.07 (benchmark v2 case 4, in place of a 5 deg edge-angle offset) 10.7 sd; every term off is
     0; a final fit with a term beyond TENSION_FLAG sd is flagged, one within is not."""
-    from harness.diagnose import ESTIMATED_TERMS, PARAM, TENSION_FLAG, attribution_flags, construction_tension
+    from harness.diagnosis.selection import attribution_flags
+    from harness.diagnosis.settings import ESTIMATED_TERMS, PARAM, TENSION_FLAG, construction_tension
     from ski_fmu.effects import EFFECTS
     assert set(ESTIMATED_TERMS) == {n for n in EFFECTS if EFFECTS[n].construction} - {"plate_binding"}
     assert np.all(construction_tension(Effects()) == 0.0)
@@ -714,10 +732,12 @@ def test_a_further_terms_gain_is_taken_against_the_current_models_continuation(m
     200 the gain is 5, short of NONE_GAIN: the term is refused and the continuation replaces the
     current model in the waterfall. With a continuation at 290 the term gains 95 and is kept."""
     from types import SimpleNamespace
-    import harness.diagnose as dg
+    import harness.diagnosis.selection as selection
+    from harness.diagnosis import PARAM, Fit
+    from harness.diagnosis.settings import CONTINUED
 
     def fit(terms, score):
-        return dg.Fit(terms=tuple(terms), values={t: tuple(dg.PARAM[t]["start"][:1]) if t != "air_drag" else (0.3,)
+        return Fit(terms=tuple(terms), values={t: tuple(PARAM[t]["start"][:1]) if t != "air_drag" else (0.3,)
                                                   for t in terms},
                       H=1e8, p_star=1e5, chi2_fit=score, chi2_held=score, score=score, n_params=2 + len(terms), sims=0)
 
@@ -727,15 +747,15 @@ def test_a_further_terms_gain_is_taken_against_the_current_models_continuation(m
                 return {"air_drag": fit(["air_drag"], 300.0)}
             out = {"slope_offset": fit(["air_drag", "slope_offset"], 195.0)}
             if continuation:
-                out[dg.CONTINUED] = fit(["air_drag"], cont_score)
+                out[CONTINUED] = fit(["air_drag"], cont_score)
             return out
-        monkeypatch.setattr(dg, "refit_candidates", refits)
-        monkeypatch.setattr(dg, "_screen", lambda model, cur, cands: {
+        monkeypatch.setattr(selection, "refit_candidates", refits)
+        monkeypatch.setattr(selection, "screen_candidates", lambda model, cur, cands: {
             "slope_offset": {"predicted_gain": 100.0, "theta": (0.5,)}})
         model = SimpleNamespace(obs=SimpleNamespace(n_obs=40, sigma_t=0.036))
         base = fit([], 1000.0)
         screen0 = {"air_drag": {"predicted_gain": 500.0, "theta": (0.3,)}}
-        return dg.select_terms(model, base, ["air_drag", "slope_offset"], screen0, n_refit=2, max_sims=10,
+        return selection.select_terms(model, base, ["air_drag", "slope_offset"], screen0, n_refit=2, max_sims=10,
                                max_terms=2, final_config=None, at_noise=False, chi2_per=25.0, log=print)
 
     steps = run(200.0)
@@ -757,7 +777,8 @@ def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(
     display is told each one once."""
     from concurrent.futures import ThreadPoolExecutor
     from types import SimpleNamespace as NS
-    import harness.diagnose as dg
+    from harness.diagnosis import Fit, Model
+    from harness.diagnosis.screening import refit_candidates
     from ski_fmu.runs import load_run
     run = load_run("XT")
     H0, p0 = run.H_measured, run.p_star_measured
@@ -773,7 +794,7 @@ def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(
             + 5 * math.log(sim.H / H0 / 1.2) * w ** 2
 
     obs = _stub_tracks(monkeypatch, fake_sim, misfit, H0, p0)
-    cur = dg.Fit(terms=(), values={}, H=H0, p_star=p0, chi2_fit=1e3, chi2_held=1e3, score=1e3,
+    cur = Fit(terms=(), values={}, H=H0, p_star=p0, chi2_fit=1e3, chi2_held=1e3, score=1e3,
                  n_params=2, sims=0, sim=fake_sim(NS(effects=None)))
     screen = {"torsion": {"theta": (1.05,)}, "bend_tail": {"theta": (0.95,)}}
 
@@ -786,10 +807,10 @@ def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(
             return super().map(fn, items, **kw)
 
     def refits(pool):
-        model = dg.Model(run, "hypoplastic", obs, pool=pool)
+        model = Model(run, "hypoplastic", obs, pool=pool)
         ticks = []
         model.report = lambda: ticks.append(1)
-        fits = dg.refit_candidates(model, cur, ["torsion", "bend_tail"], screen, max_sims=8)
+        fits = refit_candidates(model, cur, ["torsion", "bend_tail"], screen, max_sims=8)
         return fits, model.n_sims, len(ticks)
 
     serial, n_serial, ticks_serial = refits(None)
@@ -812,7 +833,8 @@ def test_the_diagnosis_fit_settings_lie_within_their_error_of_the_default_step()
     them again; it does simulate again for a step that renews its pose block less often or has
     fewer sub-segments."""
     from dataclasses import replace
-    from harness.diagnose import DIAGNOSIS_CONFIG, SIGMA_DISC, scores_stand
+    from harness.diagnosis.model import scores_stand
+    from harness.diagnosis.settings import DIAGNOSIS_CONFIG, SIGMA_DISC
     from harness.fit import FINAL_CONFIG, FIT_CONFIG
     assert DIAGNOSIS_CONFIG == replace(FIT_CONFIG, pose_every=2)
     assert scores_stand(DIAGNOSIS_CONFIG, FINAL_CONFIG) and scores_stand(FIT_CONFIG, FINAL_CONFIG)
