@@ -86,7 +86,8 @@ def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     model at another snow (H x1.1, p* x0.95: 70 sd raw; measured 0.56 sd left) is absorbed to
     below 1 sd; a survey shifted by 0.15 m (a survey-frame error, which no snow can mimic) keeps
     nearly all of its 5 sd (a short fit suffices: it starts at the truth's snow)."""
-    from harness.benchmark import _observed_change, snow_absorbed_change
+    from harness.benchmark import snow_absorbed_change
+    from harness.benchmark.own import _observed_change
     from harness.fit import FIT_CONFIG
     import dataclasses
     run = load_run("XT")
@@ -110,7 +111,8 @@ def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
     its true strength): on a noise-free survey of the plain XT run shifted by (0.1, 0.1) m, the
     shift explains every position offset, so the evidence is the positions' whole chi^2 on the fit
     points (bounded above by that plus the snow priors' part, which a refit may trade)."""
-    from harness.benchmark import _survey_points, truth_evidence
+    from harness.benchmark import truth_evidence
+    from harness.benchmark.own import _survey_points
     from harness.diagnosis import Model
     from harness.diagnosis.settings import SIGMA_DISC
     from harness.fit import FIT_CONFIG
@@ -148,7 +150,8 @@ def test_benchmark_raises_an_invisible_outside_effect_until_the_survey_sees_it()
     hardness step half-way down the XT track (drawn as a fraction of its extent down the fall
     line) moves little; raised x1.6 at a time (its size, not its place) it ends at the first size
     the survey sees."""
-    from harness.benchmark import VISIBLE, _observed_change, _truth_effects, build_case
+    from harness.benchmark import VISIBLE, build_case
+    from harness.benchmark.own import _observed_change, _truth_effects
     from harness.fit import FIT_CONFIG
     refs = {"XT": simulate("XT", config=FIT_CONFIG, progress=False)}
     case = {"case": 0, "truth": "hardness_step", "run": "XT", "noise_m": 0.03, "spacing_m": 2.5,
