@@ -214,7 +214,7 @@ def _cmd_reproduce(args) -> int:
 
 def _cmd_diagnose(args) -> int:
     from harness.diagnosis import diagnose
-    from harness.diagnosis.report import fmt as _f, verdict_text, write
+    from harness.diagnosis.report import fmt, verdict_text, write
     from harness.tracks import load_track
     from ski_fmu.runs import load_run
 
@@ -234,7 +234,7 @@ def _cmd_diagnose(args) -> int:
         print(f"  {doc['verdict_note']}")
     for w in doc.get("waterfall", [])[1:]:
         print(f"  + {verdict_text(w['added'])}: Eq. 8 {w['max_deviation_m']:.3f} m "
-              f"({_f(w['shrink_max_deviation'], '.1f')}x), " + "; ".join(
+              f"({fmt(w['shrink_max_deviation'], '.1f')}x), " + "; ".join(
                   f"{n} " + ", ".join(f"{v:.3g} +- {w['params_sd'][n].get(q, float('nan')):.2g}"
                                       for q, v in pv.items()) for n, pv in w["params"].items()))
     for flag in doc.get("attribution_flags", []):
@@ -243,8 +243,8 @@ def _cmd_diagnose(args) -> int:
         print(f"  beyond the noise from {iv['s_from_m']:.1f} to {iv['s_to_m']:.1f} m ({iv['direction']}, "
               f"{iv['phase']}, peak {iv['peak_offset_m']:+.2f} m)")
     print(f"  Eq. 8 {doc['max_deviation_before_m']:.3f} -> {doc['max_deviation_after_m']:.3f} m; "
-          f"run-time error {_f(doc['run_time_error_before_s'], '+.3f')} -> "
-          f"{_f(doc['run_time_error_after_s'], '+.3f')} s")
+          f"run-time error {fmt(doc['run_time_error_before_s'], '+.3f')} -> "
+          f"{fmt(doc['run_time_error_after_s'], '+.3f')} s")
     print(f"  report: {report} ({doc['simulations']} simulations, {doc['wall_time_s']:.0f} s)")
     if args.json:
         Path(args.json).write_text((out / "diagnosis.json").read_text())

@@ -80,6 +80,7 @@ def test_benchmark_summary_counts_verdicts_by_how_far_the_effect_shows():
     assert s["by_visibility"][-1]["net_noise_to"] is None and s["accuracy"] == 5 / 6
 
 
+@pytest.mark.slow
 def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     """The benchmark's 'moves the survey by 3x its noise' is measured after the baseline's own
     snow fit on a noise-free survey (10 simulations, as in the benchmark): a survey of the plain
@@ -106,6 +107,7 @@ def test_benchmark_strength_counts_only_what_the_snow_fit_cannot_absorb():
     assert raw == pytest.approx(5.0, rel=0.05) and net > 0.7 * raw
 
 
+@pytest.mark.slow
 def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
     """The survey's own evidence for its truth (the chi^2 the true effect removes, refitted from
     its true strength): on a noise-free survey of the plain XT run shifted by (0.1, 0.1) m, the
@@ -145,6 +147,7 @@ def test_truth_evidence_of_a_frame_shift_is_the_chi2_it_explains():
     assert truth_evidence(dict(case, truth="none", params=None), survey, doc) is None
 
 
+@pytest.mark.slow
 def test_benchmark_raises_an_invisible_outside_effect_until_the_survey_sees_it():
     """An effect outside the library is raised until the survey sees it at all (3 sd raw): a 3 %
     hardness step half-way down the XT track (drawn as a fraction of its extent down the fall
@@ -180,6 +183,7 @@ def test_a_diverging_fit_trial_stops_with_its_partial_run():
     assert 5.0 < res.t[-1] < 8.0 and np.all(np.isfinite(res.ref))
 
 
+@pytest.mark.slow
 def test_tests_sized_blind_benchmark():
     """The CI-sized benchmark: two blind XT surveys with point times through the benchmark's
     pipeline (small fit budgets): one without an effect must be called none; one with a speed
@@ -205,6 +209,7 @@ def test_tests_sized_blind_benchmark():
     assert s["accuracy"] == 1.0 and s["by_visibility"][-1]["correct"] == 1
 
 
+@pytest.mark.slow
 def test_paper_case_xt_elastic_baseline_lacks_plastic_snow(tmp_path):
     """The paper's case on the shipped XT survey: an elastic baseline (its snow refitted, with
     Table 1's priors) is diagnosed as missing plastic_snow. At the same snow the elastic law
@@ -331,6 +336,7 @@ def test_a_residual_at_the_noise_is_none_only_with_the_snow_near_its_measurement
     assert not _noise_test(Stub(), fit(0.0284e9, 33.9e3))[1]
 
 
+@pytest.mark.slow
 def test_forward_selection_names_two_effects_with_their_waterfall():
     """Several effects at once: an XT survey of our own model with a survey-frame error (0.3 m,
     -0.2 m, 1 deg) and air drag CdA 0.5 (point times, 3 cm noise) is diagnosed (a short
@@ -827,6 +833,7 @@ def test_refits_side_by_side_in_threads_give_the_serial_refits_and_use_the_pool(
     assert serial["torsion"].values["torsion"][0] > 1.05 and serial["bend_tail"].values["bend_tail"][0] < 0.95
 
 
+@pytest.mark.slow
 def test_the_diagnosis_fit_settings_lie_within_their_error_of_the_default_step():
     """DIAGNOSIS_CONFIG renews the step's pose block every second step (pose_every=2, 0.76x the
     cost). Its track must stay within the fit settings' own error (SIGMA_DISC, 2 cm, in every

@@ -12,9 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("ski_fmu", "harness", "fmu_src")
 # what importing the physics must not load: the layers above it, numba, the tests' oracles
 ABOVE_THE_PHYSICS = ("harness", "fmu_src", "numba", "oracles")
-# harness.cli still shows the diagnosis' numbers with diagnosis_report's _f: another change of
-# issue 32 (the diagnosis as a package of its steps) makes it public; drop this exclusion then
-ALLOWED = {("harness/cli.py", "harness.diagnosis_report", "_f")}
+# (file, module, name) pairs excused from the private-name rule: none
+ALLOWED: set = set()
 
 IMPORT_ONE_BY_ONE = """
 import importlib, json, sys

@@ -24,9 +24,8 @@ FMU_HEADING_WITHIN = 150
 # Pages and files written on parallel branches of issue 32 (the cluster page, the diagnosis's
 # calibration record, the constraints file): until that branch is merged a link to one of them
 # may point at nothing; once the file exists it is checked like any other.
-PENDING = {"docs/diagnosis-calibration.md"}
-# The command line moves from ski_fmu/cli.py to harness/cli.py (issue 32): test whichever exists.
-CLI_MODULE = "harness.cli" if (ROOT / "harness" / "cli.py").exists() else "ski_fmu.cli"
+PENDING: set = set()
+CLI_MODULE = "harness.cli"
 
 FENCE = re.compile(r"^(?P<indent>[ ]*)```(?P<lang>[\w-]*)[ ]*\n(?P<body>.*?)^(?P=indent)```[ ]*$",
                    re.M | re.S)
