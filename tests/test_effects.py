@@ -3,6 +3,7 @@
 Straight glides are set up like tests/test_engine.py's: the XT run with flat skis (edge angle 0)
 straight down the fall line (heading 0), the centre of mass midway between the skis."""
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -282,16 +283,25 @@ def test_survey_bias_transform():
     np.testing.assert_array_equal(Effects().transform_points([[1.0, 2.0]]), [[1.0, 2.0]])
 
 
-def test_readme_effect_table_lists_every_effect():
-    """README's effect table is made from EFFECTS (the one source of truth): every effect with its
-    parameters, units and typical range."""
-    text = (Path(__file__).parent.parent / "README.md").read_text()
-    sec = text[text.index("## Effect library"):]
-    sec = sec[:sec.index("\n## ", 3)]
+def test_the_effect_tables_list_every_effect():
+    """docs/effects.md's effect table is made from EFFECTS (the one source of truth): every effect
+    with its parameters, units and typical range; every effect the README's shorter table names
+    is one of EFFECTS, with its parameters."""
+    root = Path(__file__).parent.parent
+    text = (root / "docs" / "effects.md").read_text()
     for e in EFFECTS.values():
-        row = next((l for l in sec.splitlines() if l.startswith(f"| `{e.name}={','.join(e.params)}`")), None)
+        row = next((l for l in text.splitlines() if l.startswith(f"| `{e.name}={','.join(e.params)}`")), None)
         assert row is not None, e.name
         assert f"| {', '.join(e.units)} | {e.typical} |" in row
+    readme = (root / "README.md").read_text()
+    sec = readme[readme.index("### The candidates"):]
+    rows = [l for l in sec[:sec.index("\n#")].splitlines() if l.startswith("| `")]
+    assert len(rows) >= 7
+    for row in rows:
+        for name, params in re.findall(r"`(\w+)(?:=([\w,]+))?`", row.split("|")[1]):
+            assert name in EFFECTS, name
+            if params and params != "on":
+                assert params.split(",") == list(EFFECTS[name].params), row
 
 
 def test_construction_terms_are_the_model_form_fields():

@@ -43,6 +43,7 @@ def test_a_band_is_made_of_the_samples_cross_track_offsets():
     assert np.isnan(half[-5:]).all() and np.nanmax(np.abs(half[:-5])) < 1e-9
 
 
+@pytest.mark.slow
 def test_a_band_without_spread_has_no_width_and_with_table1s_it_opens_from_the_start():
     """XT, 5 runs at sd 0: every run is the nominal one bit for bit, so the band has width 0
     and holds the nominal's own track; with Table 1's sd (via simulate --uncertainty 5) the

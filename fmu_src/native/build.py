@@ -501,13 +501,48 @@ def compiler() -> str:
     return cc
 
 
-def compile_binary(sources: Path, out: Path, fmi_version: int) -> Path:
-    """Compile the FMU's sources/ (exactly the files the FMU lists) into the shared library."""
-    cmd = [compiler(), *CFLAGS, f"-I{sources}", "-o", str(out),
-           *[str(sources / f) for f in SOURCE_FILES[fmi_version]], *LDFLAGS]
-    res = subprocess.run(cmd, capture_output=True, text=True)
+# Object files by what made them (the compiler, the flags, and the bytes of the source and of every
+# file it includes): the kernel (ski_contact.c, about 27 s at -O2 here, nine tenths of a build) is
+# the same file with the same flags in both FMI versions' sources, so one compile serves both
+# FMUs of a process. Kept in memory only: nothing outlives the process that compiled it.
+_OBJECTS: dict[str, bytes] = {}
+
+
+def _run(cmd, cwd: Path, what: str) -> str:
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
     if res.returncode != 0:
-        raise NativeBuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{res.stderr}")
+        raise NativeBuildError(f"{what} failed:\n{' '.join(cmd)}\n{res.stderr}")
+    return res.stdout
+
+
+def _object(sources: Path, name: str) -> bytes:
+    """The object file of sources/``name`` (compiled in sources/, so that the binary names its
+    files as the FMU lists them, wherever it was built)."""
+    cc = compiler()
+    deps = _run([cc, *CFLAGS, "-MM", name], sources, f"listing the includes of {name}")
+    files = sorted(set(deps.replace("\\\n", " ").split(":", 1)[1].split()))
+    key = hashlib.sha256("\0".join([cc, *CFLAGS]).encode())
+    for f in files:
+        key.update(f.encode() + b"\0" + (sources / f).read_bytes())
+    key = key.hexdigest()
+    if key not in _OBJECTS:
+        obj = Path(name).with_suffix(".o").name
+        _run([cc, *CFLAGS, "-c", name, "-o", obj], sources, f"compiling {name}")
+        _OBJECTS[key] = (sources / obj).read_bytes()
+        (sources / obj).unlink()
+    return _OBJECTS[key]
+
+
+def compile_binary(sources: Path, out: Path, fmi_version: int) -> Path:
+    """Compile the FMU's sources/ (exactly the files the FMU lists) into the shared library: each
+    source to an object (``_object``), then one link."""
+    with tempfile.TemporaryDirectory(prefix="skifmu_obj_") as tmp:
+        objects = []
+        for f in SOURCE_FILES[fmi_version]:
+            objects.append(Path(tmp) / Path(f).with_suffix(".o").name)
+            objects[-1].write_bytes(_object(sources, f))
+        _run([compiler(), *CFLAGS, "-o", str(Path(out).resolve()), *map(str, objects), *LDFLAGS],
+             sources, f"linking {Path(out).name}")
     return out
 
 
