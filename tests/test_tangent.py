@@ -274,10 +274,9 @@ def forward_lib(tmp_path_factory):
     if shutil.which("gcc") is None:
         pytest.skip("needs gcc")
     lib = tmp_path_factory.mktemp("forward") / "libskc_forward.so"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno", "-fno-trapping-math",
-                    "-ffp-contract=off", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
-                    "-DSKC_TANGENT_VELOCITY", "-shared", "-fPIC", str(ck.CSRC / "ski_contact.c"),
-                    "-o", str(lib), "-lm"], check=True)
+    from fmu_src.native.build import KERNEL_FLAGS      # the package's flags (gcc_flags.txt)
+    subprocess.run(["gcc", *KERNEL_FLAGS, "-DSKC_TANGENT_VELOCITY", "-shared", "-fPIC",
+                    str(ck.CSRC / "ski_contact.c"), "-o", str(lib), "-lm"], check=True)
     return ck.load(lib)
 
 
@@ -328,6 +327,7 @@ def engine_directions(pose):
     return dirs
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", ["elastic", "hypoplastic"])
 @pytest.mark.parametrize("options", [{}, {"forms": ("centroid", "shear_mid")},
                                      {"snow_gradient": 0.5, "hardness_step": (-0.4, 30.0)},
