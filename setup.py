@@ -24,7 +24,7 @@ def gcc_flags() -> list[str]:
     file, so that its binary and this library compute the same numbers to the bit. Read by path:
     the package is not importable while it is being built."""
     lines = (CSRC / "gcc_flags.txt").read_text(encoding="ascii").splitlines()
-    return [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+    return [line.strip() for line in lines if line.strip() and not line.strip().startswith("#")]
 
 
 GCC_FLAGS = gcc_flags()

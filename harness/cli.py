@@ -1,4 +1,4 @@
-"""The ``ski-fmu`` command line (DESIGN.md section 9).
+"""The ``ski-fmu`` command line (its contract: docs/contracts.md).
 
 Errors from bad input are one line on stderr and exit status 2, never a traceback.
 """
@@ -414,13 +414,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--dt", type=float, help="step, s (default 1e-3 implicit, 5e-5 otherwise: the "
                                             "converged ones)")
     s.add_argument("--stop-time", type=float, help="stop at this time instead of at the track length s")
-    s.add_argument("--json", help="write the result JSON (DESIGN 9) to this file")
+    s.add_argument("--json", help="write the result JSON (docs/contracts.md) to this file")
     s.add_argument("--out", default="out", help="folder for the track plot (default: out)")
     s.add_argument("--quiet", action="store_true", help="no progress display")
     s.add_argument("--fmu", help="container FMU for --via fmu (default build/SledgeOnSnow.fmu; "
                                  "with --schedule build/SledgeOnSnowSchedule.fmu)")
     s.add_argument("--schedule", metavar="F.csv",
-                   help="the skier's actions over time: CSV t_s,edge_angle_deg,lean_m (DESIGN 7), "
+                   help="the skier's actions over time: CSV t_s,edge_angle_deg,lean_m (docs/contracts.md), "
                         "linear between rows, held after the last (e.g. examples/s-turn.csv)")
     s.add_argument("--uncertainty", type=int, metavar="N",
                    help="also N Monte Carlo runs over Table 1's H +- sd and p* +- sd (log-normal, "
@@ -429,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="with --uncertainty: random seed (default 0)")
     s.set_defaults(func=_cmd_simulate)
     r = sub.add_parser("reproduce", help="the paper's results for WC and XT: fits, report, figures")
-    r.add_argument("--json", help="also write the result JSON (DESIGN 9) to this file")
+    r.add_argument("--json", help="also write the result JSON (docs/contracts.md) to this file")
     r.add_argument("--out", help="folder for report.md, figures and reproduce.json "
                                  "(default: results/reproduce)")
     r.add_argument("--via", choices=["engine", "fmu"], default="engine",
@@ -449,10 +449,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_reproduce)
     dg = sub.add_parser("diagnose", help="where a run departs from a survey, which effect, how far it shrinks")
     dg.add_argument("--run", required=True, help="shipped run name (WC, XT) or run JSON path")
-    dg.add_argument("--track", required=True, help="survey CSV (DESIGN 7)")
+    dg.add_argument("--track", required=True, help="survey CSV: x_m,y_m[,t_s] in the slope frame (docs/contracts.md)")
     dg.add_argument("--baseline", choices=["elastic", "hypoplastic"], default="hypoplastic")
     dg.add_argument("--candidates", help="comma-separated effects to consider (default: the library)")
-    dg.add_argument("--json", help="also write the diagnosis JSON (DESIGN 9) to this file")
+    dg.add_argument("--json", help="also write the diagnosis JSON (docs/contracts.md) to this file")
     dg.add_argument("--out", help="folder for diagnosis.md and figures (default: results/diagnose_RUN)")
     dg.add_argument("--workers", type=int, help="processes (default: one per core)")
     _scheduler_option(dg)

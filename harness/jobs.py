@@ -69,13 +69,12 @@ def scheduler_address(scheduler: str | None = None) -> str | None:
 
 INSECURE_VARIABLE = "SKI_FMU_SCHEDULER_INSECURE"      # "1": the command line's --insecure
 
-# Where a plain (unencrypted, unauthenticated) scheduler may be: loopback, the private ranges
-# (RFC 1918; IPv6 unique local fc00::/7) and link-local (169.254/16, fe80::/10: never forwarded
-# by a router, so reachable from the same link only, as a private LAN is). Not ipaddress's
-# is_private, which also counts the documentation ranges (192.0.2.0/24, 2001:db8::/32, ...).
+# Where a plain (unencrypted, unauthenticated) scheduler may be: loopback and the private ranges
+# (RFC 1918; IPv6 unique local fc00::/7). Not link-local (169.254/16, fe80::/10): on a cloud
+# machine that "link" is the provider's network (169.254.169.254 is its metadata service). Not
+# ipaddress's is_private either, which also counts the documentation ranges (192.0.2.0/24, ...).
 PRIVATE_NETWORKS = tuple(ipaddress.ip_network(n) for n in (
-    "127.0.0.0/8", "10.0.0.0/8", "172.16.0.0/12", "192.168.0.0/16", "169.254.0.0/16",
-    "::1/128", "fc00::/7", "fe80::/10"))
+    "127.0.0.0/8", "10.0.0.0/8", "172.16.0.0/12", "192.168.0.0/16", "::1/128", "fc00::/7"))
 PLAIN_SCHEMES = ("tcp", "ws", "ucx")       # Dask's unencrypted transports: judged by the host
 TLS_SCHEMES = ("tls", "wss")               # Dask's TLS transports: mutual authentication
 
@@ -102,7 +101,7 @@ def split_address(address: str) -> tuple[str, str]:
 
 def _not_private(host: str) -> str | None:
     """Why ``host`` cannot be trusted with a plain scheduler, or None if it is loopback/private."""
-    if host.lower() in ("localhost", "localhost."):
+    if host.lower() == "localhost":     # /etc/hosts; "localhost." (a DNS name) is a host name
         return None
     try:
         ip = ipaddress.ip_address(host)
@@ -154,7 +153,7 @@ def check_scheduler(address: str | None = None, insecure: bool | None = None) ->
     if addr is None:
         return None
     if insecure is None:
-        insecure = os.environ.get(INSECURE_VARIABLE, "").strip() not in ("", "0")
+        insecure = os.environ.get(INSECURE_VARIABLE, "").strip() == "1"
     scheme, host = split_address(addr)
     if scheme in TLS_SCHEMES:
         tls_security()

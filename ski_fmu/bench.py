@@ -10,6 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ._ckernel import N_SEG_OUT, N_TOTALS
+from .contact import N_FIELDS
+from .ski import N_SEGMENTS
+
 COLD = """
 import time
 t0 = time.perf_counter()
@@ -98,12 +102,13 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
         times["call_null"] = call_null                       # returns at once
         oracle = numba_contact.Oracle(model)
         par = numba_contact.oracle_par(model.c_params)
-        o_out = (np.empty((2, 19, 7)), np.empty((2, 3)), np.empty((2, 19, n_sub, 18)))
+        o_out = (np.empty((2, N_SEGMENTS, N_SEG_OUT)), np.empty((2, N_TOTALS)),
+             np.empty((2, N_SEGMENTS, n_sub, N_FIELDS)))
         kernel = numba_contact.contact_kernel
         times["numba"] = lambda: kernel(*pose, oracle.geo, oracle.runs, par, *o_out)
         # the oracle's numbers to round-off (the kernel computes some values in other forms):
         # within 1e-12 of each field's scale (its largest |value| over the ski's rows)
-        got, ref = model.evaluate(*pose)._sub, oracle.evaluate(*pose)[1]._sub
+        got, ref = model.evaluate(*pose).detail, oracle.evaluate(*pose)[1].detail
         scale = np.abs(ref).reshape(-1, ref.shape[-1]).max(axis=0)
         assert np.all(np.abs(got - ref) <= 1e-12 * np.maximum(np.abs(ref), scale)), \
             float(np.max(np.abs(got - ref) / np.maximum(scale, 1e-300)))

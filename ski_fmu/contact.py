@@ -104,7 +104,8 @@ class ContactResult:
         self._c_out = self._c_owner = self._c_struct = None    # ContactModel's prebuilt pointers
 
     @property
-    def _d(self) -> np.ndarray:
+    def detail(self) -> np.ndarray:
+        """The raw per-sub-segment rows, (n_skis, 19, n_sub, N_FIELDS) (fields F_*)."""
         if self._sub is None:
             raise AttributeError("this ContactResult has no sub-segment detail: make it with "
                                  "new_result(detail=True)")
@@ -116,16 +117,16 @@ class ContactResult:
     Fn = property(lambda self: self._tot[:, 0])
     Fs = property(lambda self: self._tot[:, 1])
     Ff = property(lambda self: self._tot[:, 2])
-    edge_depth = property(lambda self: self._d[..., F_EDGE_DEPTH])
-    e_max = property(lambda self: self._d[..., F_E_MAX])
-    unloading = property(lambda self: self._d[..., F_UNLOADING] > 0.5)
-    beta = property(lambda self: np.arcsin(self._d[..., F_SIN_BETA]))
-    normal = property(lambda self: self._d[..., F_NORMAL])
-    v_lat = property(lambda self: self._d[..., F_V_LAT])
-    shear = property(lambda self: self._d[..., F_SHEAR:F_SHEAR + 3])
-    friction = property(lambda self: self._d[..., F_FRICTION:F_FRICTION + 3])
-    point = property(lambda self: self._d[..., F_POINT:F_POINT + 3])
-    edge_point = property(lambda self: self._d[..., F_EDGE_POINT:F_EDGE_POINT + 3])
+    edge_depth = property(lambda self: self.detail[..., F_EDGE_DEPTH])
+    e_max = property(lambda self: self.detail[..., F_E_MAX])
+    unloading = property(lambda self: self.detail[..., F_UNLOADING] > 0.5)
+    beta = property(lambda self: np.arcsin(self.detail[..., F_SIN_BETA]))
+    normal = property(lambda self: self.detail[..., F_NORMAL])
+    v_lat = property(lambda self: self.detail[..., F_V_LAT])
+    shear = property(lambda self: self.detail[..., F_SHEAR:F_SHEAR + 3])
+    friction = property(lambda self: self.detail[..., F_FRICTION:F_FRICTION + 3])
+    point = property(lambda self: self.detail[..., F_POINT:F_POINT + 3])
+    edge_point = property(lambda self: self.detail[..., F_EDGE_POINT:F_EDGE_POINT + 3])
 
 
 # bits of the kernel's form parameter (skc_params.form, SKC_FORM_*): modelling choices DESIGN 4
@@ -284,7 +285,7 @@ class ContactModel:
         ``detail=False``: without the per-sub-segment fields (the kernel then skips them, which
         is faster; only force, torque, depth and the totals are available)."""
         n, ns = self.n_skis, self.n_sub
-        return ContactResult(np.empty((n, N_SEGMENTS, 7)), np.empty((n, 3)),
+        return ContactResult(np.empty((n, N_SEGMENTS, ck.N_SEG_OUT)), np.empty((n, ck.N_TOTALS)),
                              np.empty((n, N_SEGMENTS, ns, N_FIELDS)) if detail else None)
 
     def evaluate(self, pos, quat, vel, omega) -> ContactResult:
@@ -388,7 +389,7 @@ class ContactModel:
     def _bind_result(self, result: ContactResult):
         n = self.n_skis
         sub = result._sub
-        if (result._seg.shape != (n, N_SEGMENTS, 7) or result._tot.shape != (n, 3)
+        if (result._seg.shape != (n, N_SEGMENTS, ck.N_SEG_OUT) or result._tot.shape != (n, ck.N_TOTALS)
                 or (sub is not None and sub.shape != (n, N_SEGMENTS, self.n_sub, N_FIELDS))):
             raise ValueError("result does not belong to this model: make it with new_result()")
         out = ck.Outputs(result._seg.ctypes.data, result._tot.ctypes.data,

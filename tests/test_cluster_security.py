@@ -46,11 +46,15 @@ PUBLIC = {                   # address -> the reason it is refused for
     "tcp://0.0.0.0:8786": "0.0.0.0 is not a loopback or private address",
     "tcp://127.1:8786": "127.1 is a host name",          # only dotted quads are read as addresses
     "udp://127.0.0.1:8786": "udp:// is not a transport this check can judge",
+    # link-local: on a cloud machine the provider's network (169.254.169.254: its metadata service)
+    "tcp://169.254.10.20:8786": "169.254.10.20 is not a loopback or private address",
+    "tcp://[fe80::1%eth0]:8786": "fe80::1%eth0 is not a loopback or private address",
+    "tcp://localhost.:8786": "localhost. is a host name",    # a DNS name, not /etc/hosts' localhost
 }
 PRIVATE = ["tcp://127.0.0.1:8786", "127.0.0.1:8786", "tcp://127.8.9.10:8786", "tcp://localhost:8786",
            "localhost:8786", "tcp://[::1]:8786", "tcp://10.1.2.3:8786", "tcp://172.16.0.1:8786",
            "tcp://172.31.255.254:8786", "tcp://192.168.1.20:8786", "tcp://[fd12:3456::1]:8786",
-           "tcp://169.254.10.20:8786", "tcp://[fe80::1%eth0]:8786", "tcp://[::ffff:10.0.0.1]:8786",
+           "tcp://[::ffff:10.0.0.1]:8786",
            "ws://127.0.0.1:8786", "ucx://10.0.0.7:8786", "inproc://192.0.2.1/1/1"]
 
 
@@ -106,9 +110,10 @@ def test_insecure_accepts_them(address, no_network, monkeypatch):
     assert check_scheduler(address, insecure=True) == address
     monkeypatch.setenv(INSECURE_VARIABLE, "1")           # what --insecure sets
     assert check_scheduler(address) == address
-    monkeypatch.setenv(INSECURE_VARIABLE, "0")
-    with pytest.raises(SchedulerRefused):
-        check_scheduler(address)
+    for value in ("0", "false", "no", "yes"):            # only "1" switches the check off
+        monkeypatch.setenv(INSECURE_VARIABLE, value)
+        with pytest.raises(SchedulerRefused):
+            check_scheduler(address)
 
 
 @pytest.mark.parametrize("address", PRIVATE)

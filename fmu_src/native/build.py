@@ -51,7 +51,7 @@ def kernel_flags() -> list[str]:
     """The C kernel's compiler flags: ski_fmu/csrc/gcc_flags.txt (which setup.py reads too),
     one a line, '#' comments left out."""
     lines = (kernel_dir() / "gcc_flags.txt").read_text(encoding="ascii").splitlines()
-    return [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+    return [line.strip() for line in lines if line.strip() and not line.strip().startswith("#")]
 
 
 # config.h: the model's identifier and its capabilities (which interfaces, whether directional

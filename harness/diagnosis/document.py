@@ -16,7 +16,6 @@ from ..tracks import Track
 from .model import Fit, Model
 from .selection import at_limit, attribution_flags, noise_test
 from .settings import PARAM
-from .where import where
 
 
 @dataclass
@@ -27,6 +26,7 @@ class Diagnosis:
     baseline: str                      # the baseline law
     model: Model                       # its observations and simulation counts
     base: Fit                          # step 1: the baseline's snow fit
+    where: dict                        # step 2: where its residual exceeds the noise
     steps: list                        # steps 3-6 (selection.select_terms)
     final: Fit | None                  # the model with every term found (None: none)
     same_snow: float | None            # m: Eq. 8 of the baseline law at the first term's snow
@@ -169,7 +169,7 @@ def document(d: Diagnosis) -> dict:
     run, survey, model, base, steps, final = d.run, d.survey, d.model, d.base, d.steps, d.final
     obs = model.obs
     chi2_per, _ = noise_test(model, base)
-    loc = where(model, base)
+    loc = d.where
     before = _metrics(base, survey)
     first = steps[0] if steps else {"screen": {}, "fits": {}, "term": "unexplained", "note": ""}
     unexplained = bool(steps) and steps[0].get("unexplained", False)

@@ -16,6 +16,7 @@ from .observations import observations
 from .screening import screen_candidates
 from .selection import noise_test, select_terms
 from .settings import DIAGNOSIS_CONFIG, MAX_TERMS, PARAM, check_candidates, effects_of
+from .where import where
 
 
 def _progress_bar(model: Model, run, total: int):
@@ -84,6 +85,7 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         if rescore is not None:
             rescore_converged(model, [base], config=rescore)
         chi2_per, at_noise = noise_test(model, base)
+        loc = where(model, base)              # step 2, on the baseline as it will be scored
         steps = select_terms(model, base, cands, screen0, n_refit=n_refit, max_sims=max_sims_refit,
                              max_terms=max_terms, final_config=rescore, at_noise=at_noise,
                              chi2_per=chi2_per, log=log)
@@ -96,5 +98,5 @@ def diagnose(run, survey: Track, baseline: str = "hypoplastic", *, candidates=No
         if bar is not None:
             bar.close()
     return document(Diagnosis(run=run, survey=survey, baseline=baseline, model=model, base=base,
-                              steps=steps, final=final, same_snow=same_snow, config=config,
+                              where=loc, steps=steps, final=final, same_snow=same_snow, config=config,
                               final_config=final_config, cands=cands, wall=time.perf_counter() - wall0))
