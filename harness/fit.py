@@ -78,6 +78,7 @@ class Case:
     effects: dict | None = None
     config: EngineConfig = FINAL_CONFIG
     on_divergence: str = "raise"     # "stop": fits take a diverged run up to where it stopped
+    stop_time: float | None = None   # s: stop then instead of at the run's track length
 
     def snow(self) -> Snow:
         return Snow(H=self.H, p_star=self.p_star)
@@ -88,7 +89,8 @@ class Case:
             from ski_fmu.effects import Effects
             kw["effects"] = Effects.from_json(self.effects)
         return simulate(self.run, law=self.law, snow=self.snow(), v0=self.v0, config=self.config,
-                        progress=progress, on_divergence=self.on_divergence, **kw)
+                        progress=progress, on_divergence=self.on_divergence,
+                        stop_time=self.stop_time, **kw)
 
 
 def simulate_case(case: Case):

@@ -15,8 +15,9 @@ import pytest
 from harness.fit import FIT_CONFIG, Case, simulate_case
 from harness.jobs import SCHEDULER_VARIABLE, DaskPool, JobRunner, make_pool
 
-# XT at the fit settings, four snows (about 2 s each)
-CASES = [Case("XT", "hypoplastic", H, p, config=FIT_CONFIG, on_divergence="stop")
+# XT at the fit settings, four snows, the first 3 s of the run (under a second each): the checks
+# compare numbers bit for bit and count results, which no longer run would tell more of
+CASES = [Case("XT", "hypoplastic", H, p, config=FIT_CONFIG, on_divergence="stop", stop_time=3.0)
          for H, p in ((0.6e9, 170e3), (0.8e9, 170e3), (0.6e9, 220e3), (1.0e9, 200e3))]
 
 
@@ -63,8 +64,9 @@ def test_a_dask_cluster_gives_the_process_pools_numbers(local_results, cluster):
         assert isinstance(pool, DaskPool) and pool.workers == 2
         remote = list(pool.map(_track, CASES))
     assert _same(remote, local_results)
-    # and the four snows really differ (the comparison is not of one track four times)
-    assert len({round(r[1], 6) for r in remote}) == 4
+    # and the four snows really differ (the comparison is not of one track four times): their
+    # positions 3 s into the run are 4 different arrays
+    assert len({r[0].tobytes() for r in remote}) == 4
 
 
 def test_a_worker_killed_while_the_jobs_run_costs_no_result(local_results, cluster):
