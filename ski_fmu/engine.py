@@ -408,7 +408,7 @@ def simulate(run="WC", law: str = "hypoplastic", snow: Snow | None = None, v0: f
         if hook is not None:
             hook.before_contact(state)                               # speed friction at this state
         out = contact.evaluate_into(*state, rec_result)             # contact at this state
-        pos, quat, vel, _ = mbs.segment_state()
+        pos, quat, vel, _ = state                                   # nothing has moved since
         R = d.xmat[mbs.ref_body].reshape(3, 3)
         buf["t"][r] = d.time
         buf["ref"][r] = pos[RIGHT, REFERENCE_SEGMENT, :2]
