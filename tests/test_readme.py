@@ -21,10 +21,6 @@ PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 MAX_LINES = 600
 FMU_HEADING = "## Use the contact FMU in your MBS tool"
 FMU_HEADING_WITHIN = 150
-# Pages and files written on parallel branches of issue 32 (the cluster page, the diagnosis's
-# calibration record, the constraints file): until that branch is merged a link to one of them
-# may point at nothing; once the file exists it is checked like any other.
-PENDING: set = set()
 CLI_MODULE = "harness.cli"
 
 FENCE = re.compile(r"^(?P<indent>[ ]*)```(?P<lang>[\w-]*)[ ]*\n(?P<body>.*?)^(?P=indent)```[ ]*$",
@@ -145,8 +141,7 @@ def test_every_link_resolves_to_a_file_in_the_repository(page):
             continue
         rel = dest.relative_to(ROOT).as_posix()
         if not dest.exists():
-            if rel not in PENDING:
-                problems.append(f"{target}: no such file")
+            problems.append(f"{target}: no such file")
             continue
         if anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
             problems.append(f"{target}: no heading #{anchor} in {rel}")
@@ -211,7 +206,7 @@ def test_pip_and_pytest_commands_name_what_exists():
                 if m := re.fullmatch(r"\.\[([\w,-]+)\]", arg):
                     assert set(m.group(1).split(",")) <= extras, f"{_id(cmd)}: no such extra"
             for flag, value in zip(cmd[3:], cmd[4:]):
-                if flag in ("-c", "-r") and value not in PENDING:
+                if flag in ("-c", "-r"):
                     assert (ROOT / value).exists(), f"{_id(cmd)}: {value} does not exist"
         if cmd[:3] == ["python3", "-m", "pytest"]:
             seen.add("pytest")
