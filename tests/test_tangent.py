@@ -32,7 +32,11 @@ POSES_PER_SETUP = 12                # per law
 SMOOTH_RTOL = 1e-4                  # central FD at h and h/2 "agree" (they differ at O(h^2))
 KINK_RTOL = 5e-2                    # forward and backward FD "agree" (O(h); a kink: O(1))
 TANGENT_RTOL = 1e-4                 # tangent against the FD, relative to the quantity's scale
-NEAR_FLAT = 1e-6                    # sin(beta) below which a segment is not compared
+# depths (m) this close to the deepest are a tie for the differences: their steps (FD_REL times
+# a direction of unit-normal components, up to ~4) move an edge by up to ~5e-6 m
+TIE_ABS = 1e-5
+# sin(beta) below which the steps may flip the lower edge to the other side (rotations of ~1e-6)
+NEAR_FLAT = 1e-5
 MIN_FRACTION = 0.97                 # of the output values compared, per part
 
 
@@ -89,20 +93,31 @@ def fd_compare(model, pose, part, d):
     smooth = (np.abs(c1 - c2) <= SMOOTH_RTOL * ref) & (np.abs(fw - bw) <= KINK_RTOL * ref)
     # Richardson: (4 c(h/2) - c(h)) / 3 is the derivative to O(h^4)
     rich = (4.0 * c2 - c1) / 3.0
-    return t, rich, smooth, np.abs(t - rich) / scale, near_flat(model, res)
+    return t, rich, smooth, np.abs(t - rich) / scale, depth_ties(model, res)
 
 
-def near_flat(model, res):
-    """The outputs of segments with a sub-segment in the snow on a nearly flat base (sin beta
-    below NEAR_FLAT), and the totals of their ski: there the inclined base's centre of pressure
-    (e_bar G - M) / (sin(beta) G) cancels to round-off in the primal already (relative error
-    ~ eps e / (w sin beta)), and its derivative (~ eps e / (w sin^2 beta)) is not a number to
-    compare (see the README on the FMU's derivatives)."""
-    sub = res._sub
-    flat = ((sub[..., 3] < NEAR_FLAT) & (sub[..., 0] > 0)).any(-1)       # (n_skis, 19)
-    seg = np.repeat(flat[..., None], 7, -1)
-    tot = np.repeat(flat.any(-1)[:, None], 3, -1)
-    return np.concatenate([seg.ravel(), tot.ravel()])
+def depth_ties(model, res):
+    """Outputs at a tie of a maximum, where they are not differentiable (the tangent takes one
+    side, a central difference whose steps cross the tie something else): the depth of a
+    segment whose deepest edge is reached by more than one sub-segment to within TIE_ABS (a
+    flat, straight segment: all of them), and, for the hypoplastic law, every output of a
+    segment with a sub-segment in the snow as deep as the deepest edge in front of it to
+    within TIE_REL (the frontal maximum of Eq. 4: loading on one side, unloading on the
+    other). And every output of a segment with a sub-segment in the snow on a base flatter than
+    NEAR_FLAT: there the steps may move the lower edge to the other side, and the edge depth
+    (which the shear of Eq. 6 takes, and the segment's depth) has a kink at sin(beta) = 0.
+    (The load formulas themselves no longer cancel on a nearly flat base: tests/test_accuracy.py
+    checks those derivatives against a high-precision reference.)"""
+    eb, e_max = res._sub[..., 0], res._sub[..., 1]
+    top = eb.max(-1, keepdims=True)
+    tie = ((eb >= top - TIE_ABS).sum(-1) > 1) & (top[..., 0] > 0)     # (n_skis, 19)
+    front = ((eb > 0) & (np.abs(e_max - eb) <= TIE_ABS)).any(-1)
+    if model.law != "hypoplastic":
+        front[:] = False
+    front |= ((eb > 0) & (res._sub[..., 3] < NEAR_FLAT)).any(-1)
+    seg = np.repeat(front[..., None], 7, -1)
+    seg[..., 6] |= tie
+    return np.concatenate([seg.ravel(), np.repeat(front.any(-1), 3)])
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +125,7 @@ def survey():
     """Per part: values compared / all, largest relative difference, where."""
     rng = np.random.default_rng(20261218)
     out = {p: {"compared": 0, "all": 0, "nonzero_compared": 0, "nonzero": 0, "worst": 0.0,
-               "where": None, "near_flat": 0} for p in PARTS}
+               "where": None, "ties": 0} for p in PARTS}
     for si, (ski_names, n_sub, options, kinds) in enumerate(SETUPS):
         skis = [load_ski(s) for s in ski_names]
         for law in ("elastic", "hypoplastic"):
@@ -122,7 +137,7 @@ def survey():
                     d = tangent_direction(rng, pose, part)
                     t, fd, smooth, rel, flat = fd_compare(model, pose, part, d)
                     o = out[part]
-                    o["near_flat"] += int(flat.sum())
+                    o["ties"] += int(flat.sum())
                     t, fd, smooth, rel = t[~flat], fd[~flat], smooth[~flat], rel[~flat]
                     nz = (t != 0) | (fd != 0)
                     o["compared"] += int(smooth.sum())
@@ -142,7 +157,7 @@ def test_tangent_matches_central_differences(survey, part):
     o = survey[part]
     frac, frac_nz = o["compared"] / o["all"], o["nonzero_compared"] / o["nonzero"]
     print(f"\n{part}: compared {o['compared']} of {o['all']} values ({frac:.4f}; of the "
-          f"nonzero ones {frac_nz:.4f}; {o['near_flat']} more on nearly flat bases not), largest "
+          f"nonzero ones {frac_nz:.4f}; {o['ties']} at a tie of a maximum or on a nearly flat base not), largest "
           f"relative difference {o['worst']:.3g} (setup, law, kind, index, tangent, FD: "
           f"{o['where']})")
     assert frac >= MIN_FRACTION and frac_nz >= MIN_FRACTION - 0.02

@@ -19,11 +19,10 @@
 #define N_SEG SKC_N_SEGMENTS
 
 #define QUAT_NORM_TOL 1e-2       /* |q| may differ from 1 by this much and is normalised */
-#define SIN_BETA_FLAT 1e-9       /* below this the base is flat: no division by sin(beta) */
 #define DEPTH_TOL 1e-12          /* m; a frontal groove deeper by less is round-off, not
                                     unloading */
 #define SNOW_FACTOR_MIN 0.1      /* the gradient never softens the snow below 10 % */
-#define THIRD (1.0 / 3.0)
+#define SIXTH (1.0 / 6.0)         /* of the moment rule of a linear piece (ski_kernel.inc) */
 #define MODEL_MAGIC 0x536b6331UL /* "Skc1": tells a model from stray memory */
 
 /* fields of a running-surface row (3 coordinates in S each): the centre-line cubic
@@ -211,43 +210,6 @@ static inline double smooth_sign(double x)
     return x >= 1.0 ? 1.0 : (x <= -1.0 ? -1.0 : c);
 }
 
-/* Antiderivative int_0^u p~(u') du' of the dimensionless hypoplastic pressure (Eq. 4,
- * continuous reading; DESIGN 4.5): p~ = u above u2, k ((1 - r1) u - r1 D) on (u1, u2], 0 below
- * u1; D = 0 (loading, and the elastic law, Eq. 2) gives u^2 / 2. Written as selects of values
- * all computed (the same numbers as the branches of the numba oracle), so that the loop of
- * pass 2 has no control flow. */
-static inline double G_int(double u, double u1, double u2, double k, double r1, double D)
-{
-    const double b = u < u2 ? u : u2;
-    const double ramp = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1));
-    const double g = u > u2 ? ramp + 0.5 * (u * u - u2 * u2) : ramp;
-    /* the oracle takes u^2 / 2 for D = 0; with D = 0 (u1 = u2 = 0, k finite: e1 < e2 < 1) g
-     * is that number bit for bit (ramp = +0, then +0 + 0.5 (u u - 0)), so no select */
-    return u <= u1 ? 0.0 : g;
-}
-
-/* G and M of the loading branch (D = 0, so u1 = 0): what G_int and M_int give then */
-static inline double G_load(double u)
-{
-    return u <= 0.0 ? 0.0 : 0.5 * (u * u);
-}
-
-static inline double M_load(double u)
-{
-    return u <= 0.0 ? 0.0 : (u * u * u) * THIRD;
-}
-
-/* First moment int_0^u u' p~(u') du' (for the centre of pressure); u^3 / 3 for D = 0. */
-static inline double M_int(double u, double u1, double u2, double k, double r1, double D)
-{
-    const double b = u < u2 ? u : u2;
-    const double ramp = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1)
-                             - 0.5 * r1 * D * (b * b - u1 * u1));
-    const double m = u > u2 ? ramp + (u * u * u - u2 * u2 * u2) * THIRD : ramp;
-    /* u^3 / 3 for D = 0 bit for bit, as in G_int */
-    return u <= u1 ? 0.0 : m;
-}
-
 /* Factor on H and p* at y (m, down the fall line in S): the linear gradient
  * max(0.1, 1 + grad (y - y0)) times the smooth hardness step 1 + step_rel S(u),
  * u = (y - step_y) / width + 1/2, S the C1 smoothstep 3 u^2 - 2 u^3 on [0, 1] (0 below, 1 above:
@@ -315,39 +277,6 @@ static inline double lane_max(const double *restrict x, size_t n)
 static inline double smooth_sign_slope(double x)
 {
     return x >= 1.0 || x <= -1.0 ? 0.0 : 1.5 * (1.0 - x * x);
-}
-
-static inline double G_int_t(double u, double u_t, double u1, double u1_t, double u2,
-                             double u2_t, double k, double r1, double D, double D_t)
-{
-    const double b = u < u2 ? u : u2;
-    const double b_t = u < u2 ? u_t : u2_t;
-    const double ramp_t = k * ((1.0 - r1) * (b * b_t - u1 * u1_t)
-                               - r1 * (D_t * (b - u1) + D * (b_t - u1_t)));
-    const double g_t = u > u2 ? ramp_t + (u * u_t - u2 * u2_t) : ramp_t;
-    return u <= u1 ? 0.0 : (D == 0.0 ? u * u_t : g_t);
-}
-
-static inline double G_load_t(double u, double u_t)
-{
-    return u <= 0.0 ? 0.0 : u * u_t;
-}
-
-static inline double M_load_t(double u, double u_t)
-{
-    return u <= 0.0 ? 0.0 : (u * u) * u_t;
-}
-
-static inline double M_int_t(double u, double u_t, double u1, double u1_t, double u2,
-                             double u2_t, double k, double r1, double D, double D_t)
-{
-    const double b = u < u2 ? u : u2;
-    const double b_t = u < u2 ? u_t : u2_t;
-    const double ramp_t = k * ((1.0 - r1) * (b * b * b_t - u1 * u1 * u1_t)
-                               - 0.5 * r1 * (D_t * (b * b - u1 * u1)
-                                             + D * 2.0 * (b * b_t - u1 * u1_t)));
-    const double m_t = u > u2 ? ramp_t + (u * u * u_t - u2 * u2 * u2_t) : ramp_t;
-    return u <= u1 ? 0.0 : (D == 0.0 ? (u * u) * u_t : m_t);
 }
 
 /* d snow_factor(y) / dy */

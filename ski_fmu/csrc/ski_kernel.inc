@@ -413,20 +413,19 @@ static SKC_HOT void SKC_KNAME(edges)(const double *curve, const int *runs, int n
 /* Pass 2a, one ski, front to tail: edge depth e_bar (DESIGN 4.2) and, for the hypoplastic law,
  * e_max - e_bar with e_max the deepest edge among the sub-segments in front (Eq. 4): the only
  * part of pass 2 that is not independent per sub-segment. Also which segments have an
- * unloading sub-segment (ramp[i]) or a flat one (flat[i]), for the choice of loads().
+ * unloading sub-segment (ramp[i]), for the choice of loads().
  * Tangent: TW_EZ of tw in, TW_EB and TW_D out; e_max's direction follows the deepest edge. */
 static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *restrict w_ez,
-                                         const double *restrict w_sb, double *restrict s_eb,
-                                         double *restrict s_D, double *restrict s_emax,
-                                         int *ramp, int *flat TARGS(double *restrict tw,
-                                                                    size_t st))
+                                         double *restrict s_eb, double *restrict s_D,
+                                         double *restrict s_emax, int *ramp
+                                         TARGS(double *restrict tw, size_t st))
 {
     double emax_run = 0.0;          /* deepest edge among the sub-segments in front (Eq. 4) */
     int i, k;
     TV(emax_run);
     TFOR(T(emax_run) = 0.0;);
     for (i = 0; i < N_SEG; i++) {
-        int unloads = 0, flats = 0;
+        int unloads = 0;
         for (k = 0; k < n_sub; k++) {
             const size_t j = (size_t)(i * n_sub + k);
             const double ez = w_ez[j];
@@ -445,10 +444,8 @@ static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *rest
             s_eb[j] = eb;
             s_D[j] = D;
             unloads |= D > 0.0;
-            flats |= !(w_sb[j] > SIN_BETA_FLAT);
         }
         ramp[i] = unloads;
-        flat[i] = flats;
     }
 }
 
@@ -461,9 +458,9 @@ static SKC_INLINE void SKC_KNAME(depths)(int hypo, int n_sub, const double *rest
  * overwrites those j again, or into the padding).
  * `ramp` and `full` are constants at each call (the function is always inlined): with both 0,
  * the common case (edged base, loading or the elastic law, the snow uniform, the default forms)
- * needs neither the unloading ramp, nor the flat base, nor the snow factor, nor the form blends;
- * ramp = 1 adds the unloading ramp (Eq. 4), full = 1 everything. Each gives the same numbers
- * where it applies.
+ * needs neither the unloading ramp, nor the snow factor, nor the form blends; ramp = 1 adds
+ * the unloading ramp (Eq. 4), full = 1 everything. Each gives the same numbers where it
+ * applies (the ramp's pieces with D = 0 are the loading piece and an empty one, bit for bit).
  * Tangent: seg_t the segment's input directions ([N_TIN][SKC_TB]); tw's rows TW_EX .. TW_D in,
  * TW_FN .. TW_TZ out. */
 static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ramp,
@@ -527,25 +524,33 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         const double upx = w_upx[j], upy = w_upy[j];
         const double sb_raw = w_sb[j], gx = w_gx[j], gy = w_gy[j];
         const double sb = sb_raw > 1.0 ? 1.0 : sb_raw;      /* clipped (round-off) */
-        const double cb = sqrt(1.0 - sb * sb);
+        /* cos(beta) from the base's horizontal components (a unit vector's), not from
+         * sqrt(1 - sin^2): accurate at every angle (1 - sin^2 cancels near a vertical base) */
+        const double cb = sqrt(upx * upx + upy * upy);
+        /* sin(beta) as a divisor: only where the upper edge is out of the snow (or a piece
+         * ends inside the width), which needs sin(beta) > 0; elsewhere the quotient is
+         * selected away and the divisor only has to be finite */
+        const double sb_div = sb > 0.0 ? sb : 1.0;
 #ifdef SKC_TANGENT
         const double sb_keep = sb_raw > 1.0 ? 0.0 : 1.0;
         const double snow = eb > 0.0 ? 1.0 : 0.0;
-        /* d cb / d sb and 1 / (sb dG), once for all directions (a division each) */
-        const double cb_sb = cb > 0.0 ? -sb / cb : 0.0;
-        double r_cop;
+        /* 1 / cos(beta), 1 / sin(beta) and 1 / I, once for all directions */
+        const double inv_cb = cb > 0.0 ? 1.0 / cb : 0.0;
+        const double inv_sbd = 1.0 / sb_div;
+        double r_I;
 #endif
         const double w = g_width[j], L = g_len[j];
         const int in_snow = eb > 0.0;
-        double Hl = H, pl = p_star, u1, u2, inv_sb, u_lo, dG, Fp, dM, cop, sig_bar;
-        double sc, sig_c, sig_max, qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
+        const int partial = eb < w * sb;        /* the upper edge above the snow: a triangle */
+        double Hl = H, pl = p_star, u_lo, sig_max, I, J, I_div, Fp, cop, sig_bar, sig_c;
+        double qx, qy, qz, rex, rey, rez, rqx, rqy, rqz;
         double vex, vey, vez, vqx, vqy, vqz, Fn, nx, ny, vl, Fs, sx, sy, Ff, ffx, ffy, kn;
         /* the directions of this sub-segment's work rows (all read before any is written) */
         TV(eb); TV(D); TV(ex); TV(ey); TV(ez); TV(upx); TV(upy); TV(sb); TV(gx); TV(gy);
-        TV(cb); TV(Hl); TV(pl); TV(u1); TV(u2); TV(inv_sb); TV(sig_max); TV(u_lo); TV(dG);
-        TV(dM); TV(Fp); TV(sig_bar); TV(sig_c); TV(qx); TV(qy); TV(qz); TV(rex); TV(rey);
-        TV(rez); TV(rqx); TV(rqy); TV(rqz); TV(vex); TV(vey); TV(vez); TV(vqx); TV(vqy);
-        TV(vqz); TV(Fn); TV(vl); TV(Fs); TV(sx); TV(sy); TV(Ff); TV(ffx); TV(ffy);
+        TV(cb); TV(Hl); TV(pl); TV(u_lo); TV(sig_max); TV(I); TV(J); TV(Fp); TV(sig_bar);
+        TV(sig_c); TV(qx); TV(qy); TV(qz); TV(rex); TV(rey); TV(rez); TV(rqx); TV(rqy);
+        TV(rqz); TV(vex); TV(vey); TV(vez); TV(vqx); TV(vqy); TV(vqz); TV(Fn); TV(vl); TV(Fs);
+        TV(sx); TV(sy); TV(Ff); TV(ffx); TV(ffy);
         TFOR(T(eb) = TW(TW_EB, j);
              /* without the ramp no sub-segment of the segment unloads: D and its direction
               * are 0 (and not loading them keeps a load out of a conditional use) */
@@ -560,8 +565,8 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
              T(sb) = TW(TW_SB, j) * sb_keep;
              T(gx) = TW(TW_GX, j);
              T(gy) = TW(TW_GY, j);
-             /* d sqrt(1 - sb^2); 0 at a vertical base (cb = 0: there is no slope to take) */
-             T(cb) = T(sb) * cb_sb;
+             /* 0 at a vertical base (cb = 0: there is no slope to take) */
+             T(cb) = (upx * T(upx) + upy * T(upy)) * inv_cb;
              T(Hl) = 0.0;
              T(pl) = 0.0;);
         if (full) {                 /* local H and p* (snow varying along y; factor 1 if off) */
@@ -573,72 +578,87 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
                  T(Hl) = H * fac_t;
                  T(pl) = p_star * fac_t;);
         }
-        /* ---- pressure law integrated across the width (Eq. 1-5) */
-        u1 = u1_per_D * D;          /* local depth below which p = 0 */
-        u2 = u2_per_D * D;          /* local depth above which p = H e */
-        /* inclined base: the penetrated width along the base, at most the whole width (the
-         * trapezoid), and the closed-form integrals G, M of the pressure between the local
-         * depths u_lo and e_bar (D = 0 in the common case: u1 = 0, G = u^2 / 2, M = u^3 / 3) */
-        inv_sb = 1.0 / sb;
-        sig_max = eb * inv_sb < w ? eb * inv_sb : w;
-        u_lo = eb - sig_max * sb;
-        TFOR(T(u1) = u1_per_D * T(D);
-             T(u2) = u2_per_D * T(D);
-             T(inv_sb) = -T(sb) * (inv_sb * inv_sb);
-             T(sig_max) = eb * inv_sb < w ? T(eb) * inv_sb + eb * T(inv_sb) : 0.0;
-             T(u_lo) = T(eb) - (T(sig_max) * sb + sig_max * T(sb)););
+        /* ---- pressure law integrated across the width (Eq. 1-5), along the base: sigma from
+         * the lower edge, the local depth u(sigma) = e_bar - sigma sin(beta) from e_bar down to
+         * u_lo at the penetrated width sig_max (the whole width, or the triangle up to the
+         * snow surface). The dimensionless pressure p~(u) is piecewise linear in u, so in
+         * sigma: p~ = u above u2, the ramp k ((1 - r1) u - r1 D) on (u1, u2], 0 below u1
+         * (Eq. 4; D = 0, loading and the elastic law Eq. 2: u1 = u2 = 0, one piece). The
+         * integrals I = int p~ dsigma and J = int sigma p~ dsigma are the exact trapezoid
+         * and moment rules of the (at most two) pieces, every term >= 0: no cancellation at
+         * any sin(beta), no division by it but for a width that ends inside the base, and at
+         * sin(beta) = 0 they are the flat base's uniform depth, without a switch. (The closed
+         * forms (G(e_bar) - G(u_lo)) / sin(beta) of the paper's Eq. 3 and 5, which the
+         * kernel took before, lose a factor e_bar / (w sin(beta)) of their digits to
+         * cancellation on a nearly flat base.) Then Fp = H cos(beta) L I, and the centre of
+         * pressure is J / I from the lower edge. */
+        u_lo = partial ? 0.0 : eb - w * sb;
+        sig_max = partial ? eb / sb_div : w;
+        TFOR(T(u_lo) = partial ? 0.0 : T(eb) - w * T(sb);
+             T(sig_max) = partial ? (T(eb) - sig_max * T(sb)) * inv_sbd : 0.0;);
         if (ramp || full) {
-            dG = G_int(eb, u1, u2, k_ramp, r1, D) - G_int(u_lo, u1, u2, k_ramp, r1, D);
-            dM = M_int(eb, u1, u2, k_ramp, r1, D) - M_int(u_lo, u1, u2, k_ramp, r1, D);
-            TFOR(T(dG) = G_int_t(eb, T(eb), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D))
-                         - G_int_t(u_lo, T(u_lo), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D));
-                 T(dM) = M_int_t(eb, T(eb), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D))
-                         - M_int_t(u_lo, T(u_lo), u1, T(u1), u2, T(u2), k_ramp, r1, D, T(D)););
+            /* the pieces' ends: sigma2 where u = u2 and sigma1 where u = u1, in [0, sig_max]
+             * (inside the width only where sin(beta) > 0), and the depths there uB, uC (u2
+             * and u1 clamped to [u_lo, e_bar], exact where the end is inside) */
+            const double u1 = u1_per_D * D, u2 = u2_per_D * D;
+            const double n2 = eb - u2, n1 = eb - u1;
+            const int in2 = n2 > 0.0 && n2 < sig_max * sb;
+            const int in1 = n1 > 0.0 && n1 < sig_max * sb;
+            const double s2 = in2 ? n2 / sb_div : (n2 > 0.0 ? sig_max : 0.0);
+            const double s1 = in1 ? n1 / sb_div : (n1 > 0.0 ? sig_max : 0.0);
+            const double uB = in2 ? u2 : (n2 > 0.0 ? u_lo : eb);
+            const double uC = in1 ? u1 : (n1 > 0.0 ? u_lo : eb);
+            /* p~ at the ends of piece A [0, s2] (p~ = u) and piece B [s2, s1] (the ramp, 0 at
+             * u1; continuous with A at u2) */
+            const double pA1 = uB;
+            const double pB0 = k_ramp * ((1.0 - r1) * uB - r1 * D);
+            const double pB1 = in1 ? 0.0 : k_ramp * ((1.0 - r1) * uC - r1 * D);
+            const double dB = s1 - s2;
+            I = 0.5 * (s2 * (eb + pA1) + dB * (pB0 + pB1));
+            J = (s2 * s2 * (eb + 2.0 * pA1)
+                 + dB * (s2 * (2.0 * pB0 + pB1) + s1 * (pB0 + 2.0 * pB1))) * SIXTH;
+            sig_c = s1;                         /* the loaded (p > 0) width along the base */
+            TFOR(const double u1_t = u1_per_D * T(D);
+                 const double u2_t = u2_per_D * T(D);
+                 const double s2_t = in2 ? (T(eb) - u2_t - s2 * T(sb)) * inv_sbd
+                                         : (n2 > 0.0 ? T(sig_max) : 0.0);
+                 const double s1_t = in1 ? (T(eb) - u1_t - s1 * T(sb)) * inv_sbd
+                                         : (n1 > 0.0 ? T(sig_max) : 0.0);
+                 const double pA1_t = in2 ? u2_t : (n2 > 0.0 ? T(u_lo) : T(eb));
+                 const double uC_t = in1 ? u1_t : (n1 > 0.0 ? T(u_lo) : T(eb));
+                 const double pB0_t = k_ramp * ((1.0 - r1) * pA1_t - r1 * T(D));
+                 const double pB1_t = in1 ? 0.0 : k_ramp * ((1.0 - r1) * uC_t - r1 * T(D));
+                 const double dB_t = s1_t - s2_t;
+                 T(I) = 0.5 * (s2_t * (eb + pA1) + s2 * (T(eb) + pA1_t)
+                               + dB_t * (pB0 + pB1) + dB * (pB0_t + pB1_t));
+                 T(J) = (2.0 * s2 * s2_t * (eb + 2.0 * pA1) + s2 * s2 * (T(eb) + 2.0 * pA1_t)
+                         + dB_t * (s2 * (2.0 * pB0 + pB1) + s1 * (pB0 + 2.0 * pB1))
+                         + dB * (s2_t * (2.0 * pB0 + pB1) + s2 * (2.0 * pB0_t + pB1_t)
+                                 + s1_t * (pB0 + 2.0 * pB1) + s1 * (pB0_t + 2.0 * pB1_t)))
+                        * SIXTH;
+                 T(sig_c) = s1_t;);
         } else {
-            dG = G_load(eb) - G_load(u_lo);
-            dM = M_load(eb) - M_load(u_lo);
-            TFOR(T(dG) = G_load_t(eb, T(eb)) - G_load_t(u_lo, T(u_lo));
-                 T(dM) = M_load_t(eb, T(eb)) - M_load_t(u_lo, T(u_lo)););
+            /* loading (D = 0): one piece, p~ = u from e_bar to u_lo */
+            I = 0.5 * (sig_max * (eb + u_lo));
+            J = (sig_max * sig_max) * (eb + 2.0 * u_lo) * SIXTH;
+            sig_c = in_snow ? sig_max : 0.0;
+            TFOR(T(I) = 0.5 * (T(sig_max) * (eb + u_lo) + sig_max * (T(eb) + T(u_lo)));
+                 T(J) = (2.0 * sig_max * T(sig_max) * (eb + 2.0 * u_lo)
+                         + (sig_max * sig_max) * (T(eb) + 2.0 * T(u_lo))) * SIXTH;
+                 T(sig_c) = in_snow ? T(sig_max) : 0.0;);
         }
-        Fp = Hl * cb * L * dG * inv_sb;                                 /* Eq. 1, 3 / Eq. 5 */
-        cop = (eb * dG - dM) / (sb * dG);   /* centre of pressure from the lower edge */
-        sig_bar = dG > 0.0 ? cop : 0.0;
-        sc = (eb - u1) * inv_sb;            /* loaded (p > 0) width along the base */
-        sig_c = eb > u1 ? (sc < sig_max ? sc : sig_max) : 0.0;
+        Fp = Hl * cb * L * I;                                           /* Eq. 1, 3 / Eq. 5 */
+        I_div = I > 0.0 ? I : 1.0;
+        cop = J / I_div;                    /* centre of pressure from the lower edge */
+        sig_bar = I > 0.0 ? cop : 0.0;
 #ifdef SKC_TANGENT
-        r_cop = 1.0 / (sb * dG);
+        r_I = 1.0 / I_div;
 #endif
-        TFOR(const double cop_t = ((T(eb) * dG + eb * T(dG) - T(dM))
-                                   - cop * (T(sb) * dG + sb * T(dG))) * r_cop;
-             const double sc_t = (T(eb) - T(u1)) * inv_sb + (eb - u1) * T(inv_sb);
-             T(Fp) = L * (((T(Hl) * cb + Hl * T(cb)) * dG + Hl * cb * T(dG)) * inv_sb
-                          + Hl * cb * dG * T(inv_sb));
-             T(sig_bar) = dG > 0.0 ? cop_t : 0.0;
-             T(sig_c) = eb > u1 ? (sc < sig_max ? sc_t : T(sig_max)) : 0.0;);
+        TFOR(T(Fp) = L * ((T(Hl) * cb + Hl * T(cb)) * I + Hl * cb * T(I));
+             T(sig_bar) = I > 0.0 ? (T(J) - cop * T(I)) * r_I : 0.0;);
         if (full) {
-            /* flat base: uniform depth across the width (Eq. 2, 4) */
-            const double pt = eb > u2 ? eb : (eb > u1 ? k_ramp * ((1.0 - r1) * eb - r1 * D)
-                                                       : 0.0);
-            const double Fp_flat = Hl * cb * L * w * pt;
-            const int flat = !(sb > SIN_BETA_FLAT);
             sig_bar = centroid * (0.5 * sig_max) + (1.0 - centroid) * sig_bar;
-            Fp = flat ? Fp_flat : Fp;
-            sig_c = flat ? (pt > 0.0 ? w : 0.0) : sig_c;
-            sig_bar = flat ? 0.5 * w : sig_bar;
-            sig_max = flat ? w : sig_max;
-            /* the flat formula is the limit sin(beta) -> 0 of the inclined one, whose depth
-             * is that of the base's centre, e_bar - w sin(beta) / 2: its direction is taken
-             * (the edge depth's has a kink at beta = 0 that the force does not have) */
-            TFOR(const double ec_t = T(eb) - 0.5 * w * T(sb);
-                 const double pt_t = eb > u2 ? ec_t : (eb > u1 ? k_ramp * ((1.0 - r1) * ec_t
-                                                                          - r1 * T(D)) : 0.0);
-                 const double Fp_flat_t = L * w * ((T(Hl) * cb + Hl * T(cb)) * pt
-                                                   + Hl * cb * pt_t);
-                 T(sig_bar) = centroid * (0.5 * T(sig_max)) + (1.0 - centroid) * T(sig_bar);
-                 T(Fp) = flat ? Fp_flat_t : T(Fp);
-                 T(sig_c) = flat ? 0.0 : T(sig_c);
-                 T(sig_bar) = flat ? 0.0 : T(sig_bar);
-                 T(sig_max) = flat ? 0.0 : T(sig_max););
+            TFOR(T(sig_bar) = centroid * (0.5 * T(sig_max)) + (1.0 - centroid) * T(sig_bar););
         }
         qx = ex + sig_bar * upx;            /* centre of pressure on the base */
         qy = ey + sig_bar * upy;
@@ -950,7 +970,7 @@ static void SKC_KNAME(detail)(size_t n_j, size_t stride, const double *work, dou
 /* Pass 2, one ski (pass 1 done): pos, vel, omega, seg, totals, sub point at the ski's block;
  * sub may be NULL (no detail rows). Each segment takes the simplest loads() that covers it:
  * the common case, with the unloading ramp if one of its sub-segments unloads, everything if
- * one is flat or the model has snow variation or other forms. Tangent: in_t the ski's input
+ * the model has snow variation or other forms. Tangent: in_t the ski's input
  * directions, tw the tangent work rows (TW_EX .. TW_GY of pass 1 in), seg_t and tot_t out. */
 static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const double *pos,
                                           const double *vel, const double *omega,
@@ -963,20 +983,19 @@ static SKC_HOT void SKC_KNAME(ski_forces)(const kernel_constants *kc, const doub
     const size_t n_j = (size_t)N_SEG * (size_t)n_sub;
     const size_t st = stride;
     const int any_full = kc->vary || kc->centroid != 0.0 || kc->shear_mid != 0.0;
-    int ramp[N_SEG], flat[N_SEG];
+    int ramp[N_SEG];
     int i;
 #ifdef SKC_TANGENT
     double ss[N_SEG * (N_TWORK - TW_FN) * SKC_TB];     /* the segments' tangent sums */
 #endif
-    SKC_KNAME(depths)(kc->hypo, n_sub, work + W_EZ * st, work + W_SIN_BETA * st,
-                      work + S_EB * st, work + S_D * st, work + S_EMAX * st, ramp, flat
-                      TARGS(tw, st));
+    SKC_KNAME(depths)(kc->hypo, n_sub, work + W_EZ * st, work + S_EB * st, work + S_D * st,
+                      work + S_EMAX * st, ramp TARGS(tw, st));
     for (i = 0; i < N_SEG; i++) {
         /* jac is a constant at each call (segment_loads and loads are inlined) */
 #define SKC_LOADS_(r, f, jac) SKC_KNAME(segment_loads)(kc, r, f, jac, i, n_sub, pos, vel, omega, \
                                                        geo, work, st TARGS(in_t, tw))
 #define SKC_LOADS(r, f) do { if (jac) SKC_LOADS_(r, f, 1); else SKC_LOADS_(r, f, 0); } while (0)
-        if (any_full || flat[i])
+        if (any_full)
             SKC_LOADS(1, 1);
         else if (ramp[i])
             SKC_LOADS(1, 0);

@@ -26,8 +26,7 @@ from ski_fmu.surface import N_CURVE, point_layout
 
 from .numba_surface import curve_piece, frames, surface_point
 
-THIRD = 1.0 / 3.0
-SIN_BETA_FLAT = 1e-9     # below this the base is treated as flat (no division by sin(beta))
+SIXTH = 1.0 / 6.0
 DEPTH_TOL = 1e-12        # m; a frontal groove deeper by less than this is round-off, not unloading
 
 
@@ -44,33 +43,11 @@ def _smooth_sign(x):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _G(u, u1, u2, k, r1, D):
-    """Antiderivative int_0^u p~(u') du' of the dimensionless hypoplastic pressure (Eq. 4,
-    continuous reading): p~ = u above u2, k((1-r1)u - r1 D) on (u1, u2], 0 below u1.
-    D = 0 (loading) gives u^2/2 (taken directly: the common case)."""
-    if u <= u1:
-        return 0.0
-    if D == 0.0:
-        return 0.5 * (u * u)
-    b = u if u < u2 else u2
-    g = k * (0.5 * (1.0 - r1) * (b * b - u1 * u1) - r1 * D * (b - u1))
-    if u > u2:
-        g += 0.5 * (u * u - u2 * u2)
-    return g
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _M(u, u1, u2, k, r1, D):
-    """First moment int_0^u u' p~(u') du' (for the centre of pressure); u^3/3 for D = 0."""
-    if u <= u1:
-        return 0.0
-    if D == 0.0:
-        return (u * u * u) * THIRD
-    b = u if u < u2 else u2
-    m = k * ((1.0 - r1) * THIRD * (b * b * b - u1 * u1 * u1) - 0.5 * r1 * D * (b * b - u1 * u1))
-    if u > u2:
-        m += (u * u * u - u2 * u2 * u2) * THIRD
-    return m
+def _piece(a, b, pa, pb):
+    """int_a^b p and int_a^b sigma p dsigma of p linear from pa at a to pb at b: the trapezoid
+    and the exact moment rule (every term >= 0 for the pressures here: no cancellation)."""
+    return (0.5 * ((b - a) * (pa + pb)),
+            (b - a) * (a * (2.0 * pa + pb) + b * (pa + 2.0 * pb)) * SIXTH)
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -104,9 +81,9 @@ N_PAR = 16
 G_T, G_LEN, G_WIDTH, G_DW = 0, 1, 2, 3
 # fields of the kernel's work rows (``work[W_*, j]``): the geometry handed from pass 1 to pass 2 --
 # the lower edge point; the unit vector up the base from the lower edge, whose z is sin(beta);
-# the unit edge tangent g in the snow plane (x, y); cos(beta) and 1 / sin(beta)
-W_EX, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY, W_COS_BETA, W_INV_SIN_BETA = range(10)
-N_WORK = 10
+# the unit edge tangent g in the snow plane (x, y); cos(beta)
+W_EX, W_EY, W_EZ, W_UPX, W_UPY, W_SIN_BETA, W_GX, W_GY, W_COS_BETA = range(9)
+N_WORK = 9
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -135,8 +112,8 @@ def _edges(curve, runs, geo, work):
             sb = abs(Yz)                         # sin(beta) = -side Y_z, clipped (round-off)
             sb = 1.0 if sb > 1.0 else sb
             work[W_SIN_BETA, j] = sb
-            work[W_COS_BETA, j] = math.sqrt(1.0 - sb * sb)
-            work[W_INV_SIN_BETA, j] = 1.0 / sb   # used only if sb > SIN_BETA_FLAT
+            # cos(beta) from the horizontal components: accurate at every angle
+            work[W_COS_BETA, j] = math.sqrt(Yx * Yx + Yy * Yy)
             # ---- edge tangent g in the snow plane, with the sidecut slope (for Eq. 6 and 7)
             half_dw = side * 0.5 * geo[G_DW, j]
             gx = Tx + half_dw * Yx
@@ -232,31 +209,41 @@ def contact_kernel(pos, quat, vel, omega, geo, runs, par, seg_out, totals, sub_o
                 # ---- pressure law integrated across the width (Eq. 1-5)
                 u1 = u1_per_D * D                # local depth below which p = 0
                 u2 = u2_per_D * D                # local depth above which p = H e
-                if sb > SIN_BETA_FLAT:
-                    inv_sb = work[W_INV_SIN_BETA, j]
-                    sig_max = min(w, eb * inv_sb)
-                    u_lo = eb - sig_max * sb
-                    dG = _G(eb, u1, u2, k_ramp, r1, D) - _G(u_lo, u1, u2, k_ramp, r1, D)
-                    Fp = Hl * cb * L * dG * inv_sb                               # Eq. 3 / Eq. 5
-                    sig_bar = 0.0
-                    if at_centroid:
-                        sig_bar = 0.5 * sig_max
-                    elif dG > 0.0:
-                        dM = _M(eb, u1, u2, k_ramp, r1, D) - _M(u_lo, u1, u2, k_ramp, r1, D)
-                        sig_bar = (eb * dG - dM) / (sb * dG)
-                    sig_c = 0.0                      # loaded (p > 0) width along the base
-                    if eb > u1:
-                        sig_c = min(sig_max, (eb - u1) * inv_sb)
-                else:                                # flat base: uniform depth across the width
-                    pt = 0.0
-                    if eb > u2:
-                        pt = eb
-                    elif eb > u1:
-                        pt = k_ramp * ((1.0 - r1) * eb - r1 * D)
-                    Fp = Hl * cb * L * w * pt
+                # along the base, sigma from the lower edge: depth u = eb - sigma sb down to
+                # u_lo at the penetrated width sig_max; p~(u) piecewise linear (u above u2, the
+                # ramp k((1-r1)u - r1 D) on (u1, u2], 0 below u1), integrated piece by piece
+                # (the paper's closed forms (G(eb) - G(u_lo)) / sb cancel on a nearly flat
+                # base; these do not, and give the flat base's uniform depth at sb = 0)
+                if eb < w * sb:                     # the upper edge above the snow
+                    sig_max = eb / sb
+                    u_lo = 0.0
+                else:
                     sig_max = w
-                    sig_bar = 0.5 * w
-                    sig_c = w if pt > 0.0 else 0.0
+                    u_lo = eb - w * sb
+                if D == 0.0:                        # loading, the elastic law: one piece
+                    I, J = _piece(0.0, sig_max, eb, u_lo)
+                    sig_c = sig_max
+                else:
+                    s2, uB = sig_max, u_lo          # where u = u2 (clamped to the width)
+                    if eb - u2 <= 0.0:
+                        s2, uB = 0.0, eb
+                    elif eb - u2 < sig_max * sb:
+                        s2, uB = (eb - u2) / sb, u2
+                    s1, pB1 = sig_max, k_ramp * ((1.0 - r1) * u_lo - r1 * D)   # where u = u1
+                    if eb - u1 <= 0.0:
+                        s1 = 0.0
+                    elif eb - u1 < sig_max * sb:
+                        s1, pB1 = (eb - u1) / sb, 0.0
+                    IA, JA = _piece(0.0, s2, eb, uB)
+                    IB, JB = _piece(s2, s1, k_ramp * ((1.0 - r1) * uB - r1 * D), pB1)
+                    I, J = IA + IB, JA + JB
+                    sig_c = s1                      # loaded (p > 0) width along the base
+                Fp = Hl * cb * L * I                                             # Eq. 3 / Eq. 5
+                sig_bar = 0.0
+                if at_centroid:
+                    sig_bar = 0.5 * sig_max
+                elif I > 0.0:
+                    sig_bar = J / I
                 qx = ex + sig_bar * upx             # centre of pressure on the base
                 qy = ey + sig_bar * upy
                 qz = ez + sig_bar * sb
