@@ -537,7 +537,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
         /* 1 / cos(beta), 1 / sin(beta) and 1 / I, once for all directions */
         const double inv_cb = cb > 0.0 ? 1.0 / cb : 0.0;
         const double inv_sbd = 1.0 / sb_div;
-        double r_I;
+        double r_I, part_f;
 #endif
         const double w = g_width[j], L = g_len[j];
         const int in_snow = eb > 0.0;
@@ -594,16 +594,21 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
          * pressure is J / I from the lower edge. */
         u_lo = partial ? 0.0 : eb - w * sb;
         sig_max = partial ? eb / sb_div : w;
-        TFOR(T(u_lo) = partial ? 0.0 : T(eb) - w * T(sb);
-             T(sig_max) = partial ? (T(eb) - sig_max * T(sb)) * inv_sbd : 0.0;);
+#ifdef SKC_TANGENT
+        part_f = partial ? 1.0 : 0.0;
+#endif
+        /* the tangent's selects as blends with 1.0 / 0.0 flags (both sides finite): GCC then
+         * if-converts the loop and vectorises it, which a dozen selects more defeat */
+        TFOR(T(u_lo) = (1.0 - part_f) * (T(eb) - w * T(sb));
+             T(sig_max) = part_f * ((T(eb) - sig_max * T(sb)) * inv_sbd););
         if (ramp || full) {
             /* the pieces' ends: sigma2 where u = u2 and sigma1 where u = u1, in [0, sig_max]
              * (inside the width only where sin(beta) > 0), and the depths there uB, uC (u2
              * and u1 clamped to [u_lo, e_bar], exact where the end is inside) */
             const double u1 = u1_per_D * D, u2 = u2_per_D * D;
             const double n2 = eb - u2, n1 = eb - u1;
-            const int in2 = n2 > 0.0 && n2 < sig_max * sb;
-            const int in1 = n1 > 0.0 && n1 < sig_max * sb;
+            const int in2 = (n2 > 0.0) & (n2 < sig_max * sb);
+            const int in1 = (n1 > 0.0) & (n1 < sig_max * sb);
             const double s2 = in2 ? n2 / sb_div : (n2 > 0.0 ? sig_max : 0.0);
             const double s1 = in1 ? n1 / sb_div : (n1 > 0.0 ? sig_max : 0.0);
             const double uB = in2 ? u2 : (n2 > 0.0 ? u_lo : eb);
@@ -618,16 +623,24 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
             J = (s2 * s2 * (eb + 2.0 * pA1)
                  + dB * (s2 * (2.0 * pB0 + pB1) + s1 * (pB0 + 2.0 * pB1))) * SIXTH;
             sig_c = s1;                         /* the loaded (p > 0) width along the base */
+#ifdef SKC_TANGENT
+            /* which side of each select the primal took, as 1.0 / 0.0 (see part_f) */
+            const double in2_f = in2 ? 1.0 : 0.0, in1_f = in1 ? 1.0 : 0.0;
+            const double up2_f = (n2 > 0.0 ? 1.0 : 0.0) * (1.0 - in2_f);
+            const double up1_f = (n1 > 0.0 ? 1.0 : 0.0) * (1.0 - in1_f);
+            const double lo2_f = 1.0 - in2_f - up2_f, lo1_f = 1.0 - in1_f - up1_f;
+#endif
             TFOR(const double u1_t = u1_per_D * T(D);
                  const double u2_t = u2_per_D * T(D);
-                 const double s2_t = in2 ? (T(eb) - u2_t - s2 * T(sb)) * inv_sbd
-                                         : (n2 > 0.0 ? T(sig_max) : 0.0);
-                 const double s1_t = in1 ? (T(eb) - u1_t - s1 * T(sb)) * inv_sbd
-                                         : (n1 > 0.0 ? T(sig_max) : 0.0);
-                 const double pA1_t = in2 ? u2_t : (n2 > 0.0 ? T(u_lo) : T(eb));
-                 const double uC_t = in1 ? u1_t : (n1 > 0.0 ? T(u_lo) : T(eb));
+                 const double s2_t = in2_f * ((T(eb) - u2_t - s2 * T(sb)) * inv_sbd)
+                                     + up2_f * T(sig_max);
+                 const double s1_t = in1_f * ((T(eb) - u1_t - s1 * T(sb)) * inv_sbd)
+                                     + up1_f * T(sig_max);
+                 const double pA1_t = in2_f * u2_t + up2_f * T(u_lo) + lo2_f * T(eb);
+                 const double uC_t = in1_f * u1_t + up1_f * T(u_lo) + lo1_f * T(eb);
                  const double pB0_t = k_ramp * ((1.0 - r1) * pA1_t - r1 * T(D));
-                 const double pB1_t = in1 ? 0.0 : k_ramp * ((1.0 - r1) * uC_t - r1 * T(D));
+                 const double pB1_t = (1.0 - in1_f) * (k_ramp * ((1.0 - r1) * uC_t
+                                                                 - r1 * T(D)));
                  const double dB_t = s1_t - s2_t;
                  T(I) = 0.5 * (s2_t * (eb + pA1) + s2 * (T(eb) + pA1_t)
                                + dB_t * (pB0 + pB1) + dB * (pB0_t + pB1_t));
@@ -645,17 +658,17 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
             TFOR(T(I) = 0.5 * (T(sig_max) * (eb + u_lo) + sig_max * (T(eb) + T(u_lo)));
                  T(J) = (2.0 * sig_max * T(sig_max) * (eb + 2.0 * u_lo)
                          + (sig_max * sig_max) * (T(eb) + 2.0 * T(u_lo))) * SIXTH;
-                 T(sig_c) = in_snow ? T(sig_max) : 0.0;);
+                 T(sig_c) = snow * T(sig_max););
         }
         Fp = Hl * cb * L * I;                                           /* Eq. 1, 3 / Eq. 5 */
         I_div = I > 0.0 ? I : 1.0;
         cop = J / I_div;                    /* centre of pressure from the lower edge */
         sig_bar = I > 0.0 ? cop : 0.0;
 #ifdef SKC_TANGENT
-        r_I = 1.0 / I_div;
+        r_I = I > 0.0 ? 1.0 / I_div : 0.0;
 #endif
         TFOR(T(Fp) = L * ((T(Hl) * cb + Hl * T(cb)) * I + Hl * cb * T(I));
-             T(sig_bar) = I > 0.0 ? (T(J) - cop * T(I)) * r_I : 0.0;);
+             T(sig_bar) = (T(J) - cop * T(I)) * r_I;);
         if (full) {
             sig_bar = centroid * (0.5 * sig_max) + (1.0 - centroid) * sig_bar;
             TFOR(T(sig_bar) = centroid * (0.5 * T(sig_max)) + (1.0 - centroid) * T(sig_bar););
