@@ -10,9 +10,12 @@ the base cross line dips at beta; a point at distance sigma from the lower edge 
 base is at local depth u = e_bar - sigma sin(beta). The base is fully in the snow when
 e_bar > w sin(beta) (a trapezoidal cross-section). Pressure acts on the horizontal projection
 (Eq. 3: F = int p dx dy = H V), so the force per unit length is
-    F' = H cos(beta) int_0^sigma_max p~(u(sigma)) d sigma = (H / tan(beta)) [G(e_bar) - G(u_lo)]
-with G the antiderivative of the dimensionless pressure p~ = p / H in u (closed form: G_int,
-M_int in ski_fmu/csrc/ski_contact.c).
+    F' = H cos(beta) int_0^sigma_max p~(u(sigma)) d sigma   (= (H / tan(beta)) [G(e_bar) - G(u_lo)])
+with G the antiderivative of the dimensionless pressure p~ = p / H in u. p~ is piecewise linear
+in u and so in sigma; the kernel integrates it piece by piece (the trapezoid and moment rules
+are exact there, every term >= 0), not through the closed form in brackets, which cancels on a
+nearly flat base (it loses a factor e_bar / (w sin(beta)) of its digits) and needs a separate
+flat-base formula; tests/test_accuracy.py checks the kernel against a 40-digit reference.
 
 The kernel is C (ski_fmu/csrc: ski_contact.h the API, ski_kernel.inc the physics), called through
 ctypes (ski_fmu/_ckernel.py); the same code builds the native FMU. It works ski by ski: the input

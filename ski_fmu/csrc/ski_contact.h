@@ -74,10 +74,9 @@
  * through the normalisation q / |q|, so the part of in_dot->quat along q has no effect). The
  * derivative of |sum Fs| and |sum Ff| where the sum is 0, and of the depth (a maximum) follow
  * the same rule: 0 for a zero sum, the deepest sub-segment's for the depth. On a flat base
- * (sin beta <= 1e-9) the derivative is that of the inclined formula's limit; on a nearly flat
- * inclined one (sin beta up to ~1e-6) the centre of pressure's formula cancels, and the
- * torques' derivatives carry round-off of relative size ~ eps e / (w sin^2 beta). A
- * non-finite direction gives non-finite derivatives. The sub-segment detail has no tangent
+ * (sin beta = 0) the derivative is that of the inclined formula's limit (the load formulas have
+ * no switch and no cancellation there; the edge depth has a kink, the lower edge changing
+ * sides, and the branch taken is that of the +y_s edge). A non-finite direction gives non-finite derivatives. The sub-segment detail has no tangent
  * (out_dot->sub must be NULL); out, out->sub as for skc_evaluate (the same numbers, bit for
  * bit). The model holds the tangent's work rows too (skc_model_size counts them).
  * Cost: a direction's pose part (pos, quat) takes the tangent passes, in blocks of 4 directions
