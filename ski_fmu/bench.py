@@ -49,6 +49,19 @@ def numba_oracle():
     return numba_contact
 
 
+def numba_kernel_call(numba_contact, model, pose):
+    """A function of no arguments: the numba oracle's kernel (module ``numba_contact``, from
+    numba_oracle) called directly on ``pose`` for ``model``'s skis and parameters, with detail,
+    into buffers of its own (what ``bench contact`` times beside the C kernel)."""
+    oracle = numba_contact.Oracle(model)
+    par = numba_contact.oracle_par(model.c_params)
+    n, ns = model.n_skis, model.n_sub
+    out = (np.empty((n, N_SEGMENTS, N_SEG_OUT)), np.empty((n, N_TOTALS)),
+           np.empty((n, N_SEGMENTS, ns, N_FIELDS)))
+    kernel = numba_contact.contact_kernel
+    return lambda: kernel(*pose, oracle.geo, oracle.runs, par, *out)
+
+
 def _batches(call, repeat: int) -> list[float]:
     """µs per call in 10 batches of repeat / 10 calls."""
     return _interleaved({"call": call}, repeat)["call"]
@@ -100,12 +113,8 @@ def bench_contact(n_sub: int = 16, repeat: int = 20000) -> dict:
         times["call"], call_null = model.bare_calls(full)
         times["call_lean"], _ = model.bare_calls(lean)
         times["call_null"] = call_null                       # returns at once
+        times["numba"] = numba_kernel_call(numba_contact, model, pose)
         oracle = numba_contact.Oracle(model)
-        par = numba_contact.oracle_par(model.c_params)
-        o_out = (np.empty((2, N_SEGMENTS, N_SEG_OUT)), np.empty((2, N_TOTALS)),
-             np.empty((2, N_SEGMENTS, n_sub, N_FIELDS)))
-        kernel = numba_contact.contact_kernel
-        times["numba"] = lambda: kernel(*pose, oracle.geo, oracle.runs, par, *o_out)
         # the oracle's numbers to round-off (the kernel computes some values in other forms):
         # within 1e-12 of each field's scale (its largest |value| over the ski's rows)
         got, ref = model.evaluate(*pose).detail, oracle.evaluate(*pose)[1].detail
