@@ -74,6 +74,11 @@ def legacy_python_run(run="WC", law: str = "hypoplastic", dt: float = 5e-5, stop
             "reached": reached, "wall_s": time.perf_counter() - wall0}
 
 
+def write_json(figures: dict, path) -> Path:
+    """``figures`` as JSON at ``path`` (its folder made), and a line saying so."""
+    return _write_json(figures, path, path)
+
+
 def _write_json(figures: dict, json_path, default: Path) -> Path:
     import json
     path = Path(json_path or default)
@@ -95,15 +100,19 @@ def _grip_loss(sim):
     return grip_loss_time(sim)
 
 
-def bench_run(run: str = "WC", json_path=None, rounds: int = 1) -> dict:
+def bench_run(run: str = "WC", json_path=None, rounds: int = 1, baseline=None,
+              repeats: int = 3) -> dict:
     """Wall time and accuracy of whole runs, side by side in one process: the engine before the
     native step (legacy_python_run: explicit, dt 5e-5 s, Python per step), the native explicit
     step at 5e-5 s, and the default (native, implicit, dt 1e-3 s), each against the explicit
     reference at 2.5e-5 s -- for the hypoplastic law on ``run`` and on XT (or WC), with the
     paper's snow: Eq. 8 track deviation and running-time difference; and the elastic law on
     ``run``, compared by the time of grip loss (the spin-out after it is chaotic). ``rounds`` > 1
-    repeats the timed runs taking turns (best wall time of each). Prints a table and writes JSON
-    (``json_path``, default results/bench-run.json)."""
+    repeats the timed runs taking turns (best wall time of each). With ``baseline`` (the
+    directory of harness.baseline's build) also ``simulate`` of ``run`` and of the other run in
+    this tree and in the baseline, ``repeats`` times taking turns (harness.baseline
+    runs_side_by_side: key ``side_by_side``). Prints a table and writes JSON (``json_path``,
+    default results/bench-run.json)."""
     from ski_fmu.engine import EngineConfig, simulate
     from ski_fmu.runs import load_run
 
@@ -169,6 +178,9 @@ def bench_run(run: str = "WC", json_path=None, rounds: int = 1) -> dict:
     print(f"  {name} elastic (spins out after its grip loss: compared by the time of grip loss, "
           f"attack > 10 deg): {fmt(el['grip_loss_reference_t_s'])} (reference), "
           f"{fmt(el['grip_loss_default_t_s'])} (default, {el['default_wall_s']:.2f} s wall)")
+    if baseline is not None:
+        from .baseline import runs_side_by_side
+        figures["side_by_side"] = runs_side_by_side(baseline, runs=(name, other), repeats=repeats)
     _write_json(figures, json_path, Path("results") / "bench-run.json")
     return figures
 

@@ -313,10 +313,23 @@ def _cmd_bench(args) -> int:
     from . import bench
     if args.runs and args.what != "model-form":
         raise UserError(f"bench {args.what} takes --run, not positional runs ({' '.join(args.runs)})")
+    baseline = None
+    if args.what in ("contact", "run") and not args.no_baseline:
+        if args.repeats < 1:
+            raise UserError(f"--repeats must be at least 1, got {args.repeats}")
+        from harness.baseline import build
+        baseline = build()                       # first, so that a missing commit stops at once
     if args.what == "contact":
-        contact_bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
+        figures = contact_bench.bench_contact(n_sub=args.n_sub, repeat=args.repeat)
+        if baseline is not None:
+            from harness.baseline import contact_side_by_side
+            figures["side_by_side"] = contact_side_by_side(baseline, n_sub=args.n_sub,
+                                                           repeat=args.repeat)
+        if args.json:
+            bench.write_json(figures, args.json)
     elif args.what == "run":
-        bench.bench_run(args.run, json_path=args.json, rounds=args.rounds)
+        bench.bench_run(args.run, json_path=args.json, rounds=args.rounds, baseline=baseline,
+                        repeats=args.repeats)
     elif args.what == "convergence":
         bench.bench_convergence(args.run, json_path=args.json, plot=args.plot, out=args.out)
     elif args.what == "robustness":
@@ -520,11 +533,17 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("runs", nargs="*", metavar="RUN",
                    help="model-form: the runs (default: WC XT; a shipped name or a run JSON)")
     b.add_argument("--run", default="WC")
-    b.add_argument("--json", help="run, convergence, model-form, fmu: write the JSON here")
+    b.add_argument("--json", help="contact, run, convergence, model-form, fmu: write the JSON here")
     b.add_argument("--out", help="model-form, convergence: figure folder (default results/model-form, "
                                  "results)")
     b.add_argument("--plot", action="store_true", help="convergence: the front as a figure")
     b.add_argument("--rounds", type=int, default=1, help="run: timed runs taking turns (best of)")
+    b.add_argument("--no-baseline", action="store_true",
+                   help="contact, run: skip the side-by-side comparison with the baseline build of "
+                        "a972729 (built on first use: docs/performance.md)")
+    b.add_argument("--repeats", type=int, default=3,
+                   help="run: simulate WC and XT this many times in each tree, taking turns, "
+                        "beside the baseline (default 3)")
     b.add_argument("--workers", type=int, help="model-form: parallel simulations (default: one per core)")
     b.add_argument("--refit", action="store_true",
                    help="model-form: also fit the default's snow (and an edge-angle offset) to a survey "
