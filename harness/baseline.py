@@ -227,7 +227,11 @@ class WorkerProcess:
         if not line:
             raise BaselineError(f"the {self.label} bench worker ({self.tree}) stopped "
                                 f"(exit status {self.proc.wait()}); its messages are above")
-        reply = json.loads(line)
+        try:
+            reply = json.loads(line)
+        except json.JSONDecodeError:
+            raise BaselineError(f"the {self.label} bench worker ({self.tree}) answered "
+                                f"{line.strip()[:80]!r}, not a reply of the protocol") from None
         if not reply.pop("ok"):
             raise BaselineError(f"the {self.label} bench worker ({self.tree}): {reply['error']}")
         return reply
@@ -327,7 +331,7 @@ def contact_side_by_side(base=None, n_sub: int = 16, repeat: int = 20000,
         calls = {m: max(1, per_batch // 4) if "tangent" in m else per_batch for m in measures}
         _say(progress, f"side by side: {len(measures)} measures x {batches} batches in each tree")
         samples = interleaved_batches(workers, measures, calls, batches)
-    figures = {"baseline": {"commit": _stamp(base), "dir": str(base)}, "new": str(new),
+    figures = {"baseline_build": {"commit": _stamp(base), "dir": str(base)}, "new_tree": str(new),
                "n_sub": n_sub, "batches": batches, "calls_per_batch": calls, "poses": str(poses),
                "info": info, "samples_us": samples, "kernel": {}}
     for law in ("hypoplastic", "elastic"):
@@ -338,12 +342,12 @@ def contact_side_by_side(base=None, n_sub: int = 16, repeat: int = 20000,
 
 
 def print_contact_table(figures: dict) -> None:
-    commit = (figures["baseline"]["commit"] or "?")[:7]
+    commit = (figures["baseline_build"]["commit"] or "?")[:7]
     n_wc = figures["info"]["new"].get("hypoplastic/wc", {}).get("poses", 0)
     print(f"contact kernel side by side in one run: this tree (new) and {commit} (baseline), "
           f"µs an evaluation, the bare ctypes call less one that returns at once; best of "
           f"{figures['batches']} batches taking turns (median in brackets)")
-    print(f"  {'law':12} {'poses':10} {'':40} {'new':>15} {'baseline':>15} {'new/baseline':>14}")
+    print(f"  {'law':12} {'poses':10} {'':40} {'new':>17} {'baseline':>17} {'new/baseline':>14}")
     fmt = lambda r, k: f"{r[k]['us']:7.2f} ({r[k]['median_us']:.2f})" if k in r else f"{'-':>7}"  # noqa: E731
     for law, by_pose in figures["kernel"].items():
         for pose, rows in by_pose.items():
@@ -353,12 +357,12 @@ def print_contact_table(figures: dict) -> None:
                     continue
                 r = rows[key]
                 ratio = f"{r['ratio']:6.3f} ({r['ratio_median']:.3f})" if "ratio" in r else ""
-                print(f"  {law:12} {where:10} {label:40} {fmt(r, 'new'):>15} "
-                      f"{fmt(r, 'baseline'):>15} {ratio:>14}")
+                print(f"  {law:12} {where:10} {label:40} {fmt(r, 'new'):>17} "
+                      f"{fmt(r, 'baseline'):>17} {ratio:>14}")
             if "detail_vs_numba" in rows:
                 r = rows["detail_vs_numba"]
                 print(f"  {law:12} {where:10} {'new C kernel with detail / numba oracle':40} "
-                      f"{'':>15} {'':>15} {r['ratio']:6.3f} ({r['ratio_median']:.3f})")
+                      f"{'':>17} {'':>17} {r['ratio']:6.3f} ({r['ratio_median']:.3f})")
 
 
 # ------------------------------------------------------------------------------- whole runs
@@ -400,7 +404,7 @@ def runs_side_by_side(base=None, runs=("WC", "XT"), repeats: int = 3, progress=_
     base = Path(base) if base is not None else build(progress=progress)
     trees = {"new": Path(new), "baseline": base}
     med = statistics.median
-    figures = {"baseline": {"commit": _stamp(base), "dir": str(base)}, "repeats": repeats,
+    figures = {"baseline_build": {"commit": _stamp(base), "dir": str(base)}, "repeats": repeats,
                "runs": {}}
     with tempfile.TemporaryDirectory(prefix="ski-fmu-bench-run-") as tmp:
         scratch = Path(tmp)
@@ -438,7 +442,7 @@ def runs_side_by_side(base=None, runs=("WC", "XT"), repeats: int = 3, progress=_
 
 
 def print_runs_table(figures: dict) -> None:
-    commit = (figures["baseline"]["commit"] or "?")[:7]
+    commit = (figures["baseline_build"]["commit"] or "?")[:7]
     print(f"whole runs side by side (simulate RUN, default arguments; this tree and {commit}, "
           f"taking turns; median of {figures['repeats']}, s)")
     print(f"  {'run':4} {'':34} {'new':>8} {'baseline':>9} {'new/baseline':>13}")
@@ -491,7 +495,7 @@ def compare(name: str, extra=(), base=None, progress=_print, new: Path = ROOT) -
     base = Path(base) if base is not None else build(progress=progress)
     trees = {"new": Path(new), "baseline": base}
     figures = {"workload": name, "extra": list(extra),
-               "baseline": {"commit": _stamp(base), "dir": str(base)}}
+               "baseline_build": {"commit": _stamp(base), "dir": str(base)}}
     with tempfile.TemporaryDirectory(prefix=f"ski-fmu-compare-{name}-") as tmp:
         for label, tree in trees.items():
             out = Path(tmp) / label
@@ -503,14 +507,15 @@ def compare(name: str, extra=(), base=None, progress=_print, new: Path = ROOT) -
     n, b = figures["new"], figures["baseline"]
     figures["ratio"] = n["wall_s"] / b["wall_s"]
     figures["outputs_agree"] = n["output"] == b["output"]
-    commit = (figures["baseline"]["commit"] or "?")[:7]
+    commit = (figures["baseline_build"]["commit"] or "?")[:7]
     print(f"{name} {' '.join(extra)}: this tree {n['wall_s']:.1f} s, {commit} {b['wall_s']:.1f} s "
           f"(one after the other), ratio {figures['ratio']:.3f}; outputs "
           f"{'agree' if figures['outputs_agree'] else 'DIFFER'}")
-    for label in ("new", "baseline"):
+    shown = ("new", "baseline") if not figures["outputs_agree"] else ("new",)
+    for label in shown:
         for key, value in figures[label]["output"].items():
-            shown = "\n    ".join(value) if key == "table" else json.dumps(value)
-            print(f"  {label} {key}:\n    {shown}")
+            text = "\n    ".join(value) if key == "table" else json.dumps(value)
+            print(f"  {key} ({'both trees' if len(shown) == 1 else label}):\n    {text}")
     return figures
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import json
+import os
 import sys
 import time
 
@@ -216,6 +217,9 @@ def serve(stdin=None, stdout=None) -> None:
 
 
 if __name__ == "__main__":
-    protocol = sys.stdout
-    sys.stdout = sys.stderr              # what the libraries print stays out of the protocol
+    # the protocol keeps the original stdout; whatever else writes to it (Python or C) goes to
+    # stderr
+    protocol = os.fdopen(os.dup(sys.stdout.fileno()), "w")
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    sys.stdout = sys.stderr
     serve(sys.stdin, protocol)

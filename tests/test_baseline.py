@@ -210,3 +210,10 @@ def test_the_baseline_built_from_the_history_gives_this_trees_segment_loads(tmp_
                 load = np.linalg.norm(y, axis=-1, keepdims=True)
                 assert np.all(np.abs(x - y) <= 1e-9 * load), (law, key)
                 assert (load > 0).sum() > 20, (law, key)     # most segments carry a load
+
+
+def test_bench_run_refuses_fewer_than_one_repeat_before_any_work(capsys):
+    from harness.cli import main
+    assert main(["bench", "run", "--repeats", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "ski-fmu bench: error: --repeats must be at least 1, got 0"
