@@ -19,14 +19,17 @@ otherwise, which for a vector of sub-segment contributions comes to one scale pe
   derivatives plus the capacities times the rates of the crossings' arguments (near |x| = 1
   the crossings' slope, and with it the derivative, goes to 0, its error does not); for the
   torque the larger of the sum of the torque derivatives' norms and l times that.
-For the pose direction's derivatives the tolerance also has COND = 10 times the change of the
-reference's derivative between the pose and its ulp neighbour (every input one ulp up or down,
-``ulp_neighbour``): what the inputs' own rounding makes of the exact value, which no kernel can
-beat. It matters where the hypoplastic ramp's ends (local depths e1, e2, where the pressure's
-slope jumps ninefold) lie inside a narrow depth range across the base, min(e_bar, w sin(beta)):
-there the derivative changes over that range, and an input ulp moves it by ~1e-15 m / range
-(counted, "ill-conditioned": values whose tolerance the ulps set). The plan positions are
-within 3 m of the origin for the same reason: a position at distance |p| is given to eps |p|.
+The tolerance also has COND = 10 times the change of the reference between the pose and its
+ulp neighbour (every input one ulp up or down, ``ulp_neighbour``): what the inputs' own rounding
+makes of the exact value, which no kernel can beat. It matters for the hypoplastic law: its
+ramp's pressure falls by 80 H per metre of e_max - e_bar, so the edges' depths, which the inputs
+give to ~1e-17 m, set 1e-12 of the force; and where the ramp's ends (local depths e1, e2, where
+the pressure's slope jumps ninefold) lie inside a narrow depth range across the base,
+min(e_bar, w sin(beta)), the derivative changes over that range, and an input ulp moves it by
+~1e-15 m / range (measured: the neighbour's change reaches 0.4 RTOL scale in the hypoplastic
+forces and 0.9 in their derivatives; counted, "ill-conditioned": values whose tolerance the ulps
+set). The plan positions are within 3 m of the origin for the same reason: a position at
+distance |p| is given to eps |p|.
 Also checked: each segment's depth (relative, floor E_MIN), the ski's totals (Fn, |sum Fs|,
 |sum Ff|, scale the sum of the loads) and, on the edged poses where the closed forms are
 well-conditioned (ORACLE_FLATNESS), the numba oracle against the reference (ORACLE_RTOL).
@@ -329,6 +332,9 @@ def check_pose(survey, law, index, tangents=True):
     pose, dpose, dvel = make_pose(rng, ski, cls)
     res = model.evaluate(*pose)
     r = ref.evaluate(*pose)
+    pose_u = ulp_neighbour(pose, np.random.default_rng([SEED, 7, LAWS.index(law), index]),
+                           cls == "0")
+    ru = ref.evaluate(*pose_u)
     info = r.info[0]                                 # (19, n_sub, N_INFO)
     eb, sb, w, D = info[..., I_EB], info[..., I_SB], info[..., I_W], info[..., I_D]
     ins = eb > 0
@@ -364,12 +370,15 @@ def check_pose(survey, law, index, tangents=True):
         survey.add(law, cls, kind, q[i, c], where(i, c))
 
     ok = ~shallow
-    report("force", _ratios(res.force[0], r.force[0], load[:, None]), ok)
-    report("torque", _ratios(res.torque[0], r.torque[0], (load * lengths)[:, None]), ok)
+    for kind, c, a, b, scale in (("force", res.force, r.force, ru.force, load[:, None]),
+                                 ("torque", res.torque, r.torque, ru.torque,
+                                  (load * lengths)[:, None])):
+        report(kind, _ratios(c[0], a[0], scale, b[0]), ok)
+        survey.count(law, cls, "ill-conditioned", _ill(scale, a[0], b[0], ok))
     report("depth", _ratios(res.depth[0][:, None], r.depth[0][:, None],
                             np.maximum(r.depth[0], E_MIN)[:, None]), ok)
     if not shallow.any():
-        tot = _ratios(res._tot[0], r.totals[0], load.sum())
+        tot = _ratios(res._tot[0], r.totals[0], load.sum(), ru.totals[0])
         survey.add(law, cls, "totals", tot.max(), (index, setup, "totals", int(np.argmax(tot))))
     if cls == "edged":                              # sin(beta) > 7e-3 everywhere
         # where the closed forms are well-conditioned: on a trapezoid (the whole width in) they
@@ -387,21 +396,15 @@ def check_pose(survey, law, index, tangents=True):
     _, derivs = model.tangents(*pose, [(dpose[0], dpose[1], None, None),
                                        (None, None, dvel[0], dvel[1])])
     dirs = [(dpose[0], dpose[1], None, None), (None, None, dvel[0], dvel[1])]
-    # the pose direction's derivative also at the ulp neighbour (the velocity direction's
-    # sensitivities are the crossings' slopes, in its scale already)
-    pose_u = ulp_neighbour(pose, np.random.default_rng([SEED, 7, LAWS.index(law), index]),
-                           cls == "0")
-    neighbour = ref.derivatives(*pose_u, dirs[:1]) + [None]
-    for d, dr, dru in zip(derivs, ref.derivatives(*pose, dirs), neighbour):
+    for d, dr, dru in zip(derivs, ref.derivatives(*pose, dirs), ref.derivatives(*pose_u, dirs)):
         dload = derivative_load(info, dr.sub[0], dr.info[0], model.mu)
         dtq = np.maximum(np.linalg.norm(dr.sub[0][..., 3:6], axis=-1).sum(-1), lengths * dload)
         okd = ~kinked
-        for kind, c, a, scale, f in (("d force", d.force, dr.force, dload[:, None], 0),
-                                     ("d torque", d.torque, dr.torque, dtq[:, None], 3)):
-            b = None if dru is None else dru.seg[0][..., f:f + 3]
-            report(kind, _ratios(c[0], a[0], scale, b), okd)
-            if b is not None:
-                survey.count(law, cls, "ill-conditioned", _ill(scale, a[0], b, okd))
+        for kind, c, a, b, scale in (("d force", d.force, dr.force, dru.force, dload[:, None]),
+                                     ("d torque", d.torque, dr.torque, dru.torque,
+                                      dtq[:, None])):
+            report(kind, _ratios(c[0], a[0], scale, b[0]), okd)
+            survey.count(law, cls, "ill-conditioned", _ill(scale, a[0], b[0], okd))
 
 
 def survey_poses(law, indices, tangents=True):
