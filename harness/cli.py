@@ -70,7 +70,6 @@ def _check_uncertainty(n: int) -> None:
 
 def _cmd_simulate(args) -> int:
     from ski_fmu.engine import EngineConfig, simulate
-    from ski_fmu.plots import plot_track
     from ski_fmu.runs import load_run
 
     run = load_run(args.run)
@@ -147,6 +146,7 @@ def _cmd_simulate(args) -> int:
         from harness.sweep import strict_json
         Path(args.json).write_text(json.dumps(strict_json(out)))
     if args.out:
+        from ski_fmu.plots import plot_track       # matplotlib: only where a plot is written
         png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
                          title=f"{run.name}, {args.law} (slope frame)")
         print(f"  track plot: {png}")
@@ -391,6 +391,30 @@ def _scheduler_option(parser) -> None:
                              "address (it runs any code its clients send)")
 
 
+class _LazyEpilogFormatter(argparse.RawDescriptionHelpFormatter):
+    """RawDescriptionHelpFormatter whose texts may be functions, called when the help is
+    formatted: a subcommand's epilog built from its module's tables costs that module's import
+    only when its ``--help`` is printed (the parser itself loads no subcommand module)."""
+
+    def add_text(self, text):
+        super().add_text(text() if callable(text) else text)
+
+
+def _sweep_epilog() -> str:
+    from harness.sweep import OUTPUT_HELP, PARAMS
+    return ("parameters (--param NAME=LO:HI:N):\n" + "\n".join(
+                f"  {p.name:<17} {p.unit:<7} {p.help}" for p in PARAMS.values())
+            + "\n\nsweep.csv columns after the parameters:\n" + "\n".join(
+                f"  {k:<17} {v}" for k, v in OUTPUT_HELP.items())
+            + "\n\nPoints are cached in OUT/points: run the same command again to continue "
+              "a stopped sweep.")
+
+
+def _synth_epilog() -> str:
+    from ski_fmu.effects import effects_help
+    return "effects (--effect NAME=V[,V...]):\n  " + effects_help().replace("\n", "\n  ")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ski-fmu", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -475,16 +499,9 @@ def build_parser() -> argparse.ArgumentParser:
     _scheduler_option(db)
     db.add_argument("--quiet", action="store_true")
     db.set_defaults(func=_cmd_diagnose_benchmark)
-    from harness.sweep import OUTPUT_HELP, PARAMS
     sw = sub.add_parser("sweep", help="parameter study of a run: a grid or Latin hypercube over snow, "
                                       "construction and set-up parameters",
-                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                        epilog="parameters (--param NAME=LO:HI:N):\n" + "\n".join(
-                            f"  {p.name:<17} {p.unit:<7} {p.help}" for p in PARAMS.values())
-                        + "\n\nsweep.csv columns after the parameters:\n" + "\n".join(
-                            f"  {k:<17} {v}" for k, v in OUTPUT_HELP.items())
-                        + "\n\nPoints are cached in OUT/points: run the same command again to continue "
-                          "a stopped sweep.")
+                        formatter_class=_LazyEpilogFormatter, epilog=_sweep_epilog)
     sw.add_argument("run", help="shipped run name (WC, XT) or run JSON path")
     sw.add_argument("--param", action="append", metavar="NAME=LO:HI:N",
                     help="a parameter and its range (repeatable; NAME=V for a single value)")
@@ -534,12 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n-sub", type=int, default=16)
     b.add_argument("--repeat", type=int, default=20000)
     b.set_defaults(func=_cmd_bench)
-    from ski_fmu.effects import effects_help
     sy = sub.add_parser("synth", help="virtual survey: simulate a run (higher fidelity, effects), "
                                       "sample theodolite-like noisy points, write a survey CSV",
-                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                        epilog="effects (--effect NAME=V[,V...]):\n  "
-                               + effects_help().replace("\n", "\n  "))
+                        formatter_class=_LazyEpilogFormatter, epilog=_synth_epilog)
     sy.add_argument("run", help="shipped run name (WC, XT) or run JSON path")
     sy.add_argument("--law", choices=["elastic", "hypoplastic"], default="hypoplastic")
     sy.add_argument("--effect", action="append", metavar="NAME=V[,V...]",
@@ -562,6 +576,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    # No command renders with MuJoCo: without this, importing mujoco imports GLFW and searches
+    # the system for its library (80 ms of the 140 ms import). A MUJOCO_GL set by the user wins.
+    os.environ.setdefault("MUJOCO_GL", "disable")
     if getattr(args, "scheduler", None):
         # one switch for every pool of the command (harness.jobs.make_pool reads it)
         from harness.jobs import SCHEDULER_VARIABLE

@@ -25,7 +25,6 @@ import numpy as np
 from ski_fmu.engine import LEFT, RIGHT
 from ski_fmu.runs import load_run
 
-from . import figures
 from .fit import FINAL_CONFIG, FIT_CONFIG, MAX_SIMS, Case, fit_snow, largest_tension, tension_sigma
 from .jobs import JobRunner
 from .metrics import compare, track_length
@@ -237,6 +236,7 @@ def _run_doc(r, survey, fitted, sims) -> dict:
 
 
 def _figures(r, survey, sims, rd, out: Path) -> dict:
+    from . import figures                  # matplotlib: loaded where a figure is drawn
     name = r.name
     hf, ef = rd["fitted"], rd["elastic_refit"]
     tracks = {"hypoplastic": sims[(name, "hypoplastic")], "elastic": sims[(name, "elastic")],

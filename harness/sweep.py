@@ -26,20 +26,16 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from ski_fmu.engine import EngineConfig, SimulationError, simulate
-from ski_fmu.modelform import ModelForm
-from ski_fmu.runs import load_run
-from ski_fmu.sledge import load_sledge
-
-from .jobs import make_pool, scheduler_address
 from .metrics import circle_radius, track_length
-from .reproduce import grip_loss_time, tail_ratio
+
+# The engine (MuJoCo), the pool and the summaries are imported by the functions that simulate:
+# the parameter table, the CSV reader and strict_json load none of them (``ski-fmu sweep --help``
+# and ``simulate --json`` use them).
 
 CACHE_VERSION = 2          # raise when a point's physics or summary changes: old cache files are ignored
 # (2: scheduled runs set the servos at every step; the tail depth ratio reads the outside ski)
@@ -148,6 +144,9 @@ def lhs_points(ranges: list, samples: int, seed: int = 0) -> list[dict]:
 def point_models(run, point: dict):
     """The (Run, Snow, ModelForm) of a point: the run with its ski, sledge and edge angle changed,
     the paper's snow of the run with H, p*, mu changed, and the form's stiffness factors."""
+    from ski_fmu.modelform import ModelForm
+    from ski_fmu.runs import load_run
+    from ski_fmu.sledge import load_sledge
     run = load_run(run)
     snow = run.paper_snow()
     kw = {}
@@ -201,6 +200,7 @@ def turn_radius(sim) -> float:
 
 def summarise(sim) -> dict:
     """The outputs of :data:`OUTPUTS` of one simulation (nan where a figure does not exist)."""
+    from .reproduce import grip_loss_time, tail_ratio
     grip = grip_loss_time(sim)
     gx = gy = math.nan
     if grip is not None:
@@ -219,6 +219,7 @@ def run_point(run, law: str, point: dict, config: EngineConfig | None = None, sc
     """Simulate one point (a job of the pool) and summarise it: {"outputs": {...}, "reached": bool,
     "diverged": message or None, "wall_time_s": s}. ``schedule``: the skier's actions of every
     point (ski_fmu.schedule)."""
+    from ski_fmu.engine import EngineConfig, SimulationError, simulate
     t0 = time.perf_counter()
     try:
         r, snow, form = point_models(run, point)
@@ -247,7 +248,9 @@ def run_fingerprint(run) -> dict:
     another study), and the package's version."""
     from dataclasses import asdict, fields
     from ski_fmu import __version__
+    from ski_fmu.runs import load_run
     from ski_fmu.ski import load_ski
+    from ski_fmu.sledge import load_sledge
     run = load_run(run)
     d = {f.name: getattr(run, f.name) for f in fields(run) if f.name not in ("raw", "path", "ski", "sledge")}
     d["ski"] = load_ski(run.ski).to_dict()
@@ -298,6 +301,12 @@ def run_sweep(run="WC", params=(), *, samples: int | None = None, seed: int = 0,
     tuples). Returns the study's JSON document (also written to ``out/sweep.json``).
     ``on_point(done, total)`` is called after each point is stored (tests use it to interrupt a
     sweep or kill a worker in the middle)."""
+    from concurrent.futures import as_completed
+
+    from ski_fmu.engine import EngineConfig
+    from ski_fmu.runs import load_run
+
+    from .jobs import make_pool, scheduler_address
     run = load_run(run)
     config = config or EngineConfig()
     default = DEFAULT_STUDY if schedule is None else DEFAULT_STUDY_SCHEDULED

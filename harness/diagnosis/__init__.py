@@ -12,8 +12,8 @@ One module per step, in the order the method runs; each imports only the steps b
 ``selection``       steps 5-6: the verdict of the first term, the forward selection of more
 ``document``        step 7: the JSON document (DESIGN 9)
 ``method``          ``diagnose``, the steps in order
-``report``          ``diagnosis.md`` and its figures from the document (not imported here: it
-                    loads matplotlib)
+``report``          ``diagnosis.md`` and its figures from the document (not imported here;
+                    it loads matplotlib when it draws them)
 ==================  ==========================================================================
 
 Method

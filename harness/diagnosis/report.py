@@ -7,8 +7,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import figures
-
 
 def fmt(v, spec=".3f") -> str:
     """A figure of the report: ``v`` formatted with ``spec``, '–' where it is unknown (None, inf
@@ -30,6 +28,7 @@ def verdict_text(v) -> str:
 
 def _figures(doc: dict, sims: dict, survey, out: Path) -> dict:
     """The residual along the track, the tracks before and after, the candidates' ranking."""
+    from .. import figures                 # matplotlib: loaded where a figure is drawn
     figs = {}
     loc = doc["where_detail"]
     if loc.get("s_m"):
