@@ -1,0 +1,126 @@
+"""Start-up: each command imports what it needs when it needs it (module graph facts, in fresh
+interpreters), and the track plot drawn in the forked child (harness.forked) is the one drawn in
+the parent, byte for byte."""
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# what parsing any command line must not load (the parser needs only argparse)
+HEAVY = ("numpy", "matplotlib", "mujoco", "glfw", "dask", "distributed", "scipy", "fmpy", "numba")
+# what a simulation never uses
+NOT_SIMULATE = ("dask", "distributed", "scipy", "fmpy", "numba")
+# a command line of every subcommand (parsed only, not run)
+COMMAND_LINES = [["--help"], ["demo"], ["simulate", "WC"], ["reproduce"],
+                 ["diagnose", "--run", "WC", "--track", "t.csv"], ["diagnose-benchmark"],
+                 ["sweep", "WC"], ["build"], ["check", "a.fmu"], ["bench", "contact"],
+                 ["synth", "WC", "--out", "s.csv"]]
+
+LOADED_AFTER = """
+import contextlib, io, json, sys
+from harness import cli
+found = {{}}
+for argv in {argv!r}:
+    with contextlib.redirect_stdout(io.StringIO()):
+        try:
+            cli.build_parser().parse_args(argv)
+        except SystemExit:
+            pass
+    found[" ".join(argv)] = sorted({{m.split(".")[0] for m in sys.modules}} & set({heavy!r}))
+print(json.dumps(found))
+"""
+
+
+def fresh(code: str, **env) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT), **env})
+
+
+def test_parsing_any_command_line_loads_no_heavy_module():
+    """``import harness.cli`` and parsing ``--help`` or any subcommand's arguments load neither
+    numpy nor matplotlib, MuJoCo, Dask, SciPy, FMPy or numba."""
+    proc = fresh(LOADED_AFTER.format(argv=COMMAND_LINES, heavy=HEAVY))
+    assert proc.returncode == 0, proc.stderr
+    found = json.loads(proc.stdout)
+    assert list(found) == [" ".join(a) for a in COMMAND_LINES]
+    assert found == {k: [] for k in found}
+
+
+def test_a_simulation_loads_no_cluster_fmi_or_numba_module_and_plots_in_the_child(tmp_path):
+    """``simulate`` (cut short) through ``harness.cli.main``: its process loads no Dask,
+    distributed, SciPy, FMPy or numba, nor GLFW (MUJOCO_GL=disable); on Linux not even
+    matplotlib (the forked child draws the track plot), which is written all the same."""
+    code = (f"import json, sys\nfrom harness import cli\n"
+            f"rc = cli.main(['simulate', 'WC', '--stop-time', '0.05', '--quiet', "
+            f"'--out', {str(tmp_path)!r}])\n"
+            f"print(json.dumps([rc, sorted({{m.split('.')[0] for m in sys.modules}})]))")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env={**env, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    rc, loaded = json.loads(proc.stdout.splitlines()[-1])
+    assert rc == 0
+    assert {"numpy", "mujoco", "ski_fmu"} <= set(loaded)
+    assert set(loaded) & set(NOT_SIMULATE + ("glfw",)) == set()
+    if sys.platform.startswith("linux"):
+        assert "matplotlib" not in loaded
+    assert (tmp_path / "track_WC_hypoplastic.png").stat().st_size > 10_000
+
+
+def _track():
+    """What plot_track reads of a result: a quarter circle of 20 m radius run in 4 s."""
+    a = np.linspace(0.0, np.pi / 2, 200)
+    ref = 20.0 * np.column_stack([1.0 - np.cos(a), np.sin(a)])
+    return SimpleNamespace(law="hypoplastic", ref=ref, run_time=4.0, track_length=10 * np.pi)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the child is forked on Linux only")
+def test_the_forked_plot_is_the_parents_byte_for_byte_and_its_errors_are_raised_here(tmp_path):
+    from harness.forked import ForkedModule
+    from ski_fmu.plots import plot_track
+
+    child = ForkedModule("ski_fmu.plots")
+    child.start()
+    try:
+        pid = child.pid
+        assert pid is not None and pid != os.getpid()
+        there = child.call("plot_track", [_track()], tmp_path / "child.png", title="a turn")
+        assert child.pid == pid                        # drawn by the child, which still runs
+        here = plot_track([_track()], tmp_path / "parent.png", title="a turn")
+        assert there == tmp_path / "child.png"
+        assert there.read_bytes() == here.read_bytes()
+        # an exception of the child's call is raised in the parent: a folder that is a file
+        (tmp_path / "file").write_text("")
+        with pytest.raises(OSError):
+            child.call("plot_track", [_track()], tmp_path / "file" / "x.png")
+        # a child gone: the call is made here, with the same result
+        os.kill(pid, signal.SIGKILL)
+        again = child.call("plot_track", [_track()], tmp_path / "again.png", title="a turn")
+        assert child.pid is None
+        assert again.read_bytes() == here.read_bytes()
+    finally:
+        child.close()
+    with pytest.raises(ChildProcessError):             # reaped: no zombie left behind
+        os.waitpid(pid, os.WNOHANG)
+
+
+def test_the_track_plot_of_a_result_equals_that_of_what_the_child_is_sent(tmp_path):
+    """The CLI sends the child law, ref, run_time and track_length of the result: plot_track of
+    the SimResult itself draws the same bytes."""
+    from ski_fmu.engine import EngineConfig, simulate
+    from ski_fmu.plots import plot_track
+
+    res = simulate("WC", config=EngineConfig(settle_time=0.05), stop_time=0.3, progress=False)
+    sent = pickle.loads(pickle.dumps(SimpleNamespace(law=res.law, ref=res.ref, run_time=res.run_time,
+                                                     track_length=res.track_length)))
+    a = plot_track([res], tmp_path / "res.png", title="WC")
+    b = plot_track([sent], tmp_path / "sent.png", title="WC")
+    assert a.read_bytes() == b.read_bytes()
