@@ -5,6 +5,7 @@ Errors from bad input are one line on stderr and exit status 2, never a tracebac
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -628,6 +629,10 @@ def console_main() -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(rc)
+    # The command is done. The interpreter's teardown would still search every object for
+    # reference cycles (0.1 s with numpy and MuJoCo loaded, 0.3 s with matplotlib too, measured
+    # beside other work); frozen, they are left to the process's exit. The atexit handlers run.
+    gc.freeze()
     sys.exit(rc)
 
 
