@@ -4,13 +4,11 @@ the parent, byte for byte."""
 import json
 import os
 import pickle
-import signal
 import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,41 +73,56 @@ def test_a_simulation_loads_no_cluster_fmi_or_numba_module_and_plots_in_the_chil
     assert (tmp_path / "track_WC_hypoplastic.png").stat().st_size > 10_000
 
 
-def _track():
-    """What plot_track reads of a result: a quarter circle of 20 m radius run in 4 s."""
-    a = np.linspace(0.0, np.pi / 2, 200)
-    ref = 20.0 * np.column_stack([1.0 - np.cos(a), np.sin(a)])
-    return SimpleNamespace(law="hypoplastic", ref=ref, run_time=4.0, track_length=10 * np.pi)
+FORKED_PLOTS = """
+import json, os, signal, sys
+from pathlib import Path
+from harness.forked import ForkedModule
+child = ForkedModule("ski_fmu.plots")
+child.start()                                  # as the CLI does: before numpy is imported
+import numpy as np
+from types import SimpleNamespace
+a = np.linspace(0.0, np.pi / 2, 200)           # a quarter circle of 20 m radius run in 4 s
+track = SimpleNamespace(law="hypoplastic", ref=20.0 * np.column_stack([1.0 - np.cos(a), np.sin(a)]),
+                        run_time=4.0, track_length=10 * np.pi)
+out = Path(sys.argv[1])
+pid = child.pid
+there = child.call("plot_track", [track], out / "child.png", title="a turn")
+alive = child.pid == pid and "matplotlib" not in sys.modules   # drawn there
+from ski_fmu.plots import plot_track
+here = plot_track([track], out / "parent.png", title="a turn")
+(out / "file").write_text("")
+try:                                           # the child's exception, raised here
+    child.call("plot_track", [track], out / "file" / "x.png")
+    error = None
+except OSError as exc:
+    error = type(exc).__name__
+os.kill(pid, signal.SIGKILL)                   # the child gone: the call is made here
+again = child.call("plot_track", [track], out / "again.png", title="a turn")
+after_kill = child.pid
+child.close()
+try:
+    os.waitpid(pid, os.WNOHANG)
+    reaped = False
+except ChildProcessError:
+    reaped = True
+print(json.dumps({"pid": pid, "me": os.getpid(), "there": str(there), "alive": alive,
+                  "error": error, "after_kill": after_kill, "reaped": reaped,
+                  "files": [str(p) for p in (there, here, again)]}))
+"""
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the child is forked on Linux only")
 def test_the_forked_plot_is_the_parents_byte_for_byte_and_its_errors_are_raised_here(tmp_path):
-    from harness.forked import ForkedModule
-    from ski_fmu.plots import plot_track
-
-    child = ForkedModule("ski_fmu.plots")
-    child.start()
-    try:
-        pid = child.pid
-        assert pid is not None and pid != os.getpid()
-        there = child.call("plot_track", [_track()], tmp_path / "child.png", title="a turn")
-        assert child.pid == pid                        # drawn by the child, which still runs
-        here = plot_track([_track()], tmp_path / "parent.png", title="a turn")
-        assert there == tmp_path / "child.png"
-        assert there.read_bytes() == here.read_bytes()
-        # an exception of the child's call is raised in the parent: a folder that is a file
-        (tmp_path / "file").write_text("")
-        with pytest.raises(OSError):
-            child.call("plot_track", [_track()], tmp_path / "file" / "x.png")
-        # a child gone: the call is made here, with the same result
-        os.kill(pid, signal.SIGKILL)
-        again = child.call("plot_track", [_track()], tmp_path / "again.png", title="a turn")
-        assert child.pid is None
-        assert again.read_bytes() == here.read_bytes()
-    finally:
-        child.close()
-    with pytest.raises(ChildProcessError):             # reaped: no zombie left behind
-        os.waitpid(pid, os.WNOHANG)
+    proc = subprocess.run([sys.executable, "-c", FORKED_PLOTS, str(tmp_path)], capture_output=True,
+                          text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    assert got["pid"] not in (None, got["me"]) and got["alive"]
+    assert got["there"] == str(tmp_path / "child.png")
+    there, here, again = (Path(f).read_bytes() for f in got["files"])
+    assert there == here == again and len(here) > 10_000
+    assert got["error"] in ("FileExistsError", "NotADirectoryError")
+    assert got["after_kill"] is None and got["reaped"]
 
 
 def test_the_track_plot_of_a_result_equals_that_of_what_the_child_is_sent(tmp_path):
