@@ -76,7 +76,8 @@
  * the same rule: 0 for a zero sum, the deepest sub-segment's for the depth. On a flat base
  * (sin beta = 0) the derivative is that of the inclined formula's limit (the load formulas have
  * no switch and no cancellation there; the edge depth has a kink, the lower edge changing
- * sides, and the branch taken is that of the +y_s edge). A non-finite direction gives non-finite derivatives. The sub-segment detail has no tangent
+ * sides, and the branch taken is that of the +y_s edge). A non-finite direction gives
+ * non-finite derivatives. The sub-segment detail has no tangent
  * (out_dot->sub must be NULL); out, out->sub as for skc_evaluate (the same numbers, bit for
  * bit). The model holds the tangent's work rows too (skc_model_size counts them).
  * Cost: a direction's pose part (pos, quat) takes the tangent passes, in blocks of 4 directions

@@ -531,12 +531,13 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
          * ends inside the width), which needs sin(beta) > 0; elsewhere the quotient is
          * selected away and the divisor only has to be finite */
         const double sb_div = sb > 0.0 ? sb : 1.0;
+        /* one division for the quotients by sin(beta) below (a product each, then) */
+        const double inv_sbd = 1.0 / sb_div;
 #ifdef SKC_TANGENT
         const double sb_keep = sb_raw > 1.0 ? 0.0 : 1.0;
         const double snow = eb > 0.0 ? 1.0 : 0.0;
-        /* 1 / cos(beta), 1 / sin(beta) and 1 / I, once for all directions */
+        /* 1 / cos(beta) and 1 / I, once for all directions */
         const double inv_cb = cb > 0.0 ? 1.0 / cb : 0.0;
-        const double inv_sbd = 1.0 / sb_div;
         double r_I, part_f;
 #endif
         const double w = g_width[j], L = g_len[j];
@@ -593,7 +594,7 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
          * cancellation on a nearly flat base.) Then Fp = H cos(beta) L I, and the centre of
          * pressure is J / I from the lower edge. */
         u_lo = partial ? 0.0 : eb - w * sb;
-        sig_max = partial ? eb / sb_div : w;
+        sig_max = partial ? eb * inv_sbd : w;
 #ifdef SKC_TANGENT
         part_f = partial ? 1.0 : 0.0;
 #endif
@@ -609,8 +610,8 @@ static SKC_INLINE void SKC_KNAME(loads)(const kernel_constants *kc, const int ra
             const double n2 = eb - u2, n1 = eb - u1;
             const int in2 = (n2 > 0.0) & (n2 < sig_max * sb);
             const int in1 = (n1 > 0.0) & (n1 < sig_max * sb);
-            const double s2 = in2 ? n2 / sb_div : (n2 > 0.0 ? sig_max : 0.0);
-            const double s1 = in1 ? n1 / sb_div : (n1 > 0.0 ? sig_max : 0.0);
+            const double s2 = in2 ? n2 * inv_sbd : (n2 > 0.0 ? sig_max : 0.0);
+            const double s1 = in1 ? n1 * inv_sbd : (n1 > 0.0 ? sig_max : 0.0);
             const double uB = in2 ? u2 : (n2 > 0.0 ? u_lo : eb);
             const double uC = in1 ? u1 : (n1 > 0.0 ? u_lo : eb);
             /* p~ at the ends of piece A [0, s2] (p~ = u) and piece B [s2, s1] (the ramp, 0 at
@@ -953,30 +954,41 @@ static SKC_INLINE void SKC_KNAME(sums)(int n_sub, size_t stride, const double *w
 }
 
 /* The detail rows of one ski, sub[j][SKC_F_*], from the work rows */
-static void SKC_KNAME(detail)(size_t n_j, size_t stride, const double *work, double *sub)
+static SKC_HOT void SKC_KNAME(detail)(size_t n_j, size_t stride, const double *restrict work,
+                                      double *restrict sub)
 {
+    /* each row a pointer of its own, hoisted, and restrict: the stores into sub cannot change
+     * them, so the loads of a row need not wait for the stores of the one before */
+    const double *restrict eb = work + S_EB * stride, *restrict emax = work + S_EMAX * stride;
+    const double *restrict D = work + S_D * stride, *restrict sbr = work + W_SIN_BETA * stride;
+    const double *restrict fn = work + S_FN * stride, *restrict vl = work + S_VL * stride;
+    const double *restrict sx = work + S_SX * stride, *restrict sy = work + S_SY * stride;
+    const double *restrict fx = work + S_FFX * stride, *restrict fy = work + S_FFY * stride;
+    const double *restrict qx = work + S_QX * stride, *restrict qy = work + S_QY * stride;
+    const double *restrict qz = work + S_QZ * stride, *restrict ex = work + W_EX * stride;
+    const double *restrict ey = work + W_EY * stride, *restrict ez = work + W_EZ * stride;
     size_t j;
     for (j = 0; j < n_j; j++) {
-        double *row = sub + j * SKC_N_FIELDS;
-        const double sb = work[W_SIN_BETA * stride + j];
-        row[SKC_F_EDGE_DEPTH] = work[S_EB * stride + j];
-        row[SKC_F_E_MAX] = work[S_EMAX * stride + j];
-        row[SKC_F_UNLOADING] = work[S_D * stride + j] > 0.0 ? 1.0 : 0.0;
+        double *restrict row = sub + j * SKC_N_FIELDS;
+        const double sb = sbr[j];
+        row[SKC_F_EDGE_DEPTH] = eb[j];
+        row[SKC_F_E_MAX] = emax[j];
+        row[SKC_F_UNLOADING] = D[j] > 0.0 ? 1.0 : 0.0;
         row[SKC_F_SIN_BETA] = sb > 1.0 ? 1.0 : sb;
-        row[SKC_F_NORMAL] = work[S_FN * stride + j];
-        row[SKC_F_V_LAT] = work[S_VL * stride + j];
-        row[SKC_F_SHEAR] = work[S_SX * stride + j];
-        row[SKC_F_SHEAR + 1] = work[S_SY * stride + j];
+        row[SKC_F_NORMAL] = fn[j];
+        row[SKC_F_V_LAT] = vl[j];
+        row[SKC_F_SHEAR] = sx[j];
+        row[SKC_F_SHEAR + 1] = sy[j];
         row[SKC_F_SHEAR + 2] = 0.0;
-        row[SKC_F_FRICTION] = work[S_FFX * stride + j];
-        row[SKC_F_FRICTION + 1] = work[S_FFY * stride + j];
+        row[SKC_F_FRICTION] = fx[j];
+        row[SKC_F_FRICTION + 1] = fy[j];
         row[SKC_F_FRICTION + 2] = 0.0;
-        row[SKC_F_POINT] = work[S_QX * stride + j];
-        row[SKC_F_POINT + 1] = work[S_QY * stride + j];
-        row[SKC_F_POINT + 2] = work[S_QZ * stride + j];
-        row[SKC_F_EDGE_POINT] = work[W_EX * stride + j];
-        row[SKC_F_EDGE_POINT + 1] = work[W_EY * stride + j];
-        row[SKC_F_EDGE_POINT + 2] = work[W_EZ * stride + j];
+        row[SKC_F_POINT] = qx[j];
+        row[SKC_F_POINT + 1] = qy[j];
+        row[SKC_F_POINT + 2] = qz[j];
+        row[SKC_F_EDGE_POINT] = ex[j];
+        row[SKC_F_EDGE_POINT + 1] = ey[j];
+        row[SKC_F_EDGE_POINT + 2] = ez[j];
     }
 }
 
