@@ -9,9 +9,15 @@ untouched); the parent then sends the function's name and arguments through a pi
 the child calls it and sends back its value or its exception. The same function draws the same
 figure: the files are the same bytes as when it runs in the parent.
 
-Where there is no fork (only Linux is used: it forks a single-threaded interpreter here) or the
-child is gone (its import failed, it was killed), :meth:`ForkedModule.call` calls the function in
-this process instead, as without a child: the same value, the same exception.
+Where there is no fork (only Linux is used: it forks a single-threaded interpreter here), no
+second CPU to run the child on, or the child is gone (its import failed, it was killed),
+:meth:`ForkedModule.call` calls the function in this process instead, as without a child: the
+same value, the same exception.
+
+The child shares the machine with the parent: on a machine whose cores are all busy with other
+work it takes CPU from the parent (the engine's ``wall_time_s`` grows with it) and costs its own
+numpy import, 0.1 s of CPU, for little gain; on a machine with a free core it hides matplotlib's
+import behind the engine.
 """
 from __future__ import annotations
 
@@ -33,8 +39,9 @@ class ForkedModule:
 
     def start(self) -> None:
         """Fork the child, which imports the module and waits for calls. Nothing happens off
-        Linux or when a child runs already."""
-        if self.pid is not None or not sys.platform.startswith("linux"):
+        Linux, with a single usable CPU, or when a child runs already."""
+        if (self.pid is not None or not sys.platform.startswith("linux")
+                or len(os.sched_getaffinity(0)) < 2):
             return
         sys.stdout.flush()
         sys.stderr.flush()

@@ -12,6 +12,8 @@ from types import SimpleNamespace
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# where harness.forked forks its child: Linux with a second usable CPU
+FORKS = sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1
 # what parsing any command line must not load (the parser needs only argparse)
 HEAVY = ("numpy", "matplotlib", "mujoco", "glfw", "dask", "distributed", "scipy", "fmpy", "numba")
 # what a simulation never uses
@@ -54,8 +56,8 @@ def test_parsing_any_command_line_loads_no_heavy_module():
 
 def test_a_simulation_loads_no_cluster_fmi_or_numba_module_and_plots_in_the_child(tmp_path):
     """``simulate`` (cut short) through ``harness.cli.main``: its process loads no Dask,
-    distributed, SciPy, FMPy or numba, nor GLFW (MUJOCO_GL=disable); on Linux not even
-    matplotlib (the forked child draws the track plot), which is written all the same."""
+    distributed, SciPy, FMPy or numba, nor GLFW (MUJOCO_GL=disable); where the child is forked
+    not even matplotlib (the child draws the track plot), which is written all the same."""
     code = (f"import json, sys\nfrom harness import cli\n"
             f"rc = cli.main(['simulate', 'WC', '--stop-time', '0.05', '--quiet', "
             f"'--out', {str(tmp_path)!r}])\n"
@@ -68,7 +70,7 @@ def test_a_simulation_loads_no_cluster_fmi_or_numba_module_and_plots_in_the_chil
     assert rc == 0
     assert {"numpy", "mujoco", "ski_fmu"} <= set(loaded)
     assert set(loaded) & set(NOT_SIMULATE + ("glfw",)) == set()
-    if sys.platform.startswith("linux"):
+    if FORKS:
         assert "matplotlib" not in loaded
     assert (tmp_path / "track_WC_hypoplastic.png").stat().st_size > 10_000
 
@@ -111,7 +113,7 @@ print(json.dumps({"pid": pid, "me": os.getpid(), "there": str(there), "alive": a
 """
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the child is forked on Linux only")
+@pytest.mark.skipif(not FORKS, reason="the child is forked on Linux with 2 CPUs or more only")
 def test_the_forked_plot_is_the_parents_byte_for_byte_and_its_errors_are_raised_here(tmp_path):
     proc = subprocess.run([sys.executable, "-c", FORKED_PLOTS, str(tmp_path)], capture_output=True,
                           text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
