@@ -10,7 +10,6 @@ import json
 import os
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 
 class UserError(Exception):
@@ -71,19 +70,6 @@ def _check_uncertainty(n: int) -> None:
 
 
 def _cmd_simulate(args) -> int:
-    # the track plot's module (matplotlib) imported by a child process while this one imports
-    # the engine and simulates, forked before anything heavy is loaded (harness.forked)
-    from harness.forked import ForkedModule
-    plots = ForkedModule("ski_fmu.plots")
-    if args.out and args.uncertainty is None:          # (the band's pool takes the cores)
-        plots.start()
-    try:
-        return _simulate(args, plots)
-    finally:
-        plots.close()
-
-
-def _simulate(args, plots) -> int:
     from ski_fmu.engine import EngineConfig, simulate
     from ski_fmu.runs import load_run
 
@@ -161,10 +147,8 @@ def _simulate(args, plots) -> int:
         from harness.sweep import strict_json
         Path(args.json).write_text(json.dumps(strict_json(out)))
     if args.out:
-        # what plot_track reads of a result: the child needs no engine to unpickle it
-        track = SimpleNamespace(law=res.law, ref=res.ref, run_time=res.run_time,
-                                track_length=res.track_length)
-        png = plots.call("plot_track", [track], Path(args.out) / f"track_{run.name}_{args.law}.png",
+        from ski_fmu.plots import plot_track       # matplotlib: only where a plot is written
+        png = plot_track([res], Path(args.out) / f"track_{run.name}_{args.law}.png",
                          title=f"{run.name}, {args.law} (slope frame)")
         print(f"  track plot: {png}")
         if args.schedule and args.via == "engine":
