@@ -36,7 +36,7 @@ TANGENT_RTOL = 1e-4                 # tangent against the FD, relative to the qu
 # a direction of unit-normal components, up to ~4) move an edge by up to ~5e-6 m
 TIE_ABS = 1e-5
 # sin(beta) below which the steps may flip the lower edge to the other side (rotations of ~1e-6)
-NEAR_FLAT = 1e-5
+NEAR_FLAT = 1e-6
 MIN_FRACTION = 0.97                 # of the output values compared, per part
 
 
@@ -93,16 +93,16 @@ def fd_compare(model, pose, part, d):
     smooth = (np.abs(c1 - c2) <= SMOOTH_RTOL * ref) & (np.abs(fw - bw) <= KINK_RTOL * ref)
     # Richardson: (4 c(h/2) - c(h)) / 3 is the derivative to O(h^4)
     rich = (4.0 * c2 - c1) / 3.0
-    return t, rich, smooth, np.abs(t - rich) / scale, depth_ties(model, res)
+    return t, rich, smooth, np.abs(t - rich) / scale, not_compared(model, res)
 
 
-def depth_ties(model, res):
+def not_compared(model, res):
     """Outputs at a tie of a maximum, where they are not differentiable (the tangent takes one
     side, a central difference whose steps cross the tie something else): the depth of a
     segment whose deepest edge is reached by more than one sub-segment to within TIE_ABS (a
     flat, straight segment: all of them), and, for the hypoplastic law, every output of a
     segment with a sub-segment in the snow as deep as the deepest edge in front of it to
-    within TIE_REL (the frontal maximum of Eq. 4: loading on one side, unloading on the
+    within TIE_ABS (the frontal maximum of Eq. 4: loading on one side, unloading on the
     other). And every output of a segment with a sub-segment in the snow on a base flatter than
     NEAR_FLAT: there the steps may move the lower edge to the other side, and the edge depth
     (which the shear of Eq. 6 takes, and the segment's depth) has a kink at sin(beta) = 0.
