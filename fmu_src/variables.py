@@ -1,13 +1,11 @@
 """The FMU variable contract (DESIGN.md section 6): ONE table for every FMU.
 
-The adapters register their variables from here, the container and SSP builders connect them from
-here, the C guard is generated from here and the tests check against it. Naming is FMI 2.0
+The native FMUs' C tables and model descriptions are generated from here (fmu_src/native/build.py),
+the container and SSP builders connect them from here and the tests check against it. Naming is FMI 2.0
 ``structured``: k = 1 (left), 2 (right), i = 0..18.
 
-Value references are the positions in each FMU's list (pythonfmu numbers variables 0, 1, 2, ... in
-registration order, and the adapters register exactly this list in this order; the native contact
-FMU's generator, fmu_src/native/build.py, writes its modelDescription.xml files and its C table
-from the same list).
+Value references are the positions in each FMU's list (the generator, fmu_src/native/build.py,
+writes each FMU's modelDescription.xml files and its C table from the same list).
 """
 from __future__ import annotations
 
@@ -31,7 +29,7 @@ class Var:
     description: str = ""
     min: float | None = None   # inclusive bound (Real/Integer); checked at fmi2Set*
     max: float | None = None
-    min_exclusive: bool = False   # H > 0 etc.: the guard refuses the bound itself
+    min_exclusive: bool = False   # H > 0 etc.: the FMU refuses the bound itself
     declared_type: str | None = None   # Enumeration type name
 
     @property
@@ -105,15 +103,18 @@ def default_contact_pose():
 
 
 def load_variables(causality: str) -> list[Var]:
-    """Snow forces and torques on the segments (S frame, torque about the segment origin)."""
+    """Snow forces and torques on the segments (S frame, torque about the segment origin); as
+    inputs they start at 0 (FMI 2.0: an input has a start value)."""
     out = []
+    start = 0.0 if causality == "input" else None
     for k in (1, 2):
         for i in range(N_SEG):
             s = _seg(k, i)
-            out += [Var(f"{s}.force.{c}", "Real", causality, "continuous", unit="N",
+            out += [Var(f"{s}.force.{c}", "Real", causality, "continuous", start=start, unit="N",
                         description="snow force on the segment in S") for c in XYZ]
-            out += [Var(f"{s}.torque.{c}", "Real", causality, "continuous", unit="N.m",
-                        description="snow torque on the segment about its origin, in S") for c in XYZ]
+            out += [Var(f"{s}.torque.{c}", "Real", causality, "continuous", start=start,
+                        unit="N.m", description="snow torque on the segment about its origin, "
+                        "in S") for c in XYZ]
     return out
 
 

@@ -249,17 +249,43 @@ def shipped_skis() -> dict[str, Path]:
     return {p.stem: p for p in sorted(root.glob("*.json"))}
 
 
-def generate_table(variables) -> tuple[str, str]:
-    """(variables.h, variables.c) of the variable table, with the instantiation token (a hash
-    of the table: a new table is a new token)."""
+def snow_macros() -> list[str]:
+    """The contact parameters an FMU does not expose, as C macros: ski_fmu.contact's values."""
     from ski_fmu.contact import STEP_WIDTH, Snow
-    sl = slots(variables)
+    return ["/* the contact parameters the FMU does not expose: ski_fmu.contact's values */",
+            f"#define V_MU {_c_double(Snow.__dataclass_fields__['v_mu'].default)}"
+            "             /* m/s, Snow.v_mu: smooth friction crossing */",
+            f"#define STEP_WIDTH {_c_double(STEP_WIDTH)}"
+            "        /* m, ski_fmu.contact.STEP_WIDTH (the hardness step is off) */"]
+
+
+def contact_macros(variables, sl) -> list[str]:
+    """The contact FMU's macros beyond the named variables: where the kernel's arrays sit."""
     off = _kernel_offsets(V.N_SKIS, V.N_SEG)
-    n_real = max([s + 1 for s, v in zip(sl, variables) if v.type == "Real"] + [off["end"]])
-    n_int = sum(v.type in ("Integer", "Enumeration") for v in variables)
-    n_str = sum(v.type == "String" for v in variables)
-    named = [(vr, v) for vr, v in enumerate(variables) if not (SEGMENT.match(v.name)
-                                                                 or TOTAL.match(v.name))]
+    macros = ["/* where the kernel's arrays (ski_contact.h layouts) sit in ModelData.real */"]
+    macros += [f"#define SLOT_{k.upper()} {o}" for k, o in off.items() if k != "end"]
+    macros[macros.index(f"#define SLOT_SEG {off['seg']}")] += \
+        "            /* [2][19][7]: force 3, torque 3, depth */"
+    return macros + [""] + snow_macros()
+
+
+def c_identifier(name: str) -> str:
+    """A variable's name as a C identifier: sledge.pos.x -> sledge_pos_x."""
+    return _c_name(re.sub(r"[^A-Za-z0-9_]", "_", name))
+
+
+def generate_table(variables, spec=None) -> tuple[str, str]:
+    """(variables.h, variables.c) of the variable table, with the instantiation token (a hash
+    of the table: a new table is a new token). ``spec`` (an :class:`FmuSpec`, default the
+    contact FMU) gives the slots, which variables are named in C, and the FMU's own macros."""
+    spec = spec or CONTACT
+    sl = spec.slots(variables)
+    n_real = max([s + 1 for s, v in zip(sl, variables) if v.type == "Real"]
+                 + [spec.min_real_slots])
+    # at least one slot of each kind: C has no arrays of size 0 (an unused slot then)
+    n_int = max(1, sum(v.type in ("Integer", "Enumeration") for v in variables))
+    n_str = max(1, sum(v.type == "String" for v in variables))
+    named = [(vr, v) for vr, v in enumerate(variables) if spec.named(v)]
     rows, starts = [], [0.0] * n_real
     int_starts, str_starts = [0] * n_int, [""] * n_str
     for vr, (v, s) in enumerate(zip(variables, sl)):
@@ -284,13 +310,12 @@ def generate_table(variables) -> tuple[str, str]:
             else:
                 int_starts[s] = int(v.start)
     skis = list(shipped_skis())
-    macros = [f"#define SLOT_{k.upper()} {o}" for k, o in off.items() if k != "end"]
-    macros[macros.index(f"#define SLOT_SEG {off['seg']}")] += \
-        "            /* [2][19][7]: force 3, torque 3, depth */"
+    macros = ["/* where the named variables sit in ModelData.real / .ints / .strings */"]
     for vr, v in named:
         if v.causality != "independent":
-            macros.append(f"#define SLOT_{_c_name(v.name).upper()} {sl[vr]}")
-    enum = [f"    vr_{_c_name(v.name)} = {vr}," for vr, v in named]
+            macros.append(f"#define SLOT_{c_identifier(v.name).upper()} {sl[vr]}")
+    macros += ["", *spec.macros(variables, sl)]
+    enum = [f"    vr_{c_identifier(v.name)} = {vr}," for vr, v in named]
     table_c = "\n".join([
         "const VariableInfo VARIABLES[N_VARIABLES] = {", *rows, "};", "",
         "const double FLOAT64_START[N_FLOAT64_SLOTS] = {",
@@ -300,7 +325,7 @@ def generate_table(variables) -> tuple[str, str]:
         + ", ".join(map(_c_string, str_starts)) + "};", "",
         "const char *const SHIPPED_SKIS[N_SHIPPED_SKIS] = {" + ", ".join(map(_c_string, skis))
         + "};", ""])
-    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "ski-fmu/" + MODEL_IDENTIFIER + "/"
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "ski-fmu/" + spec.identifier + "/"
                                  + hashlib.sha256(table_c.encode()).hexdigest())) + "}"
     header = "\n".join([
         "/*",
@@ -311,20 +336,15 @@ def generate_table(variables) -> tuple[str, str]:
         "#ifndef VARIABLES_H", "#define VARIABLES_H", "",
         f'#define INSTANTIATION_TOKEN "{token}"', "",
         f"#define N_VARIABLES {len(variables)}",
+        "/* FMI 2.0 declares no independent variable (the table's last, if any) */",
+        f"#define N_FMI2_VARIABLES {len(fmi_variables(variables, 2))}",
         f"#define N_FLOAT64_SLOTS {n_real}",
         f"#define N_INT_SLOTS {n_int}",
         f"#define N_STRING_SLOTS {n_str}",
         f"#define N_SHIPPED_SKIS {len(skis)}", "",
-        "/* where the kernel's arrays (ski_contact.h layouts) and the named variables sit in",
-        " * ModelData.real / .ints / .strings */",
         *macros, "",
-        "/* the contact parameters the FMU does not expose: ski_fmu.contact's values */",
-        f"#define V_MU {_c_double(Snow.__dataclass_fields__['v_mu'].default)}"
-        "             /* m/s, Snow.v_mu: smooth friction crossing */",
-        f"#define STEP_WIDTH {_c_double(STEP_WIDTH)}"
-        "        /* m, ski_fmu.contact.STEP_WIDTH (the hardness step is off) */", "",
-        "/* value references of the named variables; ski[k].seg[i].* and ski[k].F* are found in",
-        " * VARIABLES by their slots */",
+        "/* value references of the named variables (the others, ski[k].seg[i].* and the like,",
+        " * are found in VARIABLES by their slots) */",
         "typedef enum {", *enum, "    vr_end_of_named_variables", "} ValueReference;", "",
         "#endif /* VARIABLES_H */", ""])
     source = "\n".join([
@@ -387,9 +407,9 @@ def output_dependencies(variables) -> dict[int, list[int]]:
 
 # ------------------------------------------------------------------------ modelDescription
 
-def _capabilities(fmi_version: int) -> dict[str, str]:
-    derivatives = "true" if "PROVIDES_DIRECTIONAL_DERIVATIVE" in CONFIG else "false"
-    common = {"modelIdentifier": MODEL_IDENTIFIER, "needsExecutionTool": "false",
+def _capabilities(fmi_version: int, spec) -> dict[str, str]:
+    derivatives = "true" if "PROVIDES_DIRECTIONAL_DERIVATIVE" in spec.config else "false"
+    common = {"modelIdentifier": spec.identifier, "needsExecutionTool": "false",
               "canBeInstantiatedOnlyOncePerProcess": "false"}
     if fmi_version == 2:
         common.update(canNotUseMemoryManagementFunctions="false", canGetAndSetFMUstate="true",
@@ -458,14 +478,16 @@ def fmi_variables(variables, fmi_version: int):
     return [v for v in variables if v.causality != "independent"]
 
 
-def model_description(variables, fmi_version: int, token: str) -> bytes:
-    """modelDescription.xml of FMI version 2 or 3 from the variable table."""
+def model_description(variables, fmi_version: int, token: str, spec=None) -> bytes:
+    """modelDescription.xml of FMI version 2 or 3 from the variable table (``spec``: the FMU,
+    default the contact FMU)."""
+    spec = spec or CONTACT
     variables = fmi_variables(variables, fmi_version)
     root = ET.Element("fmiModelDescription")
     root.set("fmiVersion", "2.0" if fmi_version == 2 else "3.0")
-    root.set("modelName", MODEL_IDENTIFIER)
+    root.set("modelName", spec.identifier)
     root.set("guid" if fmi_version == 2 else "instantiationToken", token)
-    root.set("description", DESCRIPTION)
+    root.set("description", spec.description)
     root.set("author", "ski-fmu developers")
     root.set("version", "0.1.0")
     root.set("license", "MIT")
@@ -474,12 +496,12 @@ def model_description(variables, fmi_version: int, token: str) -> bytes:
     if fmi_version == 2:
         root.set("numberOfEventIndicators", "0")
     for tag, macro in INTERFACES.items():
-        if macro in CONFIG:             # the interfaces config.h says the C has
-            el = ET.SubElement(root, tag, {**_capabilities(fmi_version),
+        if macro in spec.config:        # the interfaces config.h says the C has
+            el = ET.SubElement(root, tag, {**_capabilities(fmi_version, spec),
                                            **INTERFACE_ATTRIBUTES[tag, fmi_version]})
-            if fmi_version == 2:
+            if fmi_version == 2 and spec.ship_sources:
                 files = ET.SubElement(el, "SourceFiles")
-                for f in SOURCE_FILES[2]:
+                for f in spec.source_files(2):
                     ET.SubElement(files, "File", name=f)
     root.append(unit_definitions(variables))
     td = type_definitions(variables, fmi_version)
@@ -488,9 +510,9 @@ def model_description(variables, fmi_version: int, token: str) -> bytes:
     cats = ET.SubElement(root, "LogCategories")
     for name, desc in (("logStatusError", "errors (always logged, also with logging off)"),
                        ("logStatusWarning", "warnings"),
-                       ("logEvents", "what the FMU does: skis read")):
+                       ("logEvents", spec.log_events)):
         ET.SubElement(cats, "Category", name=name, description=desc)
-    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="1.0",
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=repr(spec.stop_time),
                   stepSize=repr(DEFAULT_STEP))
     mv = ET.SubElement(root, "ModelVariables")
     for vr, v in enumerate(variables):
@@ -506,12 +528,8 @@ def model_description(variables, fmi_version: int, token: str) -> bytes:
             if v.type == "String" and v.start is not None:
                 ET.SubElement(el, "Start", value=str(v.start))
     ms = ET.SubElement(root, "ModelStructure")
-    ms.append(ET.Comment(" force/torque of ski[k].seg[i]: pos, quat of ski[k].seg[0..i+1] (the "
-                         "hypoplastic frontal maximum looks at every segment in front; with "
-                         "memory = 1 only seg[i-1..i+1] are used: the union of both is declared), "
-                         "vel, omega of ski[k].seg[i]; depth: pos, quat of seg[i-1..i+1]; Fn, Fs, "
-                         "Ff: all inputs of the ski "))
-    deps = output_dependencies(variables)
+    ms.append(ET.Comment(spec.structure_comment))
+    deps = spec.dependencies(variables)
     if fmi_version == 2:
         outs = ET.SubElement(ms, "Outputs")
         for vr, d in deps.items():
@@ -534,15 +552,16 @@ C_SOURCES = ["cosimulation.c", "model.c", "variables.c", "ski_json.c", "ski_cont
 SOURCE_FILES = {v: [f"fmi{v}Functions.c", *C_SOURCES] for v in (2, 3)}
 
 
-def build_description() -> bytes:
+def build_description(spec=None) -> bytes:
     """sources/buildDescription.xml (FMI 3.0): ONE SourceFileSet (FMPy's source build reads only
     the first); no preprocessor definitions are needed (each FMI version has its own
     fmiNFunctions.c, and the functions carry no prefix unless the importer defines one)."""
+    spec = spec or CONTACT
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
-    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=MODEL_IDENTIFIER,
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec.identifier,
                        description="C99, libc and libm only")
     fs = ET.SubElement(bc, "SourceFileSet", language="C99")
-    for f in SOURCE_FILES[3]:
+    for f in spec.source_files(3):
         ET.SubElement(fs, "SourceFile", name=f)
     ET.SubElement(bc, "Library", name="m", external="true",
                   description="the C math library (part of the C library on Windows and macOS)")
@@ -589,10 +608,12 @@ def _run(cmd, cwd: Path, what: str, env=None) -> str:
     return res.stdout
 
 
-def _object(sources: Path, name: str, target: Target = NATIVE) -> bytes:
+def _object(sources: Path, name: str, target: Target = NATIVE, extra=()) -> bytes:
     """The object file of sources/``name`` for ``target`` (compiled in sources/, so that the
-    binary names its files as the FMU lists them, wherever it was built)."""
+    binary names its files as the FMU lists them, wherever it was built); ``extra``: more
+    compiler flags (an FMU's include folders)."""
     cc, flags, _, _ = _toolchain(target)
+    flags = [*flags, *extra]
     deps = _run([*cc, *flags, "-MM", name], sources, f"listing the includes of {name}")
     files = sorted(set(deps.replace("\\\n", " ").split(":", 1)[1].split()))
     key = hashlib.sha256("\0".join([*cc, *flags]).encode())
@@ -607,18 +628,21 @@ def _object(sources: Path, name: str, target: Target = NATIVE) -> bytes:
     return _OBJECTS[key]
 
 
-def compile_binary(sources: Path, out: Path, fmi_version: int, target: Target = NATIVE) -> Path:
+def compile_binary(sources: Path, out: Path, fmi_version: int, target: Target = NATIVE,
+                   spec=None) -> Path:
     """Compile the FMU's sources/ (exactly the files the FMU lists) into the shared library for
     ``target``: each source to an object (``_object``), then one link, in a scratch folder and to
     the file name ``out`` has (zig writes an import library beside a DLL, and a Mach-O library
     records the path it was linked to as its install name: the name alone, not the folder)."""
+    spec = spec or CONTACT
     cc, _, link, libs = _toolchain(target)
+    libs = [*libs, *spec.libs]
     env = None if target.zig is None else {**os.environ, "SOURCE_DATE_EPOCH": "0"}
     with tempfile.TemporaryDirectory(prefix="skifmu_obj_") as tmp:
         objects = []
-        for f in SOURCE_FILES[fmi_version]:
+        for f in spec.source_files(fmi_version):
             objects.append(Path(tmp) / Path(f).with_suffix(".o").name)
-            objects[-1].write_bytes(_object(sources, f, target))
+            objects[-1].write_bytes(_object(sources, f, target, spec.cflags()))
         lib = Path(tmp) / "lib"
         lib.mkdir()
         _run([*cc, *link, "-o", Path(out).name, *(f"../{o.name}" for o in objects), *libs], lib,
@@ -635,13 +659,17 @@ def _check_platform():
                                "FMU's sources/ on other platforms")
 
 
-def stage_sources(dest: Path, fmi_version: int, header: str, source: str) -> list[Path]:
+def stage_sources(dest: Path, fmi_version: int, header: str, source: str,
+                  spec=None) -> list[Path]:
     """Write sources/ for one FMI version; returns our files (the ones the lint covers)."""
+    spec = spec or CONTACT
     dest.mkdir(parents=True)
     ours = []
-    for f in LAYER_FILES + [f"fmi{fmi_version}Functions.c"]:
+    for f in spec.layer_files + [f"fmi{fmi_version}Functions.c"]:
         ours.append(Path(shutil.copy(HERE / f, dest / f)))
-    for f in KERNEL_FILES:
+    for f in ("config.h", "model.c"):
+        ours.append(Path(shutil.copy(spec.folder / f, dest / f)))
+    for f in spec.kernel_files:
         ours.append(Path(shutil.copy(kernel_dir() / f, dest / f)))
     for name, text in zip(GENERATED, (header, source)):
         (dest / name).write_text(text, encoding="ascii")
@@ -649,7 +677,7 @@ def stage_sources(dest: Path, fmi_version: int, header: str, source: str) -> lis
     for f in FMI_HEADERS[fmi_version]:
         shutil.copy(FMI_INCLUDE / f, dest / f)
     if fmi_version == 3:
-        (dest / "buildDescription.xml").write_bytes(build_description())
+        (dest / "buildDescription.xml").write_bytes(build_description(spec))
     return ours
 
 
@@ -657,37 +685,248 @@ def build_native(out, fmi_version: int, cross: bool | None = None) -> Path:
     """Build SkiSnowContact.fmu (fmi_version 2) or SkiSnowContact3.fmu (3) into ``out``, with
     the binaries of every platform in ``TARGETS`` the version names if ``cross`` (default: if
     zig is installed), else of linux x86-64 alone."""
-    if fmi_version not in FMU_NAMES:
-        raise NativeBuildError(f"FMI version {fmi_version!r}: use 2 or 3")
+    return build_fmu(CONTACT, out, fmi_version, cross)
+
+
+def build_fmu(spec, out, fmi_version: int, cross: bool | None = None) -> Path:
+    """Build the FMU ``spec`` (an :class:`FmuSpec`) of FMI version ``fmi_version`` into
+    ``out``: its variable table and model description, its sources, the binaries of the
+    platforms the spec takes (all of ``TARGETS`` with zig if ``cross``, default: if zig is
+    installed), its resources."""
+    if fmi_version not in spec.fmu_names:
+        raise NativeBuildError(f"{spec.identifier}: FMI version {fmi_version!r}: use one of "
+                               f"{', '.join(map(str, spec.fmu_names))}")
     _check_platform()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    variables = V.contact_variables()
-    header, source = generate_table(variables)
+    variables = spec.variables()
+    header, source = generate_table(variables, spec)
     token = re.search(r'INSTANTIATION_TOKEN "(\{[^"]+\})"', header).group(1)
     with tempfile.TemporaryDirectory(prefix="skifmu_native_") as tmp:
         root = Path(tmp) / "fmu"
-        ours = stage_sources(root / "sources", fmi_version, header, source)
+        ours = stage_sources(root / "sources", fmi_version, header, source, spec)
         problems = [p for f in ours for p in lint(f)]
         if problems:
             raise NativeBuildError("source lint: " + "; ".join(problems[:10]))
         if cross is None:
             cross = zig_available()
-        for target in TARGETS if cross else (NATIVE,):
+        for target in spec.targets if cross else (NATIVE,):
             folder = target.folder(fmi_version)
             if folder is None:
                 continue
-            binary = root / "binaries" / folder / f"{MODEL_IDENTIFIER}{target.suffix}"
+            binary = root / "binaries" / folder / f"{spec.identifier}{target.suffix}"
             binary.parent.mkdir(parents=True)
-            compile_binary(root / "sources", binary, fmi_version, target)
+            compile_binary(root / "sources", binary, fmi_version, target, spec)
+            spec.bundle(binary.parent)
+        if not spec.ship_sources:
+            shutil.rmtree(root / "sources")
         (root / "modelDescription.xml").write_bytes(model_description(variables, fmi_version,
-                                                                      token))
+                                                                      token, spec))
         (root / "resources").mkdir()
-        for name, path in shipped_skis().items():
-            shutil.copy(path, root / "resources" / f"{name}.json")
-        fmu = out / FMU_NAMES[fmi_version]
+        spec.resources(root / "resources")
+        fmu = out / spec.fmu_names[fmi_version]
         with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
             for f in sorted(root.rglob("*")):
                 if f.is_file():
                     z.write(f, f.relative_to(root).as_posix())
     return fmu
+
+
+# ------------------------------------------------------------------------------ the FMUs
+
+def _no_bundle(folder: Path) -> None:
+    """An FMU whose binary needs nothing beside it."""
+
+
+def _contact_resources(resources: Path) -> None:
+    for name, path in shipped_skis().items():
+        shutil.copy(path, resources / f"{name}.json")
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One native FMU built from fmu_src/native: its identifier and the folder of its own
+    config.h and model.c (the shared plumbing is LAYER_FILES' model.h, wrapper.h,
+    cosimulation.c and the version files), its variable table, what its sources hold and how
+    its binaries are linked, its model description's words, its resources."""
+    identifier: str
+    folder: Path
+    variables: object                      # () -> list[Var]
+    fmu_names: dict                        # FMI version -> file name
+    description: str
+    layer_files: list                      # shared files of this folder (besides config.h, model.c)
+    kernel_files: list                     # files of ski_fmu/csrc
+    c_sources: list                        # compiled, besides fmiNFunctions.c
+    slots: object                          # (variables) -> [slot]
+    named: object                          # (Var) -> bool: named in C (SLOT_*, vr_*)
+    macros: object                         # (variables, slots) -> [C lines]
+    dependencies: object                   # (variables) -> {output vr: [input vr]}
+    structure_comment: str
+    resources: object                      # (resources folder) -> None
+    log_events: str
+    min_real_slots: int = 0
+    targets: tuple = TARGETS
+    ship_sources: bool = True
+    libs: tuple = ()
+    bundle: object = _no_bundle            # (binary folder) -> None: what the binary loads
+    stop_time: float = 1.0
+    include: tuple = ()                    # folders given to the compiler with -isystem
+
+    @property
+    def config(self) -> dict:
+        return c_defines(self.folder / "config.h")
+
+    def source_files(self, fmi_version: int) -> list[str]:
+        return [f"fmi{fmi_version}Functions.c", *self.c_sources]
+
+    def cflags(self) -> list[str]:
+        return [f for d in self.include for f in ("-isystem", str(d))]
+
+
+CONTACT = FmuSpec(
+    identifier=MODEL_IDENTIFIER, folder=HERE, variables=V.contact_variables,
+    fmu_names=FMU_NAMES, description=DESCRIPTION,
+    layer_files=["model.h", "wrapper.h", "cosimulation.c", "ski_json.h", "ski_json.c"],
+    kernel_files=KERNEL_FILES, c_sources=C_SOURCES, slots=slots,
+    named=lambda v: not (SEGMENT.match(v.name) or TOTAL.match(v.name)),
+    macros=contact_macros, dependencies=output_dependencies,
+    structure_comment=(" force/torque of ski[k].seg[i]: pos, quat of ski[k].seg[0..i+1] (the "
+                       "hypoplastic frontal maximum looks at every segment in front; with "
+                       "memory = 1 only seg[i-1..i+1] are used: the union of both is declared), "
+                       "vel, omega of ski[k].seg[i]; depth: pos, quat of seg[i-1..i+1]; Fn, Fs, "
+                       "Ff: all inputs of the ski "),
+    resources=_contact_resources, log_events="what the FMU does: skis read",
+    min_real_slots=_kernel_offsets(V.N_SKIS, V.N_SEG)["end"])
+
+
+# ------------------------------------------------------------------------ the Sledge FMU
+
+SLEDGE_FOLDER = HERE / "sledge"
+SLEDGE_DESCRIPTION = (
+    "The paper's rigid sledge on two segmented skis (MuJoCo, native C: the engine's own step): "
+    "snow forces in, segment poses and velocities out, slope frame S; the reference point is "
+    "the right ski's seg[10]; with actuated = 1 servos follow the skier actions edge_angle_deg "
+    "and lean_m. The multibody models of the configurations in resources/configurations.txt "
+    "are built in; linux x86-64 only (MuJoCo's C library is bundled)")
+
+
+def mujoco_files() -> tuple[Path, Path, list[Path]]:
+    """(MuJoCo's include folder, its C library, its licence files) from the installed mujoco
+    wheel: the Sledge FMU is compiled against those headers and carries that library."""
+    import mujoco
+    here = Path(mujoco.__file__).resolve().parent
+    libs = sorted(here.glob("libmujoco.so.*"))
+    include = here / "include"
+    if not libs or not (include / "mujoco" / "mujoco.h").is_file():
+        raise NativeBuildError(f"MuJoCo's C library or headers not found in {here}: the Sledge "
+                               "FMU is built against the mujoco wheel's")
+    dist = [p for p in here.parent.glob("mujoco-*.dist-info")
+            if p.name.startswith(f"mujoco-{mujoco.__version__}")]
+    licences = sorted(p for d in dist for p in d.rglob("*") if p.is_file()
+                      and p.name.upper().startswith(("LICENSE", "LICENCE")))
+    if not licences:
+        raise NativeBuildError(f"MuJoCo's licence not found beside {here}: the Sledge FMU "
+                               "bundles MuJoCo only with its licence")
+    return include, libs[-1], licences
+
+
+def _mujoco_bundle(folder: Path) -> None:
+    _, lib, licences = mujoco_files()
+    shutil.copy(lib, folder / lib.name)
+    for f in licences:
+        shutil.copy(f, folder / f"MuJoCo-{f.name}")
+
+
+def sequential_slots(variables) -> list[int]:
+    """Each type's variables numbered in table order: the loads, poses and the run's outputs
+    are then contiguous Float64 runs, in ske_cosim's layouts (checked by _sledge_macros)."""
+    counters, out = {}, []
+    for v in variables:
+        kind = "Real" if v.type == "Real" else ("String" if v.type == "String" else "Int")
+        out.append(counters.get(kind, 0))
+        counters[kind] = out[-1] + 1
+    return out
+
+
+def _sledge_macros(variables, sl) -> list[str]:
+    names = {v.name: vr for vr, v in enumerate(variables)}
+    blocks = {"LOADS": ([v.name for v in V.load_variables("input")], "[2][19][6]: force, torque"),
+              "POSES": ([v.name for v in V.pose_variables("output")],
+                        "[2][19][13]: pos, quat, vel, omega"),
+              "OUTPUTS": (["sledge.pos.x", "sledge.pos.y", "sledge.pos.z", "sledge.vel.x",
+                           "sledge.vel.y", "sledge.vel.z", "track.x", "track.y", "speed",
+                           "track.length"], "[10]: ske_cosim's outputs")}
+    out = ["/* the blocks ske_cosim reads and writes in place (ski_engine.h) */"]
+    for key, (block, what) in blocks.items():
+        first = sl[names[block[0]]]
+        if [sl[names[n]] for n in block] != list(range(first, first + len(block))):
+            raise NativeBuildError(f"the Sledge's {key.lower()} are not contiguous in ModelData")
+        out.append(f"#define SLOT_{key} {first}            /* {what} */")
+    _, lib, _ = mujoco_files()
+    out += ["", *snow_macros(), "",
+            "/* MuJoCo's C library, beside this FMU's binary (bundled by ski-fmu build) */",
+            f'#define MUJOCO_LIBRARY "{lib.name}"']
+    return out
+
+
+# The Sledge's linux x86-64 binary, cross-built by zig against glibc 2.27 (MuJoCo's own floor:
+# its library needs GLIBC_2.27); gcc here would tie it to this machine's glibc 2.35 (hypot and
+# the dl functions have new symbol versions since 2.34/2.35). Without zig, gcc builds it and the
+# FMU then needs a glibc as new as the build machine's.
+SLEDGE_LINUX = Target("linux64", "x86_64-linux", "x86_64-linux-gnu.2.27", ".so")
+
+
+def sledge_spec(configs=None) -> FmuSpec:
+    """The Sledge FMU with the sledge configurations ``configs`` (``sledge_data.SledgeConfig``;
+    None: ``default_configs()``) built in."""
+    from .sledge_data import default_configs, write_configurations
+    configs = list(configs) if configs else default_configs()
+    include, _, _ = mujoco_files()
+    return FmuSpec(
+        identifier="Sledge", folder=SLEDGE_FOLDER, variables=V.sledge_variables,
+        fmu_names={2: "Sledge.fmu"}, description=SLEDGE_DESCRIPTION,
+        layer_files=["model.h", "wrapper.h", "cosimulation.c"],
+        kernel_files=[*KERNEL_FILES, "ski_engine.h", "ski_engine.c"],
+        c_sources=["cosimulation.c", "model.c", "variables.c", "ski_contact.c", "ski_engine.c"],
+        slots=sequential_slots, named=lambda v: not SEGMENT.match(v.name), macros=_sledge_macros,
+        dependencies=lambda variables: {vr: [] for vr, v in enumerate(variables)
+                                        if v.causality == "output"},
+        structure_comment=" no output depends directly on an input: the loads act in the "
+                          "next step ",
+        resources=lambda folder: write_configurations(folder, configs),
+        log_events="what the FMU does: the sledge model loaded and settled",
+        targets=(SLEDGE_LINUX,), ship_sources=False, libs=("-ldl",), bundle=_mujoco_bundle,
+        stop_time=9.6, include=(include,))
+
+
+# ---------------------------------------------------------------- the SkierSchedule FMU
+
+SCHEDULE_DESCRIPTION = (
+    "Skier actions from a schedule table (t_s,edge_angle_deg,lean_m, linear between rows, held "
+    "after the last): the Sledge FMU's edge_angle_deg and lean_m inputs; native C, the table "
+    "in resources/schedule.csv or the CSV file named by the String parameter schedule")
+
+
+def schedule_spec(schedule=None) -> FmuSpec:
+    """SkierSchedule.fmu with the CSV ``schedule`` (default: the shipped S-turn) built in,
+    checked by ski_fmu.schedule.load_schedule here, at build time."""
+    from ski_fmu.schedule import load_schedule
+
+    from ..build import DEFAULT_SCHEDULE
+    src = Path(schedule or DEFAULT_SCHEDULE)
+    load_schedule(src)                      # a bad table fails the build, not the host
+
+    def resources(folder: Path) -> None:
+        shutil.copyfile(src, folder / "schedule.csv")
+
+    return FmuSpec(
+        identifier="SkierSchedule", folder=HERE / "schedule", variables=V.schedule_variables,
+        fmu_names={2: "SkierSchedule.fmu"}, description=SCHEDULE_DESCRIPTION,
+        layer_files=["model.h", "wrapper.h", "cosimulation.c"], kernel_files=[],
+        c_sources=["cosimulation.c", "model.c", "variables.c"], slots=sequential_slots,
+        named=lambda v: True, macros=lambda variables, sl: [],
+        dependencies=lambda variables: {vr: [] for vr, v in enumerate(variables)
+                                        if v.causality == "output"},
+        structure_comment=" the outputs are the table at the time: no inputs ",
+        resources=resources, log_events="what the FMU does: the table read",
+        stop_time=9.5)

@@ -216,10 +216,9 @@ ModelInstance *createModelInstance(const InstanceSetup *setup)
     comp->startTime = 0.0;
     comp->stopTime = INFINITY;
     comp->time = 0.0;
-    comp->physics.model = NULL;
-    comp->physics.size = 0;
-    comp->discrete.memory = NULL;
-    comp->discrete.size = 0;
+    /* the model's own fields (config.h): no physics and no discrete state yet */
+    memset(&comp->physics, 0, sizeof comp->physics);
+    memset(&comp->discrete, 0, sizeof comp->discrete);
     setStartValues(comp);
     return comp;
 }
@@ -564,8 +563,22 @@ Status doStep(ModelInstance *comp, const char *f, double currentCommunicationPoi
     if (!(communicationStepSize >= 0.0) || !isfinite(communicationStepSize))
         return failWith(comp, f, "communicationStepSize = %s must be finite and >= 0",
                         formatNumber(a, sizeof a, communicationStepSize));
+#ifdef MODEL_STEP
+    {
+        /* a model with dynamics of its own (config.h): its step from the inputs held; a
+         * Discard (the run diverged, or an input the model cannot follow) leaves the time at
+         * the last successful point, and like an Error only getters, the FMU state, reset,
+         * terminate and free are accepted after it (FMI 2.0 "stepFailed") */
+        const Status status = stepModel(comp, currentCommunicationPoint, communicationStepSize);
+        if (status > Warning) {
+            comp->state = ErrorState;
+            return status;
+        }
+    }
+#else
     if (hasDiscreteState(comp) ? advance(comp) != OK : outputsUpToDate(comp) > Warning)
         return Error;
+#endif
     comp->time = currentCommunicationPoint + communicationStepSize;
     return OK;
 }
@@ -715,6 +728,12 @@ Status setFMUState(ModelInstance *comp, const void *state)
     }
     STATE_FIELDS(FROM_STATE)
     memcpy(&comp->modelData, &s->modelData, sizeof(ModelData));
+#ifdef MODEL_STEP
+    if (restoredModelData(comp) != OK) {
+        comp->state = ErrorState;
+        return Error;
+    }
+#endif
     return OK;
 }
 

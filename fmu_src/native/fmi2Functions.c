@@ -109,7 +109,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     setup.resourcePath = resourcePath(fmuResourceLocation);
     setup.loggingOn = loggingOn != fmi2False;
     setup.type = fmuType == fmi2ModelExchange ? ModelExchange : CoSimulation;
-    setup.nVariables = vr_time;     /* FMI 2.0 declares no independent variable (model.h) */
+    setup.nVariables = N_FMI2_VARIABLES;    /* no independent variable in FMI 2.0 (model.h) */
     comp = createModelInstance(&setup);
     free((void *)setup.resourcePath);
     return (fmi2Component)comp;

@@ -224,6 +224,14 @@ size_t discreteStateSize(ModelInstance *comp);
 void saveDiscreteState(ModelInstance *comp, void *dest);
 Status restoreDiscreteState(ModelInstance *comp, const void *src, size_t size);
 bool validDiscreteState(void *src, size_t size);
+#ifdef MODEL_STEP
+/* a model with dynamics (config.h: MODEL_STEP): one co-simulation step of size h from time t
+ * with the inputs held; OK, Discard (the step failed; message logged) or Error */
+Status stepModel(ModelInstance *comp, double t, double h);
+/* after setFMUState restored the discrete state and copied ModelData: what the model builds
+ * from both */
+Status restoredModelData(ModelInstance *comp);
+#endif
 #ifdef PROVIDES_DIRECTIONAL_DERIVATIVE
 /* the partial derivatives of Float64 outputs (unknowns) along a direction of Float64 inputs
  * (knowns, seed); value references already checked */
