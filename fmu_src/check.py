@@ -123,17 +123,9 @@ CHECKS = {"validate": check_validate, "fmutool": check_fmutool, "lifecycle": che
 
 def check(fmu, checks=tuple(CHECKS), progress=print) -> list[str]:
     """All problems of one FMU (empty list: compliant)."""
-    from fmpy import read_model_description
     fmu = Path(fmu)
     if not fmu.is_file():
         return [f"{fmu}: no such file"]
-    try:
-        tool = read_model_description(str(fmu), validate=False).generationTool or ""
-    except Exception:             # not an FMU at all: the checks below say why
-        tool = ""
-    if not tool.endswith("(fmu_src/native)"):
-        from .pythonfmu_fix import warm_up
-        warm_up("sledge")         # a pythonfmu FMU inside: the host loads the physics first
     problems = []
     for name in checks:
         found = CHECKS[name](fmu)

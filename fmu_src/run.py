@@ -51,10 +51,8 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
     then), the sledge built at its first row."""
     from fmpy import simulate_fmu
 
-    from .pythonfmu_fix import warm_up
     from .system import schedule_start
     from .variables import snow_values
-    warm_up("sledge")                 # the host loads the physics itself, before any FMU
 
     from ski_fmu.runs import load_run
     fmu = Path(fmu or (DEFAULT_FMU if schedule is None else DEFAULT_SCHEDULE_FMU))
@@ -82,6 +80,50 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
         start["schedule"] = str(Path(schedule).resolve())
         start.update(schedule_start(table, run.edge_angle_deg))
     t_end = stop_time if stop_time is not None else 2.0 * run.run_time
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="skifmu_via_") as tmp:
+        fmu = with_sledge_config(fmu, start, schedule is not None, Path(tmp))
+        return _run_container(run, law, snow, v0, heading, fmu, start, t_end, stop_time,
+                              output_interval, None if schedule is None else table)
+
+
+def with_sledge_config(fmu: Path, start: dict, schedule: bool, scratch: Path,
+                       progress=print) -> Path:
+    """``fmu`` if the Sledge inside it was built for the configuration the start values select
+    (skis, sledge, the edge angle at initialisation, servos), else the same container built
+    again in ``scratch`` from the FMUs beside ``fmu`` (``ski-fmu build``'s folder) with a
+    Sledge that holds it (about 30 s)."""
+    from .native.sledge_data import SledgeConfig, fmu_configurations
+    want = SledgeConfig(start["ski_left"], start["ski_right"], start["sledge"],
+                        float(start["edge_angle_deg"]), bool(start.get("actuated", 0)))
+    import zipfile
+    try:
+        have = fmu_configurations(fmu)
+    except zipfile.BadZipFile:
+        raise RuntimeError(f"{fmu} is not an FMU (not a zip file)") from None
+    if want in have:
+        return fmu
+    contact = fmu.parent / "SkiSnowContact.fmu"
+    sched = fmu.parent / "SkierSchedule.fmu"
+    if not contact.is_file() or (schedule and not sched.is_file()):
+        raise ValueError(f"{fmu}'s Sledge has no model for {want} and the FMUs it was built from "
+                         "are not beside it: run ski-fmu build --sledge-config "
+                         f"{want.ski_left},{want.ski_right},{want.sledge},"
+                         f"{want.edge_angle_deg:g},{int(want.actuated)}")
+    from .build import COMM_STEP, build_component, s_turn_system
+    progress(f"{fmu.name}: its Sledge has no model for {want}; building one into {scratch} ...")
+    sledge = build_component("Sledge", scratch, sledge_configs=[*have, want])
+    if schedule:
+        from .system import build_schedule_container
+        return build_schedule_container(contact, sledge, sched, scratch / fmu.name,
+                                        **s_turn_system(COMM_STEP))
+    from .system import build_container
+    return build_container(contact, sledge, scratch / fmu.name, step=COMM_STEP)
+
+
+def _run_container(run, law, snow, v0, heading, fmu, start, t_end, stop_time, output_interval,
+                   table) -> FmuRunResult:
+    from fmpy import simulate_fmu
 
     def step_finished(time, recorder):
         if stop_time is None and recorder.rows and recorder.rows[-1][4] >= run.track_length:
@@ -113,7 +155,7 @@ def simulate_via_fmu(run, law="hypoplastic", snow=None, v0=None, heading_deg=Non
                         track_length=track_length, run_time=run_time, reached_length=reached,
                         target_length=run.track_length, wall_time=wall,
                         snow={"H_N_mm3": snow.H / 1e9, "p_star_kPa": snow.p_star / 1e3},
-                        schedule=None if schedule is None else table.to_json())
+                        schedule=None if table is None else table.to_json())
 
 
 def max_track_difference(a_t, a_xy, b_t, b_xy) -> float:
@@ -150,8 +192,6 @@ def simulate_ssp_libcosim(ssp, stop_time: float | None = None, output_interval: 
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    from .pythonfmu_fix import warm_up
-    warm_up("sledge")
     ssd = zipfile.ZipFile(ssp).read("SystemStructure.ssd").decode()
     step = float(re.search(r'baseStepSize="([^"]+)"', ssd).group(1))
     if stop_time is None:

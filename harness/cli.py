@@ -333,20 +333,16 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_build(args) -> int:
     from fmu_src.build import build_all
-    paths = build_all(args.out, progress=print)
+    from fmu_src.native.sledge_data import SledgeConfig
+    configs = [SledgeConfig.parse(c) for c in args.sledge_config]
+    paths = build_all(args.out, progress=print, sledge_configs=configs)
     for name, p in paths.items():
         print(f"  {p}")
     return 0
 
 
-# Set once ``check`` has loaded an FMU binary into this process (see console_main).
-_LOADED_FMU_BINARIES = False
-
-
 def _cmd_check(args) -> int:
-    global _LOADED_FMU_BINARIES
     from fmu_src.check import check
-    _LOADED_FMU_BINARIES = True
     failed = 0
     for f in args.fmu:
         print(f"{f}:")
@@ -610,6 +606,11 @@ def build_parser() -> argparse.ArgumentParser:
                                       "SledgeOnSnow.fmu and .ssp, SkierSchedule.fmu, "
                                       "SledgeOnSnowSchedule.ssp and .fmu (the S-turn)")
     bu.add_argument("--out", default="build", help="output folder (default: build)")
+    bu.add_argument("--sledge-config", action="append", default=[],
+                    metavar="LEFT,RIGHT,SLEDGE,EDGE_DEG,ACTUATED",
+                    help="a sledge configuration Sledge.fmu holds besides the shipped runs' "
+                         "(skis, sledge file, the edge angle it is built at, servos 0/1), e.g. "
+                         "XT,WC,default,40,1; repeatable")
     bu.set_defaults(func=_cmd_build)
     ch = sub.add_parser("check", help="FMU compliance: fmpy validate, fmutool -check, lifecycle")
     ch.add_argument("fmu", nargs="+", help="FMU files")
@@ -695,18 +696,8 @@ def main(argv=None) -> int:
 
 
 def console_main() -> None:
-    """The ``ski-fmu`` command: :func:`main`, then exit with its status. After ``check`` has
-    loaded FMU binaries into this process (the pythonfmu ones embed this interpreter and run
-    the physics in it), the exit skips the interpreter's teardown: every instance has been
-    terminated and freed by then, and the results printed, but the teardown of pythonfmu 0.7's
-    embedded state aborted the process with "corrupted double-linked list" in 1 of 4 clean-clone
-    CI runs before fmu_src.pythonfmu_fix.warm_up and again in 1 of 5 after it (2026-12-21, after
-    "6 of 6 FMUs passed"), which would turn a passed check into a failure."""
+    """The ``ski-fmu`` command: :func:`main`, then exit with its status."""
     rc = main()
-    if _LOADED_FMU_BINARIES:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(rc)
     # The command is done. The interpreter's teardown would still search every object for
     # reference cycles (0.1 s with numpy and MuJoCo loaded, 0.3 s with matplotlib too, measured
     # beside other work); frozen, they are left to the process's exit. The atexit handlers run.
