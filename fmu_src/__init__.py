@@ -1,1 +1,1 @@
-"""Thin pythonfmu adapters over the ski_fmu physics, the C guard, and the FMU/container/SSP builders."""
+"""FMI plumbing over the ski_fmu physics: the variable table, the native C FMUs (fmu_src/native), the container/SSP builders and runners."""

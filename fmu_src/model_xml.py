@@ -1,6 +1,6 @@
 """Pieces of modelDescription.xml written from the variable table (fmu_src/variables.py), once:
-the unit definitions and the enumeration types, for the pythonfmu Sledge FMU (FMI 2.0, base.py)
-and the native contact FMU (FMI 2.0 and 3.0, native/build.py).
+the unit definitions and the enumeration types, for the native FMUs (FMI 2.0 and 3.0,
+native/build.py).
 """
 from __future__ import annotations
 

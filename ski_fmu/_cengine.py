@@ -86,15 +86,6 @@ class Report(ctypes.Structure):
                 ("substeps", ctypes.c_long), ("max_level", _I)]
 
 
-class CoSim(ctypes.Structure):
-    """ske_cosim (ski_engine.h): the multibody side of a co-simulation step."""
-    _fields_ = [(n, _P) for n in ("engine", "m", "d", "subtree_vel", "subtree_com", "subtree_linvel",
-                                  "xpos", "loads", "state", "outputs", "depth_limit")] + [
-        ("sledge_body", _I), ("ref_body", _I), ("ref_segment", _I), ("check_every", _I),
-        ("dt", _D), ("length", _D), ("last_xy", _D * 2), ("steps", ctypes.c_long),
-        ("edge_input", _P), ("lean_input", _P), ("actuation", _P), ("fixed_edge_deg", _D)]
-
-
 class Actuation(ctypes.Structure):
     """ske_actuation (ski_engine.h): the servo targets' numbers of an actuated sledge."""
     _fields_ = [("qpos_spring", _P), ("roll_qpos", _I * 2), ("lean_qpos", _I), ("incline_qpos", _I),
@@ -104,12 +95,6 @@ class Actuation(ctypes.Structure):
 _lib = ck.lib
 _lib.ske_create.restype = _P
 _lib.ske_create.argtypes = [_P, _P, _P, _P, ctypes.c_char_p, ctypes.c_size_t]
-_lib.ske_cosim_export.restype = None
-_lib.ske_cosim_export.argtypes = [_P]
-_lib.ske_cosim_step.restype = _I
-_lib.ske_cosim_step.argtypes = [_P, _D, _D, ctypes.c_char_p, ctypes.c_size_t]
-#: the address of ske_cosim_step, for a host that calls it directly (the FMU guard's step hook)
-COSIM_STEP_ADDRESS = ctypes.cast(_lib.ske_cosim_step, _P).value
 _lib.ske_set_actions.restype = None
 _lib.ske_set_actions.argtypes = [_P, _D, _D]
 _lib.ske_free.restype = None
@@ -266,13 +251,6 @@ class NativeStepper:
         (n_segments, 6) array: force, torque about the segment origin, in S)."""
         return _lib.ske_step_loads(self._eng, loads_address, int(n))
 
-    def cosim(self, loads, state, outputs, depth_limit, check_every: int) -> "CoSimStep":
-        """The co-simulation step of this (explicit) engine on the caller's arrays (C-contiguous
-        float64, kept alive by the caller): ``loads`` (n_segments, 6) in, ``state``
-        (n_segments, 13) and ``outputs`` (10,) out, ``depth_limit`` (n_segments,) m; see
-        ske_cosim in ski_engine.h."""
-        return CoSimStep(self, loads, state, outputs, depth_limit, check_every)
-
     def error_message(self, status: int) -> str:
         if status == ERR_SINGULAR:
             return "the implicit step's matrix lost its positive pivots"
@@ -281,85 +259,6 @@ class NativeStepper:
         if status == ERR_DEPTH:
             return "a segment deeper in the snow than the ski is thick"
         return ck.error_message(self._err)
-
-
-class CoSimStep:
-    """ske_cosim of a NativeStepper: ``step(t, h)`` (also callable from C at ``address`` through
-    ``COSIM_STEP_ADDRESS``), ``export()``, and the run's path (``length``, ``last_xy``, ``steps``)
-    as the FMU state saves it."""
-
-    #: the C step a host calls directly, with ``address`` as its first argument
-    step_address = COSIM_STEP_ADDRESS
-
-    def __init__(self, stepper: NativeStepper, loads, state, outputs, depth_limit, check_every):
-        import mujoco
-        if stepper.implicit:
-            raise ValueError("the co-simulation step holds the loads: it needs the explicit scheme")
-        mbs = stepper.mbs
-        m, d = mbs.model, mbs.data
-        arrays = {"loads": (loads, stepper.n_segments * 6), "state": (state, stepper.n_segments * 13),
-                  "outputs": (outputs, 10), "depth_limit": (depth_limit, stepper.n_segments)}
-        for name, (a, size) in arrays.items():
-            if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
-                    and a.size == size):
-                raise ValueError(f"{name}: a C-contiguous float64 array of {size} values is needed")
-        self._keep = (stepper, loads, state, outputs, depth_limit)
-        body = mbs.seg_body.reshape(-1)
-        self._cs = CoSim(
-            engine=stepper._eng, m=m._address, d=d._address,
-            subtree_vel=_fn(mujoco_library(), "mj_subtreeVel"), subtree_com=d.subtree_com.ctypes.data,
-            subtree_linvel=d.subtree_linvel.ctypes.data, xpos=d.xpos.ctypes.data,
-            loads=loads.ctypes.data, state=state.ctypes.data, outputs=outputs.ctypes.data,
-            depth_limit=depth_limit.ctypes.data, sledge_body=int(mbs.sledge_body),
-            ref_body=int(mbs.ref_body), ref_segment=int(np.flatnonzero(body == mbs.ref_body)[0]),
-            check_every=int(check_every), dt=float(stepper.dt))
-        self.address = ctypes.addressof(self._cs)
-        self._msg = ctypes.create_string_buffer(512)
-
-    def actions(self, inputs: np.ndarray, edge_index: int, lean_index: int) -> None:
-        """Skier actions read at every step from ``inputs[edge_index]`` (edge angle, deg) and
-        ``inputs[lean_index]`` (lean, m), e.g. an FMU's value buffer: an actuated sledge's servos
-        follow them; a sledge without servos fails a step whose inputs leave its start edge angle
-        and lean 0."""
-        if not (isinstance(inputs, np.ndarray) and inputs.dtype == np.float64 and inputs.flags.c_contiguous):
-            raise ValueError("inputs: a C-contiguous float64 array is needed")
-        for name, i in (("edge_index", edge_index), ("lean_index", lean_index)):
-            if not 0 <= i < inputs.size:
-                raise ValueError(f"{name} {i} is outside the inputs (size {inputs.size})")
-        mbs = self._keep[0].mbs
-        base = inputs.ctypes.data
-        self._cs.edge_input = base + 8 * int(edge_index)
-        self._cs.lean_input = base + 8 * int(lean_index)
-        self._cs.fixed_edge_deg = float(mbs.edge_angle0)
-        self._actuation = mbs.actuation() if mbs.actuated else None
-        self._cs.actuation = ctypes.addressof(self._actuation) if mbs.actuated else None
-        self._inputs = inputs
-
-    def reset_path(self) -> None:
-        """The path starts at the reference point's current position, length 0."""
-        mbs = self._keep[0].mbs
-        xy = mbs.data.xpos[mbs.ref_body, 0:2]
-        self._cs.length, self._cs.last_xy[0], self._cs.last_xy[1], self._cs.steps = 0.0, xy[0], xy[1], 0
-
-    def export(self) -> None:
-        """The outputs of the current state (kinematics computed), the path unchanged."""
-        _lib.ske_cosim_export(self.address)
-
-    def step(self, t: float, h: float) -> str | None:
-        """One co-simulation step: None, or the message of a diverged run / bad call."""
-        rc = _lib.ske_cosim_step(self.address, float(t), float(h), self._msg, len(self._msg))
-        return None if rc == 0 else self._msg.value.decode("utf-8", "replace")
-
-    @property
-    def path(self) -> dict:
-        return {"length": self._cs.length, "last_xy": [self._cs.last_xy[0], self._cs.last_xy[1]],
-                "steps": int(self._cs.steps)}
-
-    @path.setter
-    def path(self, p: dict) -> None:
-        self._cs.length = float(p["length"])
-        self._cs.last_xy[0], self._cs.last_xy[1] = (float(x) for x in p["last_xy"])
-        self._cs.steps = int(p.get("steps", 0))
 
 
 def set_actions(actuation: Actuation, edge_angle_deg: float, lean_m: float) -> None:
