@@ -119,7 +119,36 @@ def test_each_fmu_carries_every_platform_its_fmi_version_names(binaries, version
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_format_architecture_exports_and_imports_of_every_binary(binaries, version):
-    libs = binaries[version]
+    _check_binaries(binaries[version], version)
+
+
+def test_the_schedule_fmu_has_the_same_binaries_for_every_platform(built, binaries):
+    """SkierSchedule.fmu is plain C too (fmu_src/native/schedule): the same platforms, exports,
+    imports and glibc floor as the FMI 2.0 contact FMU."""
+    libs = _binaries(built["SkierSchedule"])
+    assert set(libs) == set(binaries[2])
+    _check_binaries(libs, 2)
+    for folder, data in libs.items():
+        b = _parse(data)
+        if isinstance(b, lief.ELF.Binary):
+            assert max(_glibc_versions(b)) <= GLIBC_FLOOR, folder
+
+
+def test_the_sledge_binary_needs_no_glibc_newer_than_mujocos(built, binaries):
+    """Sledge.fmu (linux x86-64 only: it carries MuJoCo's linux library) is cross-built against
+    glibc 2.27, the floor of the MuJoCo library it bundles, and imports libc, libm, libdl."""
+    with zipfile.ZipFile(built["Sledge"]) as z:
+        folders = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
+        b = _parse(z.read("binaries/linux64/Sledge.so"))
+    assert folders == {"linux64"}
+    assert _format_arch(b) == ("ELF", "x86_64")
+    assert _imports(b) == {"libc.so.6", "libm.so.6", "libdl.so.2"}
+    assert max(_glibc_versions(b)) <= (2, 27)
+
+
+def _check_binaries(libs: dict, version: int) -> None:
+    """Format and architecture of every binary, exports equal to the linux x86-64 one's (the
+    FMI functions alone), imports of the platform's runtime only."""
     native = _exports(_parse(libs[NB.NATIVE.folder(version)]))
     fmi = {n for n in native if n.startswith(f"fmi{version}")}
     assert len(fmi) == (44 if version == 2 else 75) and native == fmi   # FMI functions only
