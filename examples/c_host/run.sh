@@ -9,5 +9,5 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 unzip -q "$fmu" -d "$work/fmu"
 # the FMI headers come with the FMU's sources; -ldl for glibc before 2.34
-gcc -std=c99 -Wall -Wextra -O1 -I"$work/fmu/sources" -o "$work/host" "$here/host.c" -ldl
+gcc -std=c99 -Wall -Wextra -Werror -O1 -I"$work/fmu/sources" -o "$work/host" "$here/host.c" -ldl
 "$work/host" "$work/fmu" ${2:+"$2"}
