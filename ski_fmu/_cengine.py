@@ -103,8 +103,6 @@ _lib.ske_step.restype = _I
 _lib.ske_step.argtypes = [_P, _P, _I, _I, _P, _P]
 _lib.ske_memory_advance.restype = _I
 _lib.ske_memory_advance.argtypes = [_P, _P, _P]
-_lib.ske_step_loads.restype = _I
-_lib.ske_step_loads.argtypes = [_P, _P, _I]
 _lib.ske_reset_path.restype = None
 _lib.ske_reset_path.argtypes = [_P]
 _lib.ske_last_contact.restype = ctypes.POINTER(_D)
@@ -245,11 +243,6 @@ class NativeStepper:
                 t += self.dt
             d.time = t
         return st, self._rep
-
-    def step_loads(self, loads_address: int, n: int) -> int:
-        """``n`` explicit steps with held segment loads (the address of a C-contiguous float64
-        (n_segments, 6) array: force, torque about the segment origin, in S)."""
-        return _lib.ske_step_loads(self._eng, loads_address, int(n))
 
     def error_message(self, status: int) -> str:
         if status == ERR_SINGULAR:

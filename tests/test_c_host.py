@@ -3,12 +3,9 @@ importer (issue 35 item 4), against FMPy's run of the same FMU."""
 from __future__ import annotations
 
 import math
-import os
 import re
 import shutil
 import subprocess
-import sysconfig
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -20,24 +17,6 @@ END = re.compile(r"^end t=(\S+) track\.x=(\S+) track\.y=(\S+) track\.length=(\S+
                  r"wall_s=(\S+)$", re.M)
 
 
-def _embedded_python_env(fmu: Path, tmp_path: Path) -> dict:
-    """The environment for the C host. While the container's Sledge.fmu is a pythonfmu FMU it
-    cannot load in a process without Python: pythonfmu's binary does not link libpython (it
-    expects a Python host), and the ski_fmu copy in its resources has no built C kernel (a
-    Python host has imported the built package before). So, for such an FMU only, libpython is
-    preloaded and a sitecustomize imports this checkout's ski_fmu. A native Sledge needs
-    neither and runs with the environment as it is."""
-    env = dict(os.environ)
-    if not any("pythonfmu" in n for n in zipfile.ZipFile(fmu).namelist()):
-        return env
-    site = tmp_path / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text("import ski_fmu  # noqa: F401\n")
-    env["PYTHONPATH"] = os.pathsep.join([str(site), str(REPO)])
-    env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
-    return env
-
-
 @pytest.mark.slow
 def test_the_c_host_runs_the_wc_experiment_to_fmpys_end_point_without_python(built, tmp_path):
     """run_system.sh builds system_host.c and runs SledgeOnSnow.fmu to 9.6 s with every
@@ -45,14 +24,15 @@ def test_the_c_host_runs_the_wc_experiment_to_fmpys_end_point_without_python(bui
     ("WC"), which sets the WC run's values, the same ones. The end points agree within 1 cm (the
     acceptance). They are expected to be bit-identical: the host makes FMPy's doStep calls
     (communication points k * 0.01 s), so the container takes the same 5e-5 s sub-steps on
-    the same binaries with the same inputs, and no getter changes a state; measured so today.
-    No libpython may be mapped in the host's process: this holds once Sledge.fmu is native
-    (today it is a pythonfmu FMU, and the host reports 'yes')."""
+    the same binaries with the same inputs, and no getter changes a state: measured so. The
+    engine (explicit, 5e-5 s, in this process) ends within 1 cm too (measured 0.000 mm: the
+    same C step and kernel). No libpython is mapped in the host's process: every FMU inside is
+    native C."""
     if shutil.which("gcc") is None or shutil.which("unzip") is None:
         pytest.skip("no C compiler or no unzip")
     fmu = built["SledgeOnSnow"]
     res = subprocess.run(["bash", str(REPO / "examples" / "c_host" / "run_system.sh"), str(fmu), "9.6"],
-                         capture_output=True, text=True, timeout=3600, env=_embedded_python_env(fmu, tmp_path))
+                         capture_output=True, text=True, timeout=3600)
     end = END.search(res.stdout)
     assert end, res.stdout + res.stderr[-3000:]          # "end" only after fmi2OK throughout
     t, x, y, length, wall = map(float, end.groups())
@@ -64,5 +44,10 @@ def test_the_c_host_runs_the_wc_experiment_to_fmpys_end_point_without_python(bui
           f"({fx:.9g}, {fy:.9g}) m, length {fmpy.track_length:.9g} m, {fmpy.wall_time:.1f} s wall; "
           f"difference {d:.3g} m, bit-identical: {(x, y, length) == (fx, fy, fmpy.track_length)}")
     assert d < 0.01 and abs(length - fmpy.track_length) < 0.01
+    from ski_fmu.engine import EngineConfig, simulate
+    eng = simulate("WC", config=EngineConfig(integrator="explicit"), stop_time=9.6, progress=False)
+    de = math.hypot(x - eng.ref[-1][0], y - eng.ref[-1][1])
+    print(f"C host vs engine at {eng.t[-1]:.4f} s: {de:.3g} m")
+    assert eng.t[-1] == pytest.approx(9.6, abs=1e-9) and de < 0.01
     assert "libpython in this process: no" in res.stdout, res.stdout
     assert res.returncode == 0, res.stdout + res.stderr[-3000:]
