@@ -51,3 +51,23 @@ def test_the_c_host_runs_the_wc_experiment_to_fmpys_end_point_without_python(bui
     assert eng.t[-1] == pytest.approx(9.6, abs=1e-9) and de < 0.01
     assert "libpython in this process: no" in res.stdout, res.stdout
     assert res.returncode == 0, res.stdout + res.stderr[-3000:]
+
+
+def test_the_c_host_runs_the_s_turn_container_without_python(built):
+    """The S-turn system (SledgeOnSnowSchedule.fmu: the native SkierSchedule plays the shipped
+    table into the native Sledge's servos) in the same plain C process for 0.5 s: no libpython
+    mapped, and the end point FMPy's to the bit (the same doStep calls)."""
+    if shutil.which("gcc") is None or shutil.which("unzip") is None:
+        pytest.skip("no C compiler or no unzip")
+    fmu = built["SledgeOnSnowSchedule"]
+    res = subprocess.run(["bash", str(REPO / "examples" / "c_host" / "run_system.sh"), str(fmu),
+                          "0.5"], capture_output=True, text=True, timeout=600)
+    end = END.search(res.stdout)
+    assert end and res.returncode == 0, res.stdout + res.stderr[-3000:]
+    assert "libpython in this process: no" in res.stdout
+    from fmpy import simulate_fmu
+    r = simulate_fmu(str(fmu), stop_time=0.5, output_interval=0.01,
+                     output=["track.x", "track.y", "track.length"])
+    assert tuple(map(float, end.groups()[1:4])) == (float(r["track.x"][-1]),
+                                                      float(r["track.y"][-1]),
+                                                      float(r["track.length"][-1]))

@@ -5,6 +5,6 @@
 #    s, default 0.01, a whole number of the container's 5e-5 s steps)
 # Progress on stderr; on stdout the end point ("end t=... track.x=... track.y=...
 # track.length=... speed=... wall_s=...") and "libpython in this process: no|yes".
-# A plain C process: no LD_PRELOAD, no Python of its own. (While Sledge.fmu embeds Python it runs
-# here only as tests/test_c_host.py runs it: libpython preloaded, the built ski_fmu importable.)
+# A plain C process: no LD_PRELOAD, no Python (every FMU inside the containers is native C). It
+# runs SledgeOnSnowSchedule.fmu (the S-turn) alike.
 exec "$(dirname "$0")/run.sh" --system "$@"
