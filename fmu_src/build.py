@@ -31,8 +31,10 @@ SCHEDULE_STOP_TIME = 9.5  # s, the shipped S-turn's last row (the run's length i
 SCHEDULE_SSP_STEP = 2.5e-5
 
 
-def build_component(name: str, out: Path, schedule=None, sledge_configs=None) -> Path:
-    """Build one native component FMU (``Sledge``, ``SkierSchedule``) into ``out``;
+def build_component(name: str, out: Path, schedule=None, sledge_configs=None,
+                    fmi_version: int = 2) -> Path:
+    """Build one native component FMU (``Sledge``, ``SkierSchedule``; ``fmi_version`` 2:
+    Sledge.fmu, 3: Sledge3.fmu) into ``out``;
     ``schedule``: the CSV built into SkierSchedule.fmu (default DEFAULT_SCHEDULE, checked
     here); ``sledge_configs``: the Sledge's configurations
     (:class:`fmu_src.native.sledge_data.SledgeConfig`; default: every shipped run's)."""
@@ -41,7 +43,7 @@ def build_component(name: str, out: Path, schedule=None, sledge_configs=None) ->
              "SkierSchedule": lambda: schedule_spec(schedule)}
     if name not in specs:
         raise ValueError(f"unknown FMU {name!r}: use one of {', '.join(specs)}")
-    return build_fmu(specs[name](), Path(out), 2)
+    return build_fmu(specs[name](), Path(out), fmi_version)
 
 
 def build_all(out="build", progress=print, sledge_configs=None) -> dict[str, Path]:
@@ -58,9 +60,10 @@ def build_all(out="build", progress=print, sledge_configs=None) -> dict[str, Pat
         paths[name] = build_native(out, version)
     from .native.sledge_data import default_configs
     configs = list(dict.fromkeys([*default_configs(), *(sledge_configs or [])]))
-    progress(f"building Sledge.fmu (native C, MuJoCo's C library bundled; {len(configs)} "
-             "sledge configurations) ...")
+    progress(f"building Sledge.fmu, Sledge3.fmu (native C, MuJoCo's C library bundled; "
+             f"{len(configs)} sledge configurations) ...")
     paths["Sledge"] = build_component("Sledge", out, sledge_configs=configs)
+    paths["Sledge3"] = build_component("Sledge", out, sledge_configs=configs, fmi_version=3)
     from .system import build_container, build_ssp
     progress("building SledgeOnSnow.fmu (FMPy container) ...")
     paths["SledgeOnSnow"] = build_container(paths["SkiSnowContact"], paths["Sledge"],
@@ -68,8 +71,10 @@ def build_all(out="build", progress=print, sledge_configs=None) -> dict[str, Pat
     progress("building SledgeOnSnow.ssp (SSP 1.0) ...")
     paths["ssp"] = build_ssp(paths["SkiSnowContact"], paths["Sledge"], out / "SledgeOnSnow.ssp",
                              step=COMM_STEP)
-    progress("building SkierSchedule.fmu (native C) and SledgeOnSnowSchedule.ssp ...")
+    progress("building SkierSchedule.fmu, SkierSchedule3.fmu (native C) and "
+             "SledgeOnSnowSchedule.ssp ...")
     paths["SkierSchedule"] = build_component("SkierSchedule", out)
+    paths["SkierSchedule3"] = build_component("SkierSchedule", out, fmi_version=3)
     from .system import build_schedule_container, build_schedule_ssp
     components = (paths["SkiSnowContact"], paths["Sledge"], paths["SkierSchedule"])
     paths["schedule_ssp"] = build_schedule_ssp(*components, out / "SledgeOnSnowSchedule.ssp",

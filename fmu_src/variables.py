@@ -176,9 +176,8 @@ def contact_variables() -> list[Var]:
                  description="e_max of the hypoplastic unloading (Eq. 4): 0 the paper's frontal "
                  "rule, 1 the snow's memory (a discrete state, advanced once per doStep / "
                  "completed integrator step by the poses given)")
-    time = Var("time", "Real", "independent", "continuous", unit="s", description="simulation time")
     return [*_snow_parameters(), *_ski_parameters(), *pose_variables("input", default_contact_pose()),
-            *load_variables("output"), *diag, memory, time]
+            *load_variables("output"), *diag, memory, _time()]
 
 
 def sledge_variables() -> list[Var]:
@@ -227,7 +226,7 @@ def sledge_variables() -> list[Var]:
             "centre of mass holds (actuated = 1: the centre of mass follows the edges across)"),
     ]
     return [*setup, *_ski_parameters(), *snow, *load_variables("input"), *pose_variables("output"),
-            *outs, *actions]
+            *outs, *actions, _time()]
 
 
 # the Sledge's inputs whose value at initialisation builds it (the run's set-up and the start
@@ -246,7 +245,14 @@ def schedule_variables() -> list[Var]:
             description="edging angle of both skis: + on their left edges, - on their right ones"),
         Var("lean_m", "Real", "output", "continuous", unit="m",
             description="fore/aft lean: the centre of mass's shift along the skis, + forward"),
+        _time(),
     ]
+
+
+def _time() -> Var:
+    """The independent variable, the table's last (FMI 3.0 needs one; FMI 2.0 declares none, so
+    that its value references are those of the tables before it)."""
+    return Var("time", "Real", "independent", "continuous", unit="s", description="simulation time")
 
 
 def by_name(variables: list[Var]) -> dict[str, int]:

@@ -603,7 +603,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true", help="no progress display")
     sw.set_defaults(func=_cmd_sweep)
     bu = sub.add_parser("build", help="build SkiSnowContact.fmu, SkiSnowContact3.fmu, Sledge.fmu, "
-                                      "SledgeOnSnow.fmu and .ssp, SkierSchedule.fmu, "
+                                      "Sledge3.fmu, SledgeOnSnow.fmu and .ssp, SkierSchedule.fmu, "
+                                      "SkierSchedule3.fmu, "
                                       "SledgeOnSnowSchedule.ssp and .fmu (the S-turn)")
     bu.add_argument("--out", default="build", help="output folder (default: build)")
     bu.add_argument("--sledge-config", action="append", default=[],

@@ -17,13 +17,15 @@ from ski_fmu.engine import EngineConfig, simulate
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow", "SkierSchedule", "SledgeOnSnowSchedule"])
+@pytest.mark.parametrize("name", ["Sledge", "Sledge3", "SledgeOnSnow", "SkierSchedule",
+                                  "SkierSchedule3", "SledgeOnSnowSchedule"])
 def test_fmpy_validate_and_fmutool_report_no_problem(built, name):
     assert check_validate(built[name]) == []
     assert check_fmutool(built[name]) == []
 
 
-@pytest.mark.parametrize("name", ["Sledge", "SledgeOnSnow", "SkierSchedule", "SledgeOnSnowSchedule"])
+@pytest.mark.parametrize("name", ["Sledge", "Sledge3", "SledgeOnSnow", "SkierSchedule",
+                                  "SkierSchedule3", "SledgeOnSnowSchedule"])
 def test_lifecycle(built, name):
     """instantiate, setup, initialise, step, terminate, free; reset then rerun gives identical
     outputs; a second instance alongside starts and steps alike (no shared state)."""

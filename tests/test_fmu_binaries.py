@@ -122,25 +122,29 @@ def test_format_architecture_exports_and_imports_of_every_binary(binaries, versi
     _check_binaries(binaries[version], version)
 
 
-def test_the_schedule_fmu_has_the_same_binaries_for_every_platform(built, binaries):
-    """SkierSchedule.fmu is plain C too (fmu_src/native/schedule): the same platforms, exports,
-    imports and glibc floor as the FMI 2.0 contact FMU."""
-    libs = _binaries(built["SkierSchedule"])
-    assert set(libs) == set(binaries[2])
-    _check_binaries(libs, 2)
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_schedule_fmu_has_the_same_binaries_for_every_platform(built, binaries, version):
+    """SkierSchedule.fmu and SkierSchedule3.fmu are plain C too (fmu_src/native/schedule): the
+    same platforms, exports, imports and glibc floor as the contact FMU of their version."""
+    libs = _binaries(built["SkierSchedule" + ("3" if version == 3 else "")])
+    assert set(libs) == set(binaries[version])
+    _check_binaries(libs, version)
     for folder, data in libs.items():
         b = _parse(data)
         if isinstance(b, lief.ELF.Binary):
             assert max(_glibc_versions(b)) <= GLIBC_FLOOR, folder
 
 
-def test_the_sledge_binary_needs_no_glibc_newer_than_mujocos(built, binaries):
-    """Sledge.fmu (linux x86-64 only: it carries MuJoCo's linux library) is cross-built against
-    glibc 2.27, the floor of the MuJoCo library it bundles, and imports libc, libm, libdl."""
-    with zipfile.ZipFile(built["Sledge"]) as z:
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_sledge_binary_needs_no_glibc_newer_than_mujocos(built, binaries, version):
+    """Sledge.fmu / Sledge3.fmu (linux x86-64 only: it carries MuJoCo's linux library) is
+    cross-built against glibc 2.27, the floor of the MuJoCo library it bundles, and imports
+    libc, libm, libdl."""
+    folder = NB.NATIVE.folder(version)
+    with zipfile.ZipFile(built["Sledge" + ("3" if version == 3 else "")]) as z:
         folders = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
-        b = _parse(z.read("binaries/linux64/Sledge.so"))
-    assert folders == {"linux64"}
+        b = _parse(z.read(f"binaries/{folder}/Sledge.so"))
+    assert folders == {folder}
     assert _format_arch(b) == ("ELF", "x86_64")
     assert _imports(b) == {"libc.so.6", "libm.so.6", "libdl.so.2"}
     assert max(_glibc_versions(b)) <= (2, 27)

@@ -275,3 +275,36 @@ def test_the_slope_sets_gravity_the_snow_normal_part_alone_settles(built):
                                abs=1e-4 * 9.81 * t)
     s.terminate()
     s.freeInstance()
+
+
+def test_the_fmi3_sledge_and_schedule_step_to_the_fmi2_ones_bits(built):
+    """Sledge3.fmu and SkierSchedule3.fmu: the same model files behind the FMI 3.0 API, the same
+    value references (the time, FMI 3.0's independent variable, comes last); 40 steps under a
+    load give the FMI 2.0 FMUs' outputs to the bit."""
+    from fmpy.fmi3 import FMU3Slave
+    for name, n_out in (("Sledge", 2 * 19 * 13 + 10), ("SkierSchedule", 2)):
+        md3 = read_model_description(str(built[name + "3"]))
+        s3 = FMU3Slave(guid=md3.guid, unzipDirectory=extract(str(built[name + "3"])),
+                       modelIdentifier=name, instanceName="s3")
+        s3.instantiate()
+        s3.enterInitializationMode(startTime=0.0)
+        s3.exitInitializationMode()
+        s2, vr, md2 = _instance(built[name])
+        _start(s2)
+        outs = [v.valueReference for v in md2.modelVariables if v.causality == "output"]
+        assert len(outs) == n_out
+        assert {v.name: v.valueReference for v in md3.modelVariables if v.name != "time"} == vr
+        loads = [vr[f"ski[{k}].seg[{i}].force.z"] for k in (1, 2) for i in range(19)] \
+            if name == "Sledge" else []
+        t, h = 0.0, 5e-5
+        for k in range(40):
+            if loads and k == 10:
+                s2.setReal(loads, [35.0] * 38)
+                s3.setFloat64(loads, [35.0] * 38)
+            s2.doStep(t, h)
+            s3.doStep(t, h)
+            t += h
+        assert s2.getReal(outs) == s3.getFloat64(outs)
+        for s in (s2, s3):
+            s.terminate()
+            s.freeInstance()

@@ -884,7 +884,7 @@ def sledge_spec(configs=None) -> FmuSpec:
     include, _, _ = mujoco_files()
     return FmuSpec(
         identifier="Sledge", folder=SLEDGE_FOLDER, variables=V.sledge_variables,
-        fmu_names={2: "Sledge.fmu"}, description=SLEDGE_DESCRIPTION,
+        fmu_names={2: "Sledge.fmu", 3: "Sledge3.fmu"}, description=SLEDGE_DESCRIPTION,
         layer_files=["model.h", "wrapper.h", "cosimulation.c"],
         kernel_files=[*KERNEL_FILES, "ski_engine.h", "ski_engine.c"],
         c_sources=["cosimulation.c", "model.c", "variables.c", "ski_contact.c", "ski_engine.c"],
@@ -921,7 +921,8 @@ def schedule_spec(schedule=None) -> FmuSpec:
 
     return FmuSpec(
         identifier="SkierSchedule", folder=HERE / "schedule", variables=V.schedule_variables,
-        fmu_names={2: "SkierSchedule.fmu"}, description=SCHEDULE_DESCRIPTION,
+        fmu_names={2: "SkierSchedule.fmu", 3: "SkierSchedule3.fmu"},
+        description=SCHEDULE_DESCRIPTION,
         layer_files=["model.h", "wrapper.h", "cosimulation.c"], kernel_files=[],
         c_sources=["cosimulation.c", "model.c", "variables.c"], slots=sequential_slots,
         named=lambda v: True, macros=lambda variables, sl: [],

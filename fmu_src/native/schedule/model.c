@@ -45,7 +45,7 @@ void getFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, double
 {
     size_t i;
     for (i = 0; i < nvr; i++)
-        value[i] = M(real)[VARIABLES[vr[i]].slot];
+        value[i] = vr[i] == vr_time ? comp->time : M(real)[VARIABLES[vr[i]].slot];
 }
 
 void setFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, const double value[])
