@@ -54,7 +54,8 @@ def build_all(out="build", progress=print, sledge_configs=None) -> dict[str, Pat
     paths = {}
     skipped = cross_skipped()
     if skipped:
-        progress(f"contact FMUs: linux x86-64 only; {skipped}")
+        progress(f"contact and schedule FMUs: linux x86-64 only; {skipped}; Sledge.fmu: built "
+                 "by gcc for this machine's glibc instead of glibc 2.27")
     for version, name in ((2, "SkiSnowContact"), (3, "SkiSnowContact3")):
         progress(f"building {name}.fmu (native C, FMI {version}.0) ...")
         paths[name] = build_native(out, version)
