@@ -66,9 +66,8 @@ INTERFACES = {"ModelExchange": "MODEL_EXCHANGE", "CoSimulation": "CO_SIMULATION"
 FMU_NAMES = {2: "SkiSnowContact.fmu", 3: "SkiSnowContact3.fmu"}
 DEFAULT_STEP = 5e-5      # s, the communication step of the sledge system (fmu_src.build)
 
-# the FMI layer (this folder) and the kernel (ski_fmu/csrc) that go into sources/
-LAYER_FILES = ["config.h", "model.h", "wrapper.h", "model.c", "cosimulation.c", "ski_json.h",
-               "ski_json.c"]
+# the kernel (ski_fmu/csrc) files that go into the contact FMU's sources/ (the FMI layer: the
+# specs' layer_files, FmuSpec below)
 KERNEL_FILES = ["ski_contact.h", "ski_contact.c", "ski_kernel.inc", "ski_memory.inc"]
 GENERATED = ["variables.h", "variables.c"]
 FMI_HEADERS = {2: ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
@@ -548,7 +547,8 @@ def model_description(variables, fmi_version: int, token: str, spec=None) -> byt
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 
 
-C_SOURCES = ["cosimulation.c", "model.c", "variables.c", "ski_json.c", "ski_contact.c"]
+C_SOURCES = ["cosimulation.c", "storage.c", "snow.c", "model.c", "variables.c", "ski_json.c",
+             "ski_contact.c"]
 SOURCE_FILES = {v: [f"fmi{v}Functions.c", *C_SOURCES] for v in (2, 3)}
 
 
@@ -746,8 +746,8 @@ def _contact_resources(resources: Path) -> None:
 @dataclass(frozen=True)
 class FmuSpec:
     """One native FMU built from fmu_src/native: its identifier and the folder of its own
-    config.h and model.c (the shared plumbing is LAYER_FILES' model.h, wrapper.h,
-    cosimulation.c and the version files), its variable table, what its sources hold and how
+    config.h and model.c (the shared plumbing is model.h, wrapper.h, cosimulation.c,
+    storage.c and the version files), its variable table, what its sources hold and how
     its binaries are linked, its model description's words, its resources."""
     identifier: str
     folder: Path
@@ -786,7 +786,8 @@ class FmuSpec:
 CONTACT = FmuSpec(
     identifier=MODEL_IDENTIFIER, folder=HERE, variables=V.contact_variables,
     fmu_names=FMU_NAMES, description=DESCRIPTION,
-    layer_files=["model.h", "wrapper.h", "cosimulation.c", "ski_json.h", "ski_json.c"],
+    layer_files=["model.h", "wrapper.h", "cosimulation.c", "storage.c", "snow.h", "snow.c",
+                 "ski_json.h", "ski_json.c"],
     kernel_files=KERNEL_FILES, c_sources=C_SOURCES, slots=slots,
     named=lambda v: not (SEGMENT.match(v.name) or TOTAL.match(v.name)),
     macros=contact_macros, dependencies=output_dependencies,
@@ -885,9 +886,10 @@ def sledge_spec(configs=None) -> FmuSpec:
     return FmuSpec(
         identifier="Sledge", folder=SLEDGE_FOLDER, variables=V.sledge_variables,
         fmu_names={2: "Sledge.fmu", 3: "Sledge3.fmu"}, description=SLEDGE_DESCRIPTION,
-        layer_files=["model.h", "wrapper.h", "cosimulation.c"],
+        layer_files=["model.h", "wrapper.h", "cosimulation.c", "storage.c", "snow.h", "snow.c"],
         kernel_files=[*KERNEL_FILES, "ski_engine.h", "ski_engine.c"],
-        c_sources=["cosimulation.c", "model.c", "variables.c", "ski_contact.c", "ski_engine.c"],
+        c_sources=["cosimulation.c", "storage.c", "snow.c", "model.c", "variables.c",
+                   "ski_contact.c", "ski_engine.c"],
         slots=sequential_slots, named=lambda v: not SEGMENT.match(v.name), macros=_sledge_macros,
         dependencies=lambda variables: {vr: [] for vr, v in enumerate(variables)
                                         if v.causality == "output"},
@@ -923,8 +925,9 @@ def schedule_spec(schedule=None) -> FmuSpec:
         identifier="SkierSchedule", folder=HERE / "schedule", variables=V.schedule_variables,
         fmu_names={2: "SkierSchedule.fmu", 3: "SkierSchedule3.fmu"},
         description=SCHEDULE_DESCRIPTION,
-        layer_files=["model.h", "wrapper.h", "cosimulation.c"], kernel_files=[],
-        c_sources=["cosimulation.c", "model.c", "variables.c"], slots=sequential_slots,
+        layer_files=["model.h", "wrapper.h", "cosimulation.c", "storage.c"], kernel_files=[],
+        c_sources=["cosimulation.c", "storage.c", "model.c", "variables.c"],
+        slots=sequential_slots,
         named=lambda v: True, macros=lambda variables, sl: [],
         dependencies=lambda variables: {vr: [] for vr, v in enumerate(variables)
                                         if v.causality == "output"},

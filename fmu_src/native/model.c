@@ -21,6 +21,7 @@
 
 #include "model.h"
 #include "ski_json.h"
+#include "snow.h"
 
 #define N_POSE_VALUES (SLOT_SEG - SLOT_POS)      /* pos, quat, vel, omega of all segments */
 #define MEMORY_START_CELLS 1024                  /* ski_fmu.contact.SnowMemory's first block */
@@ -28,56 +29,18 @@
 
 static const unsigned int SKI_VR[N_SKIS] = {vr_ski_left, vr_ski_right};
 
-void setStartValues(ModelInstance *comp)
+/* the storage hooks (storage.c): fresh start values need the skis read again and may warn
+ * again; another ski name or path needs it read */
+void startValuesSet(ModelInstance *comp)
 {
-    int i;
-    memcpy(M(real), FLOAT64_START, sizeof M(real));
-    memcpy(M(ints), INT_START, sizeof M(ints));
-    for (i = 0; i < N_STRING_SLOTS; i++)
-        snprintf(M(strings)[i], STRING_MAX_LEN, "%s", STRING_START[i]);
     M(skisLoaded) = false;
     M(warnedUnconnected) = false;
-    comp->isDirtyValues = true;
 }
 
-/* ------------------------------------------------------------------- storage by reference */
-
-void getFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, double value[])
+void stringChanged(ModelInstance *comp, unsigned int vr)
 {
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        value[i] = vr[i] == vr_time ? comp->time : M(real)[VARIABLES[vr[i]].slot];
-}
-
-void setFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, const double value[])
-{
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        M(real)[VARIABLES[vr[i]].slot] = value[i];
-}
-
-int getInt(ModelInstance *comp, unsigned int vr)
-{
-    return M(ints)[VARIABLES[vr].slot];
-}
-
-void setInt(ModelInstance *comp, unsigned int vr, int value)
-{
-    M(ints)[VARIABLES[vr].slot] = value;
-}
-
-const char *getString(ModelInstance *comp, unsigned int vr)
-{
-    return M(strings)[VARIABLES[vr].slot];
-}
-
-void setString(ModelInstance *comp, unsigned int vr, const char *value)
-{
-    char *dest = M(strings)[VARIABLES[vr].slot];
-    if (strcmp(dest, value) != 0) {      /* the same ski again need not be read again */
-        snprintf(dest, STRING_MAX_LEN, "%s", value);
-        M(skisLoaded) = false;
-    }
+    UNUSED(vr);                          /* ski_left and ski_right are the only Strings */
+    M(skisLoaded) = false;
 }
 
 /* ------------------------------------------------------------------------------- physics */
@@ -103,30 +66,6 @@ static void poseInputs(ModelInstance *comp, skc_inputs *in)
     in->quat = r + SLOT_QUAT;
     in->vel = r + SLOT_VEL;
     in->omega = r + SLOT_OMEGA;
-}
-
-/* skc_params of the FMU's parameters; the snow variation along the slope (a model extension
- * of ski_fmu.effects) is not exposed by the FMU and stays off */
-static void snowParameters(ModelInstance *comp, skc_params *par)
-{
-    const double *r = M(real);
-    par->H = r[SLOT_H];
-    par->p_star = r[SLOT_P_STAR];
-    par->mu = r[SLOT_MU];
-    par->v_star = r[SLOT_V_STAR];
-    par->v_mu = V_MU;
-    par->e1_ratio = r[SLOT_E1_RATIO];
-    par->e2_ratio = r[SLOT_E2_RATIO];
-    par->c_n = r[SLOT_C_N];
-    par->grad = 0.0;
-    par->y0 = 0.0;
-    par->step_rel = 0.0;
-    par->step_y = 0.0;
-    par->step_width = STEP_WIDTH;
-    par->law = M(ints)[SLOT_LAW];
-    par->form = 0;
-    /* NULL: the frontal rule; with memory = 1 the block exists (prepare) */
-    par->memory = memoryOn(comp) ? comp->discrete.memory : NULL;
 }
 
 static Status loadSkis(ModelInstance *comp)
@@ -227,6 +166,8 @@ static Status prepare(ModelInstance *comp, skc_params *par)
             || ensureMemory(comp) != OK)
         return Error;
     snowParameters(comp, par);
+    /* NULL: the frontal rule; with memory = 1 the block exists (prepare) */
+    par->memory = memoryOn(comp) ? comp->discrete.memory : NULL;
     return OK;
 }
 

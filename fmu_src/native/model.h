@@ -197,7 +197,7 @@ Status serializeFMUState(ModelInstance *comp, const void *state, unsigned char *
 Status deserializeFMUState(ModelInstance *comp, const char *f, const unsigned char *buf,
                            size_t size, void **state);
 
-/* ------------------------------------------------------------------------ model.c (hooks) */
+/* ----------------------------------------------------------------- storage.c (shared, once) */
 void setStartValues(ModelInstance *comp);
 /* the outputs from the inputs and parameters (loads the skis and builds the kernel's model
  * when they changed); an Error is logged with its message */
@@ -211,6 +211,11 @@ void setInt(ModelInstance *comp, unsigned int vr, int value);
 const char *getString(ModelInstance *comp, unsigned int vr);
 /* value is shorter than STRING_MAX_LEN (checked by the caller) */
 void setString(ModelInstance *comp, unsigned int vr, const char *value);
+
+/* ------------------------------------------------------------------------ model.c (hooks) */
+/* the start values were just set (a new instance, a reset); a String variable changed */
+void startValuesSet(ModelInstance *comp);
+void stringChanged(ModelInstance *comp, unsigned int vr);
 void freeModelPhysics(ModelInstance *comp);
 /* The discrete state (ModelDiscrete, config.h): whether the model has one now (the parameter
  * memory is 1); advance it by the current inputs, once per accepted step (the outputs are then

@@ -31,48 +31,17 @@
 
 static const char *const COLUMNS[3] = {"t_s", "edge_angle_deg", "lean_m"};
 
-void setStartValues(ModelInstance *comp)
+/* the storage hooks (storage.c): nothing to do; a String that changed is read again when
+ * initialisation builds the model */
+void startValuesSet(ModelInstance *comp)
 {
-    int i;
-    memcpy(M(real), FLOAT64_START, sizeof M(real));
-    memcpy(M(ints), INT_START, sizeof M(ints));
-    for (i = 0; i < N_STRING_SLOTS; i++)
-        snprintf(M(strings)[i], STRING_MAX_LEN, "%s", STRING_START[i]);
-    comp->isDirtyValues = true;
+    UNUSED(comp);
 }
 
-void getFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, double value[])
+void stringChanged(ModelInstance *comp, unsigned int vr)
 {
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        value[i] = vr[i] == vr_time ? comp->time : M(real)[VARIABLES[vr[i]].slot];
-}
-
-void setFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, const double value[])
-{
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        M(real)[VARIABLES[vr[i]].slot] = value[i];
-}
-
-int getInt(ModelInstance *comp, unsigned int vr)
-{
-    return M(ints)[VARIABLES[vr].slot];
-}
-
-void setInt(ModelInstance *comp, unsigned int vr, int value)
-{
-    M(ints)[VARIABLES[vr].slot] = value;
-}
-
-const char *getString(ModelInstance *comp, unsigned int vr)
-{
-    return M(strings)[VARIABLES[vr].slot];
-}
-
-void setString(ModelInstance *comp, unsigned int vr, const char *value)
-{
-    snprintf(M(strings)[VARIABLES[vr].slot], STRING_MAX_LEN, "%s", value);
+    UNUSED(comp);
+    UNUSED(vr);
 }
 
 /* ------------------------------------------------------------------------------ the table */

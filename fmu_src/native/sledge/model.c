@@ -39,6 +39,7 @@
 
 #include "model.h"
 #include "ski_engine.h"
+#include "snow.h"
 
 #define N_SEGMENTS_ALL (N_SKIS * SKC_N_SEGMENTS)
 #define N_LOAD_VALUES (N_SEGMENTS_ALL * 6)
@@ -439,48 +440,17 @@ static int readConfigurations(ModelInstance *comp, const char *path, int want,
 
 /* --------------------------------------------------------------------------- start values */
 
-void setStartValues(ModelInstance *comp)
+/* the storage hooks (storage.c): nothing to do; a String that changed is read again when
+ * initialisation builds the model */
+void startValuesSet(ModelInstance *comp)
 {
-    int i;
-    memcpy(M(real), FLOAT64_START, sizeof M(real));
-    memcpy(M(ints), INT_START, sizeof M(ints));
-    for (i = 0; i < N_STRING_SLOTS; i++)
-        snprintf(M(strings)[i], STRING_MAX_LEN, "%s", STRING_START[i]);
-    comp->isDirtyValues = true;
+    UNUSED(comp);
 }
 
-void getFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, double value[])
+void stringChanged(ModelInstance *comp, unsigned int vr)
 {
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        value[i] = vr[i] == vr_time ? comp->time : M(real)[VARIABLES[vr[i]].slot];
-}
-
-void setFloat64(ModelInstance *comp, const unsigned int vr[], size_t nvr, const double value[])
-{
-    size_t i;
-    for (i = 0; i < nvr; i++)
-        M(real)[VARIABLES[vr[i]].slot] = value[i];
-}
-
-int getInt(ModelInstance *comp, unsigned int vr)
-{
-    return M(ints)[VARIABLES[vr].slot];
-}
-
-void setInt(ModelInstance *comp, unsigned int vr, int value)
-{
-    M(ints)[VARIABLES[vr].slot] = value;
-}
-
-const char *getString(ModelInstance *comp, unsigned int vr)
-{
-    return M(strings)[VARIABLES[vr].slot];
-}
-
-void setString(ModelInstance *comp, unsigned int vr, const char *value)
-{
-    snprintf(M(strings)[VARIABLES[vr].slot], STRING_MAX_LEN, "%s", value);
+    UNUSED(comp);
+    UNUSED(vr);
 }
 
 /* ------------------------------------------------------------------------------ physics */
@@ -664,28 +634,6 @@ static Status loadModel(ModelInstance *comp, SledgePhysics *p, int k)
         return Error;
     }
     return OK;
-}
-
-/* skc_params of the snow parameters (as ski_fmu.contact.ContactModel's, no snow variation) */
-static void snowParameters(ModelInstance *comp, skc_params *par)
-{
-    const double *r = M(real);
-    par->H = r[SLOT_H];
-    par->p_star = r[SLOT_P_STAR];
-    par->mu = r[SLOT_MU];
-    par->v_star = r[SLOT_V_STAR];
-    par->v_mu = V_MU;
-    par->e1_ratio = r[SLOT_E1_RATIO];
-    par->e2_ratio = r[SLOT_E2_RATIO];
-    par->c_n = r[SLOT_C_N];
-    par->grad = 0.0;
-    par->y0 = 0.0;
-    par->step_rel = 0.0;
-    par->step_y = 0.0;
-    par->step_width = STEP_WIDTH;
-    par->law = M(ints)[SLOT_LAW];
-    par->form = 0;
-    par->memory = NULL;          /* the paper's frontal rule, as the Python Sledge settled */
 }
 
 static void kernelError(ModelInstance *comp, const char *what, const skc_error *err)
