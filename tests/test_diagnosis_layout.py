@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "harness" / "diagnosis"
-STEPS = ("settings", "observations", "model", "where", "screening", "selection", "document",
-         "method", "report")
+STEPS = ("settings", "observations", "model", "where", "screening", "evidence", "signatures",
+         "selection", "document", "method", "report")
 MAX_FUNCTION_LINES = 80
 MAX_MODULE_LINES = 400
 

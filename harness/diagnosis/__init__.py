@@ -9,6 +9,10 @@ One module per step, in the order the method runs; each imports only the steps b
 ``model``           simulations, residuals, fits and their scores; step 1, the baseline
 ``where``           step 2: where the baseline's residual exceeds the noise
 ``screening``       steps 3-4: each candidate screened by one probe, the promising refitted
+``evidence``        marginal likelihoods and posterior probabilities of explanations (v3's,
+                    groundwork: not used by the verdict yet)
+``signatures``      the speed effects' first-order signatures in the speed and arrival times
+                    (v3's, groundwork: not used by the verdict yet)
 ``selection``       steps 5-6: the verdict of the first term, the forward selection of more
 ``document``        step 7: the JSON document (DESIGN 9)
 ``method``          ``diagnose``, the steps in order
