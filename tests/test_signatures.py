@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import cumulative_trapezoid
 
 from harness.diagnosis.signatures import SPEED_EFFECTS, best_single, signatures
 
@@ -64,7 +65,7 @@ def test_point_times_name_the_speed_effect_and_its_strength(wc, seed):
     t_base = np.interp(s_pts, sig.s, sig.t)
     for effect, strength in OTHER.items():
         r = _run(effect, strength)
-        s_eff = np.concatenate([[0.0], np.cumsum(0.5 * (r.speed[1:] + r.speed[:-1]) * np.diff(r.t))])
+        s_eff = cumulative_trapezoid(r.speed, r.t, initial=0.0)
         dt_obs = np.interp(s_pts, s_eff, r.t) - t_base + POINT_T_SD * rng.normal(size=s_pts.size)
         ranked = best_single(sig, s_pts, dt_obs, POINT_T_SD)
         print(effect, [(n, round(c, 4), round(x, 1)) for n, c, x in ranked])
@@ -112,7 +113,7 @@ def test_the_speed_posterior_names_the_effect_and_says_when_it_cannot(wc):
                 dt_obs = np.zeros_like(s_pts)
             else:
                 r = _run(effect, strength)
-                s_eff = np.concatenate([[0.0], np.cumsum(0.5 * (r.speed[1:] + r.speed[:-1]) * np.diff(r.t))])
+                s_eff = cumulative_trapezoid(r.speed, r.t, initial=0.0)
                 dt_obs = np.interp(s_pts, s_eff, r.t) - t_base
             dt_obs = dt_obs + POINT_T_SD * rng.normal(size=s_pts.size)
             post = speed_posterior(sig, s_pts, dt_obs, POINT_T_SD)

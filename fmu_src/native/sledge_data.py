@@ -112,7 +112,7 @@ def _word(name: str, value: str) -> str:
 def write_configurations(resources: Path, configs: list[SledgeConfig]) -> list[Path]:
     """Write ``configurations.txt`` and one MJCF per configuration into ``resources``; returns
     the files written."""
-    from ski_fmu.sledge import LEAN_SHARE, REFERENCE_SEGMENT, G, RunSetup, SledgeModel
+    from ski_fmu.sledge import LEAN_SHARE, G, RunSetup, SledgeModel
     if not configs:
         raise ValueError("the Sledge FMU needs at least one configuration")
     lines = ["# The sledge configurations of this Sledge.fmu, written by ski-fmu build",
@@ -151,7 +151,6 @@ def write_configurations(resources: Path, configs: list[SledgeConfig]) -> list[P
             "ski_width_front " + _numbers([s.width_front for s in mbs.skis]),
             "ski_width_rear " + _numbers([s.width_rear for s in mbs.skis]),
             "end"]
-        assert REFERENCE_SEGMENT == 10
     (resources / CONFIG_FILE).write_text("\n".join(lines) + "\n", encoding="ascii")
     files.append(resources / CONFIG_FILE)
     return files

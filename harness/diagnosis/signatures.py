@@ -26,12 +26,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
 
 SPEED_EFFECTS = ("air_drag", "speed_friction", "slope_offset")
-
-
-def _cumulative(f: np.ndarray, t: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
 
 
 @dataclass(frozen=True)
@@ -70,11 +67,11 @@ def signatures(res, mass: float, slope_deg: float, mu: float) -> Signatures:
         "speed_friction": -v * normal / mass,
         "slope_offset": G * (math.cos(a) + mu * math.sin(a)) * math.radians(1.0) * np.cos(psi),
     }
-    s = _cumulative(v, t)
-    dv = {k: _cumulative(r, t) for k, r in rates.items()}
+    s = cumulative_trapezoid(v, t, initial=0.0)
+    dv = {k: cumulative_trapezoid(r, t, initial=0.0) for k, r in rates.items()}
     # the changed run is behind by ds(t) = integral dv dt at equal times, and takes ds / v more
     # to reach the arc length the baseline reaches at t
-    dt = {k: -_cumulative(d, t) / v for k, d in dv.items()}
+    dt = {k: -cumulative_trapezoid(d, t, initial=0.0) / v for k, d in dv.items()}
     return Signatures(t=t, s=s, dv=dv, dt=dt)
 
 

@@ -209,12 +209,7 @@ static Status loadMujoco(ModelInstance *comp, Mujoco *mj)
 /* The configurations file: blocks "configuration" .. "end" of lines "key value ...", '#'
  * comments. Written by the build (fmu_src/native/sledge_data.py); a malformed file is an Error
  * naming the line (a damaged FMU), never a crash. */
-typedef struct {
-    char *text;
-    size_t len;
-} Text;
-
-static char *readFile(ModelInstance *comp, const char *path, size_t *len)
+static char *readFile(ModelInstance *comp, const char *path)
 {
     FILE *f = fopen(path, "rb");
     char *text;
@@ -237,7 +232,6 @@ static char *readFile(ModelInstance *comp, const char *path, size_t *len)
     }
     fclose(f);
     text[n] = '\0';
-    *len = (size_t)n;
     return text;
 }
 
@@ -316,13 +310,23 @@ static void readWord(Reader *r, char *rest, char *out, size_t size)
     strcpy(out, rest);
 }
 
-/* Reads configuration number `want` (0-based; -1: only count them) into cfg; returns the
- * number of configurations, -1 on an error. names (if not NULL) receives a list of them. */
-static int readConfigurations(ModelInstance *comp, const char *path, int want,
-                              Configuration *cfg, char *names, size_t namesSize)
+/* the fields that select a configuration */
+static bool sameSelection(const Configuration *a, const Configuration *b)
 {
-    size_t len;
-    char *text = readFile(comp, path, &len), *p = text, *line;
+    return strcmp(a->skiLeft, b->skiLeft) == 0 && strcmp(a->skiRight, b->skiRight) == 0
+           && strcmp(a->sledge, b->sledge) == 0 && a->edge0 == b->edge0
+           && a->actuated == b->actuated;
+}
+
+/* One pass over the configurations file: the first configuration that is number `want`
+ * (0-based; -1: none by number) or has the selecting fields of `match` (NULL: none by fields)
+ * goes into cfg (if not NULL) and its number into *found (-1: none). Returns the number of
+ * configurations, -1 on an error. names (if not NULL) receives a list of them. */
+static int readConfigurations(ModelInstance *comp, const char *path, int want,
+                              const Configuration *match, Configuration *cfg, int *found,
+                              char *names, size_t namesSize)
+{
+    char *text = readFile(comp, path), *p = text, *line;
     Reader r;
     int count = 0, inBlock = 0;
     Configuration c;
@@ -333,6 +337,7 @@ static int readConfigurations(ModelInstance *comp, const char *path, int want,
     r.line = 0;
     r.ok = true;
     memset(&c, 0, sizeof c);
+    *found = -1;
     if (names != NULL && namesSize > 0)
         names[0] = '\0';
     while (r.ok && (line = nextLine(&p)) != NULL) {
@@ -364,9 +369,12 @@ static int readConfigurations(ModelInstance *comp, const char *path, int want,
                 if (strlen(names) + strlen(item) < namesSize)
                     strcat(names, item);
             }
-            if (count == want) {
-                *cfg = c;                   /* cfg owns qpos now */
-                c.qpos = NULL;
+            if (*found < 0 && (count == want || (match != NULL && sameSelection(&c, match)))) {
+                *found = count;
+                if (cfg != NULL) {
+                    *cfg = c;               /* cfg owns qpos now */
+                    c.qpos = NULL;
+                }
             }
             count++;
             continue;
@@ -522,32 +530,25 @@ static bool resourceFile(ModelInstance *comp, const char *name, char *path, size
  * FMU has */
 static int selectConfiguration(ModelInstance *comp)
 {
+    Configuration want;                 /* its selecting fields */
     char path[PATH_MAX_LEN], names[4096];
-    const char *left = M(strings)[SLOT_SKI_LEFT], *right = M(strings)[SLOT_SKI_RIGHT];
-    const char *sledge = M(strings)[SLOT_SLEDGE];
-    const double edge = M(real)[SLOT_EDGE_ANGLE_DEG];
-    const int actuated = M(ints)[SLOT_ACTUATED];
     int n, k;
+    memset(&want, 0, sizeof want);
+    snprintf(want.skiLeft, sizeof want.skiLeft, "%s", M(strings)[SLOT_SKI_LEFT]);
+    snprintf(want.skiRight, sizeof want.skiRight, "%s", M(strings)[SLOT_SKI_RIGHT]);
+    snprintf(want.sledge, sizeof want.sledge, "%s", M(strings)[SLOT_SLEDGE]);
+    want.edge0 = M(real)[SLOT_EDGE_ANGLE_DEG];
+    want.actuated = M(ints)[SLOT_ACTUATED];
     if (!resourceFile(comp, CONFIG_FILE, path, sizeof path))
         return -1;
-    n = readConfigurations(comp, path, -1, NULL, names, sizeof names);
-    for (k = 0; k < n; k++) {
-        Configuration c;
-        memset(&c, 0, sizeof c);
-        if (readConfigurations(comp, path, k, &c, NULL, 0) < 0)
-            return -1;
-        free(c.qpos);
-        if (strcmp(c.skiLeft, left) == 0 && strcmp(c.skiRight, right) == 0
-                && strcmp(c.sledge, sledge) == 0 && c.edge0 == edge && c.actuated == actuated)
-            return k;
-    }
-    if (n >= 0)
+    n = readConfigurations(comp, path, -1, &want, NULL, &k, names, sizeof names);
+    if (n >= 0 && k < 0)
         logError(comp, "this Sledge.fmu has no sledge model for ski_left = %.200s, ski_right = "
                  "%.200s, sledge = %.200s, edge_angle_deg = %g at initialisation, actuated = %d "
                  "(the multibody model is built at FMU build time); it has: %s. Build one with "
-                 "`ski-fmu build --sledge-config LEFT,RIGHT,SLEDGE,EDGE_DEG,ACTUATED`", left,
-                 right, sledge, edge, actuated, names);
-    return -1;
+                 "`ski-fmu build --sledge-config LEFT,RIGHT,SLEDGE,EDGE_DEG,ACTUATED`",
+                 want.skiLeft, want.skiRight, want.sledge, want.edge0, want.actuated, names);
+    return n >= 0 ? k : -1;
 }
 
 /* the arrays the engine reads and writes (ski_engine.h): MuJoCo's, and the dof stiffness
@@ -604,12 +605,17 @@ static Status buildArrays(ModelInstance *comp, SledgePhysics *p)
 static Status loadModel(ModelInstance *comp, SledgePhysics *p, int k)
 {
     char path[PATH_MAX_LEN], err[1024] = "";
+    int found;
     if (p->config == k && p->m != NULL)
         return OK;
     freeModel(p);
     if (!resourceFile(comp, CONFIG_FILE, path, sizeof path)
-            || readConfigurations(comp, path, k, &p->cfg, NULL, 0) <= k)
+            || readConfigurations(comp, path, k, NULL, &p->cfg, &found, NULL, 0) < 0)
         return Error;
+    if (found != k) {
+        logError(comp, "%s has no configuration %d (a state of another build?)", CONFIG_FILE, k);
+        return Error;
+    }
     if (!resourceFile(comp, p->cfg.mjcf, path, sizeof path))
         return Error;
     p->m = p->mj.loadXML(path, NULL, err, (int)sizeof err);
